@@ -1,0 +1,26 @@
+# Minutes-scale worlds for the demo and quick experiments, full camera resolution.
+# Eval traversals use conditions that no train traversal has (unseen-condition retrieval).
+camera:
+  width: 1024
+  height: 512
+  rate_hz: 10.0
+lidar:
+  scan_spacing_m: 1.0
+  voxel_size_m: 0.1
+workers: 2
+worlds:
+  campus:
+    route_length_m: 150
+    traversals:
+      train: [sunny_noon, overcast, dusk, rain, autumn, sunny_morning]
+      eval: [winter, snow, night]
+  largescale:
+    route_length_m: 300
+    traversals:
+      train: [sunny_noon, overcast, dusk, autumn]
+      eval: [winter, fog]
+  multistory:
+    route_length_m: 60
+    traversals:
+      train: [indoor_day, indoor_night, indoor_day]
+      eval: [indoor_night, indoor_day]

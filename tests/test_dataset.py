@@ -1,0 +1,106 @@
+import numpy as np
+import pytest
+from helpers import toy_trajectory
+
+from i3dslam.dataset import CameraMeta, Dataset, DatasetWriter, SequenceMeta
+from i3dslam.errors import DataError
+
+W, H = 32, 16
+
+
+def make_dataset(root, n_frames=4, names=("train_00_a", "eval_00_b")):
+    writer = DatasetWriter(root)
+    rng = np.random.default_rng(0)
+    writer.write_map(rng.uniform(-5, 5, size=(100, 3)).astype(np.float32), toy_trajectory(5))
+    for name in names:
+        meta = SequenceMeta(world="campus", condition=name.split("_")[-1],
+                            camera=CameraMeta(width=W, height=H, rate_hz=10.0), seed=1)  # fmt: skip
+        seq = writer.sequence(name, meta)
+        for i in range(n_frames):
+            seq.write_image(i, rng.integers(0, 255, size=(H, W, 3), dtype=np.uint8))
+        seq.finish(toy_trajectory(n_frames))
+    writer.write_splits([n for n in names if n.startswith("train")],
+                        [n for n in names if n.startswith("eval")])  # fmt: skip
+    return root
+
+
+def test_write_read_round_trip(tmp_path):
+    ds = Dataset.open(make_dataset(tmp_path / "ds"))
+    assert [s.name for s in ds.split("train")] == ["train_00_a"]
+    seq = ds.sequences["eval_00_b"]
+    assert len(seq) == 4 and seq.meta.condition == "b"
+    image = seq.load_image(2)
+    assert image.shape == (H, W, 3) and image.dtype == np.uint8
+    assert len(ds.map_points()) == 100
+    assert np.allclose(seq.poses_gt.T_world_cam, toy_trajectory(4).T_world_cam, atol=1e-8)
+
+
+def test_image_pixels_survive_round_trip(tmp_path):
+    writer = DatasetWriter(tmp_path)
+    meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=W, height=H, rate_hz=1))
+    seq = writer.sequence("s", meta)
+    rgb = np.random.default_rng(3).integers(0, 255, size=(H, W, 3), dtype=np.uint8)
+    seq.write_image(0, rgb)
+    seq.finish(toy_trajectory(1))
+    from i3dslam.dataset import Sequence
+
+    assert np.array_equal(Sequence.open(tmp_path / "sequences" / "s").load_image(0), rgb)
+
+
+def test_missing_image(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    (root / "sequences/train_00_a/images/000002.png").unlink()
+    with pytest.raises(DataError, match=r"train_00_a/images/000002.png: missing image"):
+        Dataset.open(root)
+
+
+def test_extra_images(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    img = root / "sequences/train_00_a/images"
+    (img / "000004.png").write_bytes((img / "000000.png").read_bytes())
+    with pytest.raises(DataError, match="1 more images than poses"):
+        Dataset.open(root)
+
+
+def test_bad_pose_line_reports_line_number(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    path = root / "sequences/eval_00_b/poses_gt.tum"
+    lines = path.read_text().splitlines()
+    lines[2] = "0.2 1 2 3"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError, match=r"poses_gt.tum:3: expected 8 numbers"):
+        Dataset.open(root)
+
+
+def test_empty_map(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    import open3d as o3d
+
+    o3d.io.write_point_cloud(str(root / "map/map.pcd"), o3d.geometry.PointCloud())
+    with pytest.raises(DataError, match="map.pcd"):
+        Dataset.open(root)
+    with pytest.raises(DataError, match="empty map"):
+        DatasetWriter(tmp_path / "other").write_map(np.zeros((0, 3)), toy_trajectory(2))
+
+
+def test_corrupt_image_and_wrong_size(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    (root / "sequences/train_00_a/images/000001.png").write_bytes(b"not a png")
+    seq = Dataset.open(root).sequences["train_00_a"]
+    with pytest.raises(DataError, match="000001.png: missing or unreadable image"):
+        seq.load_image(1)
+    with pytest.raises(DataError, match="out of range"):
+        seq.load_image(10)
+
+
+def test_bad_splits_and_meta(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    (root / "splits.yaml").write_text("train: [train_00_a, ghost]\neval: []\n")
+    with pytest.raises(DataError, match="sequence 'ghost' not in"):
+        Dataset.open(root)
+    (root / "splits.yaml").write_text("train: [train_00_a]\neval: [eval_00_b]\n")
+    (root / "sequences/eval_00_b/meta.yaml").write_text("world: campus\ncondition: x\n")
+    with pytest.raises(DataError, match=r"meta.yaml: camera: Field required"):
+        Dataset.open(root)
+    with pytest.raises(DataError, match="dataset folder not found"):
+        Dataset.open(tmp_path / "nowhere")
