@@ -152,7 +152,7 @@ class Dataset:
     def map_points(self) -> np.ndarray:
         """The offline map, ``[M, 3]`` float32 world-frame points (read once, cached)."""
         if self._map_points is None:
-            from .sim.lidar import read_map_pcd
+            from .map_io import read_map_pcd
 
             self._map_points = read_map_pcd(self.map_path)
         return self._map_points
@@ -221,7 +221,7 @@ class DatasetWriter:
         (self.root / "sequences").mkdir(parents=True, exist_ok=True)
 
     def write_map(self, points_world: np.ndarray, lidar_poses: Trajectory) -> Path:
-        from .sim.lidar import write_map_pcd
+        from .map_io import write_map_pcd
 
         if len(points_world) == 0:
             raise DataError(f"{self.root / 'map'}: refusing to write an empty map")

@@ -59,13 +59,13 @@ def preview_sheet(dataset: Dataset, frame: int | None = None, columns: int = 3) 
         nearest = int(np.argmin(dist))
         yaw_seq = yaw_of_R_world_cam(seq.poses_gt.T_world_cam[nearest])
         image = roll_equirect(seq.load_image(nearest), yaw_anchor - yaw_seq)
-        label = f"{seq.meta.condition}  ({seq.name}, frame {nearest}, {dist[nearest]:.1f} m)"
+        label = f"{seq.meta.condition} | {seq.name[:8]} #{nearest} | {dist[nearest]:.1f} m away"
         tiles.append(_tile(image, label))
 
     points = dataset.map_points()
     for h, w, what in ((64, 64, "network input"), (256, 512, "fine")):
         range_m = range_projection(points, T_anchor, PREVIEW_MAX_RANGE_M, height=h, width=w)
-        label = f"map range {w}x{h} ({what}, <= {PREVIEW_MAX_RANGE_M:.0f} m)"
+        label = f"map range {w}x{h} ({what})"
         tiles.append(_tile(colorize_range(range_m, PREVIEW_MAX_RANGE_M), label))
 
     rows = -(-len(tiles) // columns)

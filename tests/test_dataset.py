@@ -74,10 +74,10 @@ def test_bad_pose_line_reports_line_number(tmp_path):
 
 def test_empty_map(tmp_path):
     root = make_dataset(tmp_path / "ds")
-    import open3d as o3d
-
-    o3d.io.write_point_cloud(str(root / "map/map.pcd"), o3d.geometry.PointCloud())
-    with pytest.raises(DataError, match="map.pcd"):
+    header = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\n"
+    header += "HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA binary\n"
+    (root / "map/map.pcd").write_text(header)
+    with pytest.raises(DataError, match="map.pcd: map is empty"):
         Dataset.open(root)
     with pytest.raises(DataError, match="empty map"):
         DatasetWriter(tmp_path / "other").write_map(np.zeros((0, 3)), toy_trajectory(2))

@@ -17,5 +17,5 @@ worlds:
     route_length_m: 40
     traversals: {train: [sunny_noon, overcast], eval: [fog]}
   multistory:
-    route_length_m: 24
+    route_length_m: 60
     traversals: {train: [indoor_day], eval: [indoor_night]}
