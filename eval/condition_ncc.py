@@ -65,10 +65,11 @@ def measure(world_name: str, route_length_m: float, conditions: list[str], n_pos
         for i, c in enumerate(conditions) for d in conditions[i + 1:]
     }  # fmt: skip
     ref = ranges[conditions[0]]
-    geometry_diff = max(
-        float(np.nanmax(np.abs(np.where(np.isinf(r) & np.isinf(ref), 0.0, r - ref))))
-        for r in ranges.values()
-    )
+    same_miss = {c: np.array_equal(np.isinf(r), np.isinf(ref)) for c, r in ranges.items()}
+    finite = np.isfinite(ref)
+    geometry_diff = max(float(np.abs(r[finite] - ref[finite]).max()) for r in ranges.values())
+    if not all(same_miss.values()):
+        geometry_diff = float("inf")
     return {"world": world_name, "n_poses": n_poses, "render_width": width,
             "same_condition_ncc": same, "cross_condition_ncc": cross,
             "mean_same_condition_ncc": float(np.mean(list(same.values()))),

@@ -136,8 +136,9 @@ def inspect(dataset: Path = typer.Argument(..., help="dataset folder")):
     for split in ("train", "eval"):
         for seq in ds.split(split):
             cam = seq.meta.camera
-            table.add_row(seq.name, split, seq.meta.world, seq.meta.condition, str(len(seq)),
-                          f"{seq.poses_gt.path_length_m():.1f}", f"{cam.width}x{cam.height}")  # fmt: skip
+            length = f"{seq.poses_gt.path_length_m():.1f}"
+            row = (seq.name, split, seq.meta.world, seq.meta.condition, str(len(seq)), length)
+            table.add_row(*row, f"{cam.width}x{cam.height}")
     console.print(table)
 
 

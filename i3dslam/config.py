@@ -45,7 +45,9 @@ class CameraConfig(StrictModel):
     @model_validator(mode="after")
     def _two_to_one(self) -> CameraConfig:
         if self.width != 2 * self.height:
-            raise ValueError(f"equirect images are 2:1, got width {self.width} height {self.height}")
+            raise ValueError(
+                f"equirect images are 2:1, got width {self.width} height {self.height}"
+            )
         return self
 
 

@@ -115,7 +115,9 @@ def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
     return points_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
 
 
-def R_world_cam_from_yaw_pitch_roll(yaw_rad: float, pitch_rad: float, roll_rad: float) -> np.ndarray:
+def R_world_cam_from_yaw_pitch_roll(
+    yaw_rad: float, pitch_rad: float, roll_rad: float
+) -> np.ndarray:
     """Camera orientation in the world from heading angles.
 
     ``yaw`` is the heading of the optical axis (``z_cam``) measured counter-clockwise from
@@ -192,9 +194,7 @@ def write_tum(path: str | Path, traj: Trajectory) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     rows = tum_rows_from_poses(traj.T_world_cam)
-    lines = [
-        f"{t:.6f} " + " ".join(f"{x:.9f}" for x in row) for t, row in zip(traj.t_sec, rows)
-    ]
+    lines = [f"{t:.6f} " + " ".join(f"{x:.9f}" for x in row) for t, row in zip(traj.t_sec, rows)]
     path.write_text("\n".join(lines) + ("\n" if lines else ""))
     return path
 

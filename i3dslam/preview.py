@@ -71,7 +71,7 @@ def preview_sheet(dataset: Dataset, frame: int | None = None, columns: int = 3) 
     rows = -(-len(tiles) // columns)
     blank = np.zeros_like(tiles[0])
     tiles += [blank] * (rows * columns - len(tiles))
-    return np.vstack([np.hstack(tiles[r * columns:(r + 1) * columns]) for r in range(rows)])
+    return np.vstack([np.hstack(tiles[r * columns : (r + 1) * columns]) for r in range(rows)])
 
 
 def write_preview(dataset_dir: str | Path, out_png: str | Path | None = None,

@@ -11,7 +11,7 @@ from i3dslam.sim.materials import Material
 from i3dslam.sim.trajectory import _R_world_cam, camera_trajectory, mapping_trajectory
 from i3dslam.sim.world import DynamicSlot, World
 from i3dslam.sim.worlds import build_world
-from i3dslam.sim.worlds.common import Route
+from i3dslam.sim.worlds.routes import Route
 
 WALK = dict(
     rate_hz=10.0,

@@ -35,9 +35,9 @@ class TriangleMesh:
         offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
         return TriangleMesh(
             vertices=np.concatenate([m.vertices for m in meshes]).astype(np.float32),
-            triangles=np.concatenate(
-                [m.triangles + o for m, o in zip(meshes, offsets)]
-            ).astype(np.int32),
+            triangles=np.concatenate([m.triangles + o for m, o in zip(meshes, offsets)]).astype(
+                np.int32
+            ),
             material_ids=np.concatenate([m.material_ids for m in meshes]).astype(np.int16),
             object_ids=np.concatenate([m.object_ids for m in meshes]).astype(np.int32),
         )
@@ -140,7 +140,9 @@ class MeshBuilder:
         verts = np.concatenate([bottom, top, [[0, 0, 0], [0, 0, height]]]) + np.asarray(base_center)
         i = np.arange(segments)
         j = (i + 1) % segments
-        sides = np.concatenate([np.stack([i, j, j + segments], 1), np.stack([i, j + segments, i + segments], 1)])
+        sides = np.concatenate(
+            [np.stack([i, j, j + segments], 1), np.stack([i, j + segments, i + segments], 1)]
+        )
         caps = np.concatenate(
             [np.stack([np.full(segments, 2 * segments), j, i], 1),
              np.stack([np.full(segments, 2 * segments + 1), i + segments, j + segments], 1)]
@@ -168,12 +170,19 @@ class MeshBuilder:
         for r in range(n_lat - 1):
             a = r * segments + np.arange(segments)
             b = r * segments + (np.arange(segments) + 1) % segments
-            tris += [np.stack([a, b, b + segments], 1), np.stack([a, b + segments, a + segments], 1)]
+            tris += [
+                np.stack([a, b, b + segments], 1),
+                np.stack([a, b + segments, a + segments], 1),
+            ]
         s, n = n_lat * segments, n_lat * segments + 1
         first = np.arange(segments)
         last = (n_lat - 1) * segments + np.arange(segments)
         tris.append(np.stack([np.full(segments, s), (first + 1) % segments, first], 1))
-        tris.append(np.stack([np.full(segments, n), last, (n_lat - 1) * segments + (first + 1) % segments], 1))
+        tris.append(
+            np.stack(
+                [np.full(segments, n), last, (n_lat - 1) * segments + (first + 1) % segments], 1
+            )
+        )
         return self.add_triangles(verts, np.concatenate(tris), material, object_id)
 
     def add_quad(

@@ -30,9 +30,11 @@ import cv2
 import numpy as np
 
 from ..geometry import equirect_bearing_grid
+from .camera_model import CameraModel
 from .conditions import Condition
 from .materials import MATERIALS, Material
 from .mesh import TriangleMesh
+from .shadows import SunShadowMaps
 from .textures import N_LEVELS, TEXEL_SCALE, TEXTURE_NAMES, TextureAtlas, cloud_texture
 
 logger = logging.getLogger(__name__)
@@ -50,8 +52,6 @@ def _pool() -> ThreadPoolExecutor:
 
 _EMISSION_GAIN = 0.35  # material emission values -> linear radiance
 _LAMPS_K = 6  # nearest lamps that light a frame
-_LUT_SIZE = 4096
-_LUT_MAX = 6.0  # sensor value that maps to the last LUT entry
 _CLOUD_HEIGHT_M, _CLOUD_TILE_M = 1500.0, 4000.0
 
 
@@ -76,83 +76,6 @@ def sun_direction(condition: Condition) -> np.ndarray:
     """Unit vector ``[3]`` (world) pointing towards the sun."""
     el, az = np.radians(condition.sun_elevation_deg), np.radians(condition.sun_azimuth_deg)
     return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-
-
-class _SunShadowMaps:
-    """Orthographic sun depth maps around the camera, cached per snapped window.
-
-    A window covers ``+-half_m`` around the camera's projection on the plane normal to the
-    sun, snapped to a ``step_m`` grid, so that which map a frame uses depends only on its
-    pose (deterministic whatever the call order). Points outside the window count as lit.
-    """
-
-    def __init__(
-        self,
-        scene,
-        tri_offsets: np.ndarray,
-        sun_dir: np.ndarray,
-        top_m: float,
-        texel_m: float = 0.12,
-        half_m: float = 72.0,
-        step_m: float = 16.0,
-    ) -> None:
-        self._scene, self._tri_offsets = scene, tri_offsets
-        s = sun_dir / np.linalg.norm(sun_dir)
-        e1 = np.cross(s, [0.0, 0.0, 1.0])
-        e1 = np.array([1.0, 0.0, 0.0]) if np.linalg.norm(e1) < 1e-6 else e1 / np.linalg.norm(e1)
-        self._basis = np.stack([e1, np.cross(s, e1), s], axis=1).astype(np.float32)  # [3, 3]
-        self._top_m, self._texel_m, self._half_m, self._step_m = top_m, texel_m, half_m, step_m
-        self._n = int(np.ceil(2.0 * half_m / texel_m))
-        self._cache: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-    def _build(self, key: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        import open3d as o3d
-
-        n, e1, e2, s = self._n, self._basis[:, 0], self._basis[:, 1], self._basis[:, 2]
-        a0, b0 = key[0] * self._step_m - self._half_m, key[1] * self._step_m - self._half_m
-        c = (np.arange(n, dtype=np.float32) + 0.5) * self._texel_m
-        bb, aa = np.meshgrid(b0 + c, a0 + c, indexing="ij")
-        rays = np.empty((n * n, 6), np.float32)
-        rays[:, :3] = aa.reshape(-1, 1) * e1 + bb.reshape(-1, 1) * e2 + self._top_m * s
-        rays[:, 3:] = -s
-        res = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
-        depth = (self._top_m - res["t_hit"].numpy()).astype(np.float32)
-        geom = res["geometry_ids"].numpy()
-        hit = np.isfinite(depth)
-        tri = np.full(n * n, -1, np.int32)
-        tri[hit] = res["primitive_ids"].numpy()[hit] + self._tri_offsets[geom[hit]]
-        logger.debug("sun shadow map %s: %d x %d texels", key, n, n)
-        return depth, tri
-
-    def window(self, cam_xyz: np.ndarray) -> tuple[int, int]:
-        """Key of the window used for a camera at ``cam_xyz`` ``[3]``; builds it if needed."""
-        cam_ab = cam_xyz @ self._basis[:, :2]
-        key = (int(np.rint(cam_ab[0] / self._step_m)), int(np.rint(cam_ab[1] / self._step_m)))
-        if key not in self._cache:
-            if len(self._cache) >= 3:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = self._build(key)
-        return key
-
-    def lit(
-        self, key: tuple[int, int], points: np.ndarray, tri: np.ndarray, ndl: np.ndarray
-    ) -> np.ndarray:
-        """``[N]`` bool: True where ``points`` (x, y, z), each ``[N]`` (on triangles ``tri``, with
-        ``ndl`` = cos of the sun incidence > 0) see the sun, using window ``key``."""
-        depth_map, tri_map = self._cache[key]
-        B = self._basis.astype(np.float64)
-        a, b, height = (
-            points[0] * B[0, k] + points[1] * B[1, k] + points[2] * B[2, k] for k in range(3)
-        )  # plane coordinates and height towards the sun
-        inv = 1.0 / self._texel_m
-        i = np.floor((a - (key[0] * self._step_m - self._half_m)) * inv).astype(np.int32)
-        j = np.floor((b - (key[1] * self._step_m - self._half_m)) * inv).astype(np.int32)
-        inside = (i >= 0) & (i < self._n) & (j >= 0) & (j < self._n)
-        idx = np.where(inside, j * self._n + i, 0)
-        tan = np.sqrt(np.maximum(1.0 - ndl * ndl, 0.0)) / np.maximum(ndl, 1e-3)
-        bias = 0.03 + 1.5 * self._texel_m * np.minimum(tan, 6.0)
-        lit = height >= np.take(depth_map, idx) - bias
-        return lit | (np.take(tri_map, idx) == tri) | ~inside
 
 
 @dataclass(frozen=True)
@@ -296,13 +219,13 @@ class EquirectRenderer:
             verts = np.concatenate([m.vertices for m in meshes]).astype(np.float64)
             top_m = float((verts @ self._sun).max()) + 1.0
             texel_m = float(np.clip(0.12 * 1024 / width, 0.12, 0.5))  # ~ pixel footprint
-            self._shadows = _SunShadowMaps(
+            self._shadows = SunShadowMaps(
                 self._scene, self._tri_offsets, self._sun, top_m, texel_m=texel_m
             )
         amb, bounce = np.asarray(condition.ambient_rgb), np.asarray(condition.ground_bounce_rgb)
         self._amb_mid = tuple(float(x) for x in 0.5 * (amb + bounce))
         self._amb_half = tuple(float(x) for x in 0.5 * (amb - bounce))
-        self._camera = _CameraModel(condition, seed, width, height)
+        self._camera = CameraModel(condition, seed, width, height)
 
     # ------------------------------------------------------------------ geometry
 
@@ -486,93 +409,6 @@ class EquirectRenderer:
 def _shared_atlas(seed: int) -> TextureAtlas:
     """Texture atlases are immutable and ~8 MB: renderers with one seed share one."""
     return TextureAtlas(seed)
-
-
-class _CameraModel:
-    """Linear radiance -> uint8 RGB: exposure, white balance drift, tone curve, noise, particles."""
-
-    def __init__(self, condition: Condition, seed: int, width: int, height: int) -> None:
-        self.condition, self.seed = condition, seed
-        rng = np.random.default_rng(np.random.SeedSequence([seed, 0xCA3E]))
-        self._gain = condition.exposure * float(np.exp(0.12 * rng.standard_normal()))
-        self._wb = np.exp(0.05 * rng.standard_normal(3))
-        self._drift_phase = rng.uniform(0.0, 2.0 * np.pi, 4)
-        self._drift_period = rng.uniform(200.0, 400.0, 4)
-        x = (np.linspace(0.0, 1.0, _LUT_SIZE) ** 2) * _LUT_MAX  # LUT indexed by sqrt(value)
-        tone = (1.0 - np.exp(-1.4 * x)) ** (1.0 / 2.2) * 255.0
-        self._lut_f = tone.astype(np.float32)
-        self._lut_u8 = np.clip(np.rint(tone), 0, 255).astype(np.uint8)
-        self._noise = None
-        if condition.noise_sigma > 0:
-            n = width * height * 3 + 4096
-            self._noise = condition.noise_sigma * rng.standard_normal(n, dtype=np.float32)
-
-    def gains(self, frame_index: int) -> np.ndarray:
-        """Per-channel sensor gain ``[3]`` of a frame (slowly drifting exposure and WB)."""
-        f = 2.0 * np.pi * frame_index / self._drift_period + self._drift_phase
-        exposure = self._gain * (1.0 + 0.06 * np.sin(f[0]))
-        wb = self._wb * (1.0 + 0.02 * np.sin(f[1:]))
-        return (exposure * wb).astype(np.float32)
-
-    def expose(
-        self, planes: list[np.ndarray], frame_index: int, height: int, width: int
-    ) -> np.ndarray:
-        """Linear radiance planes (r, g, b) ``[H * W]`` float32 (modified in place) ->
-        ``[H, W, 3]`` uint8 RGB."""
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, frame_index]))
-        gains = self.gains(frame_index) * (1.0 / _LUT_MAX)
-        start = int(rng.integers(0, 4096))
-        out = []
-        for k, (plane, gain) in enumerate(zip(planes, gains, strict=False)):
-            plane *= gain
-            np.maximum(plane, 0.0, out=plane)
-            idx = cv2.sqrt(plane.reshape(-1, 1)).reshape(-1)  # the LUT is indexed by sqrt
-            idx *= _LUT_SIZE - 1
-            np.minimum(idx, _LUT_SIZE - 1, out=idx)
-            idx = idx.astype(np.int32)
-            if self._noise is None:
-                out.append(np.take(self._lut_u8, idx))
-                continue
-            n = idx.size
-            value = np.take(self._lut_f, idx)
-            value += self._noise[start + k * n : start + (k + 1) * n]
-            out.append(np.clip(value, 0.0, 255.0, out=value).astype(np.uint8))
-        image = cv2.merge([o.reshape(height, width) for o in out])
-        if self.condition.particles == "rain":
-            _draw_rain(image, rng)
-        elif self.condition.particles == "snow":
-            _draw_snow(image, rng)
-        return image
-
-
-def _draw_rain(image: np.ndarray, rng: np.random.Generator) -> None:
-    """Semi-transparent slanted streaks, in place."""
-    h, w = image.shape[:2]
-    n = max(w * h // 900, 4)
-    x0, y0 = rng.uniform(0, w, n), rng.uniform(0, h, n)
-    length = rng.uniform(0.01, 0.05, n) * h
-    x1, y1 = x0 + 0.15 * length, y0 + length
-    lines = np.stack([np.stack([x0, y0], 1), np.stack([x1, y1], 1)], 1).astype(np.int32)
-    overlay = image.copy()
-    cv2.polylines(overlay, list(lines), False, (205, 210, 220), 1, cv2.LINE_AA)
-    cv2.addWeighted(overlay, 0.45, image, 0.55, 0.0, dst=image)
-
-
-def _draw_snow(image: np.ndarray, rng: np.random.Generator) -> None:
-    """Soft white flakes of a few sizes, in place."""
-    h, w = image.shape[:2]
-    n = max(w * h // 600, 4)
-    x, y = rng.uniform(0, w, n), rng.uniform(0, h, n)
-    size = rng.choice([1, 2, 3, 5], n, p=[0.45, 0.3, 0.17, 0.08])
-    overlay = image.copy()
-    for s in (1, 2, 3, 5):
-        sel = size == s
-        pts = np.stack([x[sel], y[sel]], 1).astype(np.int32)[:, None, :]
-        if len(pts):
-            cv2.polylines(
-                overlay, list(np.concatenate([pts, pts], 1)), False, (245, 247, 250), s, cv2.LINE_AA
-            )
-    cv2.addWeighted(overlay, 0.75, image, 0.25, 0.0, dst=image)
 
 
 __all__ = ["EquirectRenderer", "sun_direction", "N_LEVELS"]

@@ -184,11 +184,18 @@ def simulate(
             meta = SequenceMeta(
                 world=world_name,
                 condition=condition_name,
-                camera=CameraMeta(width=config.camera.width, height=config.camera.height,
-                                  rate_hz=config.camera.rate_hz),  # fmt: skip
+                camera=CameraMeta(
+                    width=config.camera.width,
+                    height=config.camera.height,
+                    rate_hz=config.camera.rate_hz,
+                ),  # fmt: skip
                 seed=traversal_seed,
-                notes={"dataset_seed": seed, "traversal_index": traversal_index,
-                       "reverse": reverse, "split": split},  # fmt: skip
+                notes={
+                    "dataset_seed": seed,
+                    "traversal_index": traversal_index,
+                    "reverse": reverse,
+                    "split": split,
+                },  # fmt: skip
             )
             seq_writer = writer.sequence(name, meta, config.png_compression)
             traj = render_traversal(world, condition_name, traversal_index, reverse, config,

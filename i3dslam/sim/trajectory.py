@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import SimulationError
 from ..geometry import Trajectory
 from .world import World
-from .worlds.common import Route, smooth_noise_1d
+from .worlds.routes import Route, smooth_noise_1d
 
 log = logging.getLogger(__name__)
 

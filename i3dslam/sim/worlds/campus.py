@@ -22,11 +22,7 @@ import numpy as np
 from ..materials import Material
 from ..mesh import MeshBuilder
 from ..world import DynamicSlot, World
-from .common import (
-    ROUTE_SPACING_M,
-    Occupancy,
-    Placer,
-    Route,
+from .objects import (
     add_bench,
     add_bin,
     add_bus_shelter,
@@ -37,8 +33,14 @@ from .common import (
     add_ribbon,
     add_sign,
     add_tree,
-    disc_samples,
     place_buildings_along,
+)
+from .routes import (
+    ROUTE_SPACING_M,
+    Occupancy,
+    Placer,
+    Route,
+    disc_samples,
     rect_samples,
     resample_polyline,
     smooth_noise_1d,

@@ -20,11 +20,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..materials import Material
 from ..mesh import MeshBuilder
 from ..world import DynamicSlot, World
-from .common import (
-    ROUTE_SPACING_M,
-    Occupancy,
-    Placer,
-    Route,
+from .objects import (
     add_bush,
     add_fence,
     add_lamp,
@@ -32,8 +28,14 @@ from .common import (
     add_rock,
     add_sign,
     add_tree,
-    disc_samples,
     place_buildings_along,
+)
+from .routes import (
+    ROUTE_SPACING_M,
+    Occupancy,
+    Placer,
+    Route,
+    disc_samples,
     polyline_arclength,
     resample_polyline,
     smooth_noise_1d,

@@ -27,7 +27,8 @@ import numpy as np
 from ..materials import Material
 from ..mesh import MeshBuilder
 from ..world import DynamicSlot, World
-from .common import ROUTE_SPACING_M, add_quads, polyline_arclength, resample_polyline
+from .objects import add_quads
+from .routes import ROUTE_SPACING_M, polyline_arclength, resample_polyline
 
 log = logging.getLogger(__name__)
 
