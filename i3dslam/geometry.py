@@ -278,3 +278,9 @@ def read_kitti(path: str | Path) -> np.ndarray:
     if len(bad):
         raise DataError(f"{path}:{line_numbers[bad[0]]}: rotation block is not orthonormal")
     return T
+
+
+# LiDAR frame (x forward, y left, z up) -> camera frame (x right, y down, z forward): the
+# columns are the camera axes expressed in the LiDAR frame. T_world_cam = T_world_lidar @ T.
+R_LIDAR_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+T_LIDAR_CAM = make_pose(R_LIDAR_CAM, np.zeros(3))

@@ -1,0 +1,1 @@
+"""Place recognition against the offline map: network inputs, map database, recall."""

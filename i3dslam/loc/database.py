@@ -1,0 +1,137 @@
+"""The map database: descriptors of range projections at map keyframes, searchable by FAISS.
+
+``desc_db`` are L2-normalized, so the inner product ranks like the Euclidean distance
+(``d^2 = 2 - 2 <a, b>``). Queries run in two modes: *global* (the whole map, when no position
+estimate exists yet) and *gated* (only keyframes within ``radius_m`` of an initial position,
+the i3dLoc method's "initial position"). Saved as one ``.npz`` file; the FAISS index is
+rebuilt on load (exact inner-product search: cheap at map scale and bit-reproducible).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import DataError
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Retrieval:
+    """Top-k candidates of one query, best first: map keyframe ``indices`` ``[k]``, their
+    ``positions_xyz`` ``[k, 3]`` (world, m) and descriptor ``distances`` ``[k]``."""
+
+    indices: np.ndarray
+    positions_xyz: np.ndarray
+    distances: np.ndarray
+
+    @property
+    def margin(self) -> float:
+        """Distance gap between the first and second candidate (inf with one candidate)."""
+        return float(self.distances[1] - self.distances[0]) if len(self.distances) > 1 else np.inf
+
+
+class MapDatabase:
+    """Descriptors ``desc_db`` ``[N, D]`` of map keyframes at poses ``T_world_key``
+    ``[N, 4, 4]``; ``meta`` holds how they were made (model, checkpoint, max range...)."""
+
+    def __init__(self, desc_db: np.ndarray, T_world_key: np.ndarray, meta: dict | None = None):
+        import faiss
+
+        desc_db = np.ascontiguousarray(desc_db, dtype=np.float32)
+        if desc_db.ndim != 2 or len(desc_db) == 0:
+            raise DataError(
+                f"map database needs descriptors [N, D] with N > 0, got {desc_db.shape}"
+            )
+        if len(T_world_key) != len(desc_db):
+            raise DataError(f"{len(desc_db)} descriptors but {len(T_world_key)} keyframe poses")
+        self.desc_db = desc_db
+        self.T_world_key = np.asarray(T_world_key, dtype=np.float64)
+        self.meta = dict(meta or {})
+        self._index = faiss.IndexFlatIP(desc_db.shape[1])
+        self._index.add(desc_db)
+        self._tree = cKDTree(self.positions_xyz[:, :2])
+
+    def __len__(self) -> int:
+        return len(self.desc_db)
+
+    @property
+    def positions_xyz(self) -> np.ndarray:
+        return self.T_world_key[:, :3, 3]
+
+    def query(
+        self,
+        desc: np.ndarray,
+        k: int = 1,
+        center_xyz: np.ndarray | None = None,
+        radius_m: float | None = None,
+    ) -> Retrieval:
+        """Top-``k`` map keyframes for one descriptor ``desc`` ``[D]``.
+
+        With ``center_xyz`` and ``radius_m`` only keyframes within ``radius_m`` (horizontal
+        distance) are candidates; if none is, the result is empty.
+        """
+        return self.query_batch(desc[None], k, center_xyz, radius_m)[0]
+
+    def query_batch(
+        self,
+        desc: np.ndarray,
+        k: int = 1,
+        center_xyz: np.ndarray | None = None,
+        radius_m: float | None = None,
+    ) -> list[Retrieval]:
+        """As ``query`` for ``desc`` ``[Q, D]``, gate ``center_xyz`` is ``[3]`` or ``[Q, 3]``."""
+        desc = np.ascontiguousarray(desc, dtype=np.float32).reshape(-1, self.desc_db.shape[1])
+        if center_xyz is None or radius_m is None:
+            sims, idx = self._index.search(desc, min(k, len(self)))
+            return [self._result(i, s) for i, s in zip(idx, sims)]
+        centers = np.broadcast_to(np.asarray(center_xyz, dtype=np.float64), (len(desc), 3))
+        out = []
+        for q, c in zip(desc, centers):
+            cand = np.asarray(self._tree.query_ball_point(c[:2], radius_m), dtype=np.int64)
+            sims = self.desc_db[cand] @ q
+            order = np.argsort(-sims, kind="stable")[:k]
+            out.append(self._result(cand[order], sims[order]))
+        return out
+
+    def _result(self, idx: np.ndarray, sims: np.ndarray) -> Retrieval:
+        idx = np.asarray(idx, dtype=np.int64)
+        keep = idx >= 0
+        idx, sims = idx[keep], np.asarray(sims, dtype=np.float64)[keep]
+        dist = np.sqrt(np.maximum(2.0 - 2.0 * sims, 0.0))
+        return Retrieval(idx, self.positions_xyz[idx], dist)
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path: str | Path) -> Path:
+        import json
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        meta = json.dumps({"format_version": FORMAT_VERSION, **self.meta})
+        np.savez(tmp, desc_db=self.desc_db, T_world_key=self.T_world_key, meta=np.array(meta))
+        tmp.replace(path)
+        return path
+
+    @staticmethod
+    def load(path: str | Path) -> MapDatabase:
+        import json
+        import zipfile
+
+        path = Path(path)
+        if not path.is_file():
+            raise DataError(f"{path}: map database not found")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                desc, T, meta = data["desc_db"], data["T_world_key"], json.loads(str(data["meta"]))
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+            raise DataError(f"{path}: not a readable map database ({exc})") from None
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise DataError(f"{path}: map database format {meta.get('format_version')} "
+                            f"(expected {FORMAT_VERSION})")  # fmt: skip
+        return MapDatabase(desc, T, meta)

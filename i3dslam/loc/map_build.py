@@ -1,0 +1,138 @@
+"""Build the map database: descriptors of map range projections at the map keyframes.
+
+``build_map_database`` renders a range projection of the offline LiDAR map at every map
+keyframe (``map_keyframe_poses``, about every ``spacing_m`` along the mapping traversal),
+describes them with ``DescriptorModel.describe_ranges`` in batches and returns a
+``MapDatabase``. ``describe_sequence_images`` describes the camera frames of a traversal
+(the queries) the same way.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable
+
+import numpy as np
+import torch
+
+from ..dataset import Dataset, Sequence
+from ..models.base import DescriptorModel
+from ..progress import NoProgress, Progress
+from ..projection import MapProjector
+from .database import MapDatabase
+from .inputs import MAX_RANGE_M, image_input, range_input, to_batch
+from .map_keyframes import map_keyframe_poses
+
+logger = logging.getLogger(__name__)
+
+
+def spaced_frame_indices(positions_xyz: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Indices ``[K]`` of frames about every ``spacing_m`` of travelled distance (first
+    frame always included) along positions ``[N, 3]`` (world, m)."""
+    if len(positions_xyz) == 0:
+        return np.zeros(0, dtype=np.int64)
+    step = np.linalg.norm(np.diff(positions_xyz, axis=0), axis=1)
+    travelled = np.concatenate([[0.0], np.cumsum(step)])
+    keep, last = [0], 0.0
+    for i in range(1, len(travelled)):
+        if travelled[i] - last >= spacing_m - 1e-9:
+            keep.append(i)
+            last = travelled[i]
+    return np.asarray(keep, dtype=np.int64)
+
+
+def _describe_in_batches(
+    make_input: Callable[[int], np.ndarray],
+    n: int,
+    describe: Callable[[torch.Tensor], torch.Tensor],
+    device: torch.device,
+    batch_size: int,
+    advance: Callable[[int], None],
+) -> np.ndarray:
+    out = []
+    for start in range(0, n, batch_size):
+        items = range(start, min(n, start + batch_size))
+        batch = to_batch([make_input(i) for i in items], device)
+        out.append(describe(batch).cpu().numpy())
+        advance(len(items))
+    return np.concatenate(out).astype(np.float32)
+
+
+def describe_ranges_at(
+    projector: MapProjector,
+    T_world_cam: np.ndarray,
+    model: DescriptorModel,
+    max_range_m: float = MAX_RANGE_M,
+    batch_size: int = 64,
+    advance: Callable[[int], None] | None = None,
+) -> np.ndarray:
+    """Descriptors ``[K, D]`` of the map projections at poses ``T_world_cam`` ``[K, 4, 4]``."""
+
+    def make_input(i: int) -> np.ndarray:
+        range_m = projector.project(T_world_cam[i], max_range_m, model.height, model.width)
+        return range_input(range_m, max_range_m)
+
+    with torch.no_grad():
+        return _describe_in_batches(make_input, len(T_world_cam), model.describe_ranges,
+                                    model.device, batch_size, advance or (lambda n=1: None))  # fmt: skip
+
+
+def build_map_database(
+    dataset: Dataset,
+    model: DescriptorModel,
+    spacing_m: float = 1.0,
+    max_range_m: float = MAX_RANGE_M,
+    batch_size: int = 64,
+    progress: Progress | None = None,
+    meta: dict | None = None,
+) -> MapDatabase:
+    """Describe the map of ``dataset`` at keyframes every ``spacing_m`` of the mapping traversal.
+
+    Args:
+        dataset: an opened dataset (its map is read here if it was not yet).
+        model: the descriptor model (eval mode is set here); ranges are normalized by
+            ``max_range_m`` as in training.
+        meta: more entries for the database's meta (e.g. ``{"ckpt": path}``).
+    Returns:
+        the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``).
+    """
+    model.eval()
+    T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m)
+    projector = MapProjector(dataset.map_points())
+    advance = (progress or NoProgress()).task("describe map keyframes", len(T_world_key))
+    desc_db = describe_ranges_at(projector, T_world_key, model, max_range_m, batch_size, advance)
+    info = {
+        "model": type(model).__name__,
+        "dataset": str(dataset.root),
+        "spacing_m": spacing_m,
+        "max_range_m": max_range_m,
+        "descriptor_dim": int(desc_db.shape[1]),
+        **(meta or {}),
+    }
+    logger.info("map database: %d keyframes, D = %d", len(desc_db), desc_db.shape[1])
+    return MapDatabase(desc_db, T_world_key, info)
+
+
+def describe_sequence_images(
+    sequence: Sequence,
+    model: DescriptorModel,
+    frame_indices: Iterable[int],
+    batch_size: int = 32,
+    progress: Progress | None = None,
+) -> np.ndarray:
+    """Descriptors ``[Q, D]`` (float32, L2-normalized) of the frames ``frame_indices`` of
+    ``sequence``, each decoded and squeezed to the model's input size (``image_input``)."""
+    model.eval()
+    frames = [int(i) for i in frame_indices]
+    advance = (progress or NoProgress()).task(f"describe {sequence.name}", len(frames))
+    if not frames:
+        return np.zeros((0, model.descriptor_dim), dtype=np.float32)
+
+    def make_input(i: int) -> np.ndarray:
+        return image_input(sequence.load_image(frames[i]), model.height)
+
+    if model.height != model.width:  # image_input squeezes to a square
+        raise ValueError(f"image inputs are square, model wants {model.height}x{model.width}")
+    with torch.no_grad():
+        return _describe_in_batches(make_input, len(frames), model.describe_images, model.device,
+                                    batch_size, advance)  # fmt: skip

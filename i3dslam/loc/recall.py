@@ -1,0 +1,38 @@
+"""Place-recognition recall against a map database (the i3dLoc paper's metrics).
+
+A query succeeds at ``N`` when any of its top-``N`` retrieved map keyframes lies within
+``success_radius_m`` (3-D distance, 10 m in the paper) of the query's true position.
+recall@1% uses ``N = max(1, round(1% of the database size))``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .database import MapDatabase
+
+SUCCESS_RADIUS_M = 10.0
+
+
+def top_percent_k(n_database: int, percent: float = 1.0) -> int:
+    return max(1, int(round(n_database * percent / 100.0)))
+
+
+def recall(
+    db: MapDatabase,
+    desc_query: np.ndarray,
+    positions_query_xyz: np.ndarray,
+    success_radius_m: float = SUCCESS_RADIUS_M,
+) -> dict[str, float]:
+    """recall@1 and recall@1% (fractions in [0, 1]) of queries ``desc_query`` ``[Q, D]`` at
+    true positions ``positions_query_xyz`` ``[Q, 3]`` (world, m), global retrieval."""
+    if len(desc_query) == 0:
+        return {"recall@1": float("nan"), "recall@1%": float("nan"), "n_queries": 0}
+    k = top_percent_k(len(db))
+    results = db.query_batch(desc_query, k=max(k, 1))
+    hits = np.zeros((len(results), 2), dtype=bool)
+    for i, (res, pos) in enumerate(zip(results, positions_query_xyz)):
+        near = np.linalg.norm(res.positions_xyz - pos, axis=1) <= success_radius_m
+        hits[i] = near[:1].any(), near[:k].any()
+    return {"recall@1": float(hits[:, 0].mean()), "recall@1%": float(hits[:, 1].mean()),
+            "n_queries": int(len(results)), "top_percent_k": k}  # fmt: skip

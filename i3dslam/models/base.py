@@ -1,0 +1,84 @@
+"""Base class of the descriptor models: one global descriptor per image or range projection."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .errors import ModelError
+
+
+class DescriptorModel(nn.Module):
+    """A model that maps equirect images and LiDAR range projections to global descriptors.
+
+    Subclasses implement ``_describe_images`` and ``_describe_ranges``; the public methods
+    check shape, dtype and device first so that a wrong input fails with a clear message
+    instead of deep inside a convolution. ``has_transfer`` says whether the model has the
+    cross-domain transfer (and hence the transfer losses apply).
+    """
+
+    has_transfer: bool = False
+
+    def __init__(self, height: int, width: int, descriptor_dim: int):
+        super().__init__()
+        self.height = height
+        self.width = width
+        self.descriptor_dim = descriptor_dim
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return next(self.parameters()).dtype
+
+    def describe_images(self, x: torch.Tensor) -> torch.Tensor:
+        """Global descriptors of camera images.
+
+        Args:
+            x: ``[B x 3 x H x W]`` equirect RGB in [0, 1], the model's dtype and device.
+        Returns:
+            ``[B x D]`` L2-normalized descriptors.
+        """
+        self.check_input(x, 3, "images")
+        return self._describe_images(x)
+
+    def describe_ranges(self, y: torch.Tensor) -> torch.Tensor:
+        """Global descriptors of LiDAR range projections.
+
+        Args:
+            y: ``[B x 1 x H x W]`` ranges (normalized, 0 = no return), model dtype and device.
+        Returns:
+            ``[B x D]`` L2-normalized descriptors.
+        """
+        self.check_input(y, 1, "ranges")
+        return self._describe_ranges(y)
+
+    def check_input(self, t: torch.Tensor, channels: int, what: str) -> None:
+        """Raise ``ModelError`` unless ``t`` is ``[B x channels x H x W]`` of our dtype/device."""
+        want = f"[B x {channels} x {self.height} x {self.width}] {self.dtype} on {self.device}"
+        if not isinstance(t, torch.Tensor):
+            raise ModelError(f"{what}: expected a tensor {want}, got {type(t).__name__}")
+        got = f"{list(t.shape)} {t.dtype} on {t.device}"
+        if (
+            t.ndim != 4
+            or t.shape[0] < 1
+            or tuple(t.shape[1:]) != (channels, self.height, self.width)
+        ):
+            hint = (
+                " (channels last? use x.permute(0, 3, 1, 2))"
+                if t.ndim == 4 and t.shape[-1] == channels
+                else ""
+            )
+            raise ModelError(f"{what}: expected {want}, got {got}{hint}")
+        if t.dtype != self.dtype:
+            raise ModelError(f"{what}: expected dtype {self.dtype}, got {got}")
+        if t.device != self.device:
+            raise ModelError(f"{what}: expected device {self.device}, got {got}")
+
+    def _describe_images(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def _describe_ranges(self, y: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError

@@ -1,0 +1,94 @@
+"""NetVLAD aggregation (Arandjelovic et al. 2016) with optional per-position weights.
+
+Soft-assign each L2-normalized local feature to K clusters, sum the residuals to the cluster
+centres, intra-normalize each cluster's sum, flatten and L2-normalize. The sum runs over all
+positions, so the descriptor does not depend on their order: a yaw rotation, which permutes
+the columns of an equirect feature map, leaves it unchanged. Per-position weights (the
+quadrature weights of the latitude rows) stop the over-sampled polar rows from dominating.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+class NetVLAD(nn.Module):
+    """NetVLAD layer: ``[B x C x H x W]`` feature map -> ``[B x D]`` unit descriptor.
+
+    ``D = clusters * dim``, or ``out_dim`` when a linear projection (then L2) is asked for.
+    """
+
+    def __init__(self, dim: int, clusters: int = 16, out_dim: int | None = None):
+        super().__init__()
+        self.dim, self.clusters = dim, clusters
+        self.assign = nn.Linear(dim, clusters)
+        self.centroids = nn.Parameter(torch.empty(clusters, dim))
+        self.init_clusters(F.normalize(torch.randn(clusters, dim), dim=-1), centroid_norm=0.1)
+        self.project = nn.Linear(clusters * dim, out_dim) if out_dim is not None else None
+        self.out_dim = out_dim if out_dim is not None else clusters * dim
+
+    @torch.no_grad()
+    def init_clusters(
+        self, directions: torch.Tensor, alpha: float = 10.0, centroid_norm: float = 1.0
+    ) -> None:
+        """Set centroids and soft assignment from cluster centres (NetVLAD's alpha init).
+
+        Args:
+            directions: ``[K x C]`` cluster centres of L2-normalized local features (e.g.
+                k-means on features of a few training images); normalized here.
+            alpha: sharpness of the soft assignment (logits ``2 alpha <c_k, x>``).
+            centroid_norm: length of the centroids. The random init uses 0.1: far-off random
+                centroids would dominate every residual and make all descriptors alike.
+        """
+        if directions.shape != self.centroids.shape:
+            raise ValueError(
+                f"expected directions {list(self.centroids.shape)}, got {list(directions.shape)}"
+            )
+        directions = F.normalize(directions.to(self.centroids), dim=-1)
+        self.centroids.copy_(centroid_norm * directions)
+        self.assign.weight.copy_(2 * alpha * directions)
+        self.assign.bias.zero_()
+
+    def aggregate(
+        self, features: torch.Tensor, weights: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Aggregate a set of local features.
+
+        Args:
+            features: ``[B x N x C]`` local features (any order).
+            weights: ``[N]`` non-negative weight of each position, or None (all equal).
+        Returns:
+            ``[B x D]`` L2-normalized descriptor.
+        """
+        if features.ndim != 3 or features.shape[-1] != self.dim:
+            raise ValueError(f"expected features [B x N x {self.dim}], got {list(features.shape)}")
+        features = F.normalize(features, dim=-1)
+        assign = torch.softmax(self.assign(features), dim=-1)  # [B, N, K]
+        if weights is not None:
+            if weights.shape != features.shape[1:2]:
+                raise ValueError(
+                    f"expected weights [{features.shape[1]}], got {list(weights.shape)}"
+                )
+            assign = assign * (weights / weights.mean())[None, :, None]
+        vlad = torch.einsum("bnk,bnc->bkc", assign, features)
+        vlad = vlad - assign.sum(dim=1)[..., None] * self.centroids[None]
+        vlad = F.normalize(vlad, dim=-1).flatten(1)  # intra-normalization
+        vlad = F.normalize(vlad, dim=-1)
+        if self.project is not None:
+            vlad = F.normalize(self.project(vlad), dim=-1)
+        return vlad
+
+    def forward(self, x: torch.Tensor, row_weights: torch.Tensor | None = None) -> torch.Tensor:
+        """Aggregate a feature map.
+
+        Args:
+            x: ``[B x C x H x W]`` features.
+            row_weights: ``[H]`` weight of each row (e.g. latitude quadrature), or None.
+        Returns:
+            ``[B x D]`` L2-normalized descriptor.
+        """
+        B, C, H, W = x.shape
+        weights = None if row_weights is None else row_weights.repeat_interleave(W)
+        return self.aggregate(x.flatten(2).transpose(1, 2), weights)

@@ -1,0 +1,108 @@
+"""Spherical convolutions in the harmonic domain and the spherical descriptor network.
+
+A ``SphericalConv`` takes the real SHT of each input channel (``torch_harmonics.RealSHT``,
+equiangular grid), multiplies the coefficients by learned zonal filters ``w[o, i, l]``
+(one weight per degree l, the same for every order m, mixing channels) and synthesizes
+the result on a possibly coarser output grid (``InverseRealSHT``), followed by instance
+normalization (affine) and a LeakyReLU.
+
+Why this is yaw-equivariant: a yaw rotation is a circular shift of the equirect columns,
+which multiplies coefficient (l, m) by exp(-i m phi). A filter that depends on l only
+commutes with that phase, so the output is the input's output shifted by the same angle;
+for shifts that are whole columns on every grid (e.g. multiples of 4 columns of a 64-wide
+input resampled to 32 columns) it holds to float precision. Full SO(3) equivariance would
+need a band-limited nonlinearity; the pointwise one here keeps the yaw part exact.
+
+Grid convention: torch-harmonics' equiangular grid has nodes at the poles (theta_k =
+pi k / (nlat - 1)), while equirect pixel centres sit at (k + 0.5) pi / nlat. We treat image
+rows as the grid nodes: a latitude stretch of at most half a pixel, irrelevant to yaw.
+
+Cost (64 x 64 input, 1 thread of the shared 2-core CPU): the default 3 layers (8/16/32
+channels, lmax 24/16/8, grids 32x64 / 16x32 / 16x32) + NetVLAD cost ~1.4 ms per range
+image at batch 64 and ~3-6 ms at batch 1, where the fixed per-call overhead of the
+transforms dominates; see ``eval/bench_descriptor.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch_harmonics import InverseRealSHT, RealSHT
+from torch_harmonics.quadrature import precompute_latitudes
+
+from .netvlad import NetVLAD
+
+
+class SphericalConv(nn.Module):
+    """Harmonic-domain spherical convolution with zonal filters, resampling between grids."""
+
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        grid_in: tuple[int, int],
+        grid_out: tuple[int, int],
+        lmax: int,
+    ):
+        super().__init__()
+        self.grid_in, self.grid_out, self.lmax = tuple(grid_in), tuple(grid_out), lmax
+        self.sht = RealSHT(*grid_in, lmax=lmax, mmax=lmax, grid="equiangular")
+        self.isht = InverseRealSHT(*grid_out, lmax=lmax, mmax=lmax, grid="equiangular")
+        # Variance-preserving init: each output coefficient sums in_channels products.
+        self.weight = nn.Parameter(
+            torch.randn(out_channels, in_channels, lmax) / math.sqrt(in_channels)
+        )
+        # Instance norm (per channel over the sphere; exactly shift-equivariant): without it
+        # the mean (l = 0) of non-negative inputs dominates and all positions look alike.
+        self.norm = nn.InstanceNorm2d(out_channels, affine=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``[B x C_in x nlat_in x nlon_in]`` -> ``[B x C_out x nlat_out x nlon_out]``."""
+        coeffs = torch.view_as_real(self.sht(x))  # [B, C_in, L, M, 2]
+        coeffs = torch.einsum("bilmr,oil->bolmr", coeffs, self.weight).contiguous()
+        out = self.isht(torch.view_as_complex(coeffs))
+        return F.leaky_relu(self.norm(out), 0.1)
+
+
+def latitude_weights(nlat: int) -> torch.Tensor:
+    """``[nlat]`` quadrature weights of the equiangular rows (area per row), mean 1."""
+    _, weights = precompute_latitudes(nlat, grid="equiangular")
+    weights = torch.as_tensor(weights, dtype=torch.float32).clamp_min(0)
+    return weights / weights.mean()
+
+
+class SphericalNetVLAD(nn.Module):
+    """Spherical CNN + latitude-weighted NetVLAD: yaw-invariant global descriptor.
+
+    ``layers`` lists ``(channels, lmax, (nlat_out, nlon_out))`` per layer.
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        grid_in: tuple[int, int],
+        layers: list[tuple[int, int, tuple[int, int]]],
+        clusters: int = 16,
+        out_dim: int | None = None,
+    ):
+        super().__init__()
+        convs, c, grid = [], in_channels, tuple(grid_in)
+        for c_out, lmax, grid_out in layers:
+            convs.append(SphericalConv(c, c_out, grid, grid_out, lmax))
+            c, grid = c_out, tuple(grid_out)
+        self.convs = nn.Sequential(*convs)
+        self.register_buffer("row_weights", latitude_weights(grid[0]), persistent=False)
+        self.netvlad = NetVLAD(c, clusters, out_dim)
+        self.out_dim = self.netvlad.out_dim
+
+    def features(self, y: torch.Tensor) -> torch.Tensor:
+        """``[B x C_in x H x W]`` -> yaw-equivariant ``[B x C x nlat x nlon]`` (last grid)."""
+        return self.convs(y)
+
+    def forward(self, y: torch.Tensor) -> torch.Tensor:
+        """``[B x C_in x H x W]`` -> ``[B x D]`` L2-normalized, yaw-invariant descriptor."""
+        f = self.features(y)
+        return self.netvlad(f, self.row_weights.to(f.dtype))

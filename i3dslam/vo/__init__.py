@@ -1,0 +1,21 @@
+"""Monocular visual odometry on equirectangular frames (the "ORB-SLAM drift" baseline).
+
+``get_visual_odometry(config, width, height).track(image_rgb, t_sec) -> FrameResult``; the
+keyframes (poses ``T_vo_cam``, relative motions with covariances, segment ids) are written
+by ``write_vo_results``.
+"""
+
+from .config import VOConfig
+from .results import FrameResult, Keyframe, TrackingStatus, keyframe_trajectory, write_vo_results
+from .visual_odometry import VisualOdometry, get_visual_odometry
+
+__all__ = [
+    "FrameResult",
+    "Keyframe",
+    "TrackingStatus",
+    "VOConfig",
+    "VisualOdometry",
+    "get_visual_odometry",
+    "keyframe_trajectory",
+    "write_vo_results",
+]

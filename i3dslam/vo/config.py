@@ -1,0 +1,173 @@
+"""Typed settings of the monocular visual odometry (one model per concern, one tree).
+
+Angular thresholds are in degrees of bearing error, counts in keypoints. The defaults suit
+``reference_width`` (1024 x 512 frames at ``image_scale`` 0.5: 0.7 degrees per pixel);
+``adapt_to_width`` rescales the pixel-bound ones for another image width, so the same
+config works from 256 x 128 to 2048 x 1024.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field, model_validator
+
+from ..config import StrictModel
+
+
+class FeatureConfig(StrictModel):
+    """ORB on the (optionally downscaled) equirect image, with the unusable parts masked."""
+
+    n_features: int = Field(1500, ge=50, description="ORB keypoints per frame")
+    image_scale: float = Field(0.5, gt=0, le=1, description="resize factor before ORB")
+    scale_factor: float = Field(1.2, gt=1, description="ORB pyramid scale step")
+    n_levels: int = Field(4, ge=1, le=12, description="ORB pyramid levels")
+    fast_threshold: int = Field(12, ge=1, description="FAST corner threshold")
+    grid_cols: int = Field(16, ge=1, description="keypoints are spread over this grid")
+    grid_rows: int = Field(6, ge=1)
+    pole_mask_lat_deg: float = Field(65.0, gt=0, le=90, description="keep |lat| <= this")
+    bottom_mask_lat_deg: float = Field(
+        -45.0, ge=-90, le=90, description="keep lat >= this (hides the carrier's body)"
+    )
+
+
+class MatchConfig(StrictModel):
+    max_hamming: int = Field(64, ge=1, le=256, description="largest accepted descriptor distance")
+    ratio: float = Field(0.85, gt=0, le=1, description="best / second-best distance ratio")
+    search_radius_deg: float = Field(3.0, gt=0, description="guided search around predictions")
+    wide_search_radius_deg: float = Field(8.0, gt=0, description="retry radius after a miss")
+    max_candidates: int = Field(8, ge=2, description="keypoints examined per prediction")
+
+
+class InitConfig(StrictModel):
+    """Two-view initialization from an essential matrix."""
+
+    search_radius_deg: float = Field(12.0, gt=0, description="matching window to the reference")
+    min_flow_deg: float = Field(1.0, gt=0, description="median bearing change before trying")
+    min_parallax_deg: float = Field(2.0, gt=0, description="median parallax of the inliers")
+    min_point_parallax_deg: float = Field(1.0, gt=0, description="parallax of each new point")
+    ransac_max_error_deg: float = Field(0.8, gt=0, description="essential-matrix inlier angle")
+    min_inliers: int = Field(120, ge=8)
+    min_points: int = Field(80, ge=8, description="triangulated points with enough parallax")
+    max_frames: int = Field(30, ge=2, description="replace a reference older than this")
+
+
+class TrackConfig(StrictModel):
+    max_error_deg: float = Field(1.2, gt=0, description="angular inlier threshold for poses")
+    huber_deg: float = Field(0.6, gt=0, description="robust-loss knee of pose/BA residuals")
+    pose_iterations: int = Field(8, ge=1)
+    pnp_ransac_max_error_deg: float = Field(1.2, gt=0, description="fallback PnP threshold")
+    min_inliers: int = Field(40, ge=6, description="fewer tracked points = tracking lost")
+    min_features: int = Field(100, ge=8, description="fewer keypoints = frame unusable")
+    min_inlier_ratio: float = Field(0.3, ge=0, le=1, description="pose inliers / matches")
+    max_rotation_jump_deg: float = Field(
+        20.0, gt=0, description="largest rotation away from the motion-model prediction"
+    )
+    max_translation_jump: float = Field(
+        5.0, gt=0, description="largest translation away from the prediction, in typical steps"
+    )
+
+
+class QualityConfig(StrictModel):
+    """Frames too blank (black, white, fog) or too blurred to track are rejected up front."""
+
+    min_contrast: float = Field(3.0, ge=0, description="std of grey levels (0..255) at least")
+    min_sharpness: float = Field(
+        0.5, ge=0, description="mean |Laplacian| of the working image (grey levels) at least"
+    )
+
+
+class KeyframeConfig(StrictModel):
+    track_ratio: float = Field(0.5, gt=0, le=1, description="new KF below this x KF's tracks")
+    min_interval: int = Field(3, ge=1, description="frames between keyframes, at least")
+    max_interval: int = Field(10, ge=1, description="frames between keyframes, at most")
+    min_parallax_deg: float = Field(1.0, gt=0, description="triangulation needs this parallax")
+    triangulate_with: int = Field(2, ge=1, description="previous keyframes matched for new points")
+
+
+class RefineConfig(StrictModel):
+    """Local bundle adjustment over a sliding window of keyframes."""
+
+    window: int = Field(7, ge=3, description="keyframes in the local BA (incl. fixed ones)")
+    n_fixed: int = Field(2, ge=1, description="oldest window keyframes held fixed (gauge)")
+    iterations: int = Field(6, ge=1)
+    min_point_observations: int = Field(2, ge=2)
+
+    @model_validator(mode="after")
+    def _fixed_fits(self) -> RefineConfig:
+        if self.n_fixed >= self.window:
+            raise ValueError(f"n_fixed ({self.n_fixed}) must be below window ({self.window})")
+        return self
+
+
+class VOConfig(StrictModel):
+    """Everything ``VisualOdometry`` needs besides the image size."""
+
+    reference_width: int | None = Field(
+        1024, ge=16, description="image width the thresholds are tuned for (null: use as given)"
+    )
+    features: FeatureConfig = FeatureConfig()
+    quality: QualityConfig = QualityConfig()
+    matching: MatchConfig = MatchConfig()
+    init: InitConfig = InitConfig()
+    tracking: TrackConfig = TrackConfig()
+    keyframes: KeyframeConfig = KeyframeConfig()
+    refine: RefineConfig = RefineConfig()
+
+
+_REFERENCE_WORK_WIDTH_MIN = 128  # never detect ORB on a working image narrower than this
+
+
+def adapt_to_width(config: VOConfig, width: int) -> VOConfig:
+    """``config`` resolved for ``width``-pixel-wide frames (idempotent).
+
+    The working image (the one ORB sees) keeps the reference working width where the frames
+    allow it: larger frames are downscaled more, smaller ones less (never upscaled). Where
+    the working image is still narrower, angular thresholds grow with the pixel size and
+    keypoint counts shrink with the image size (square root of the area ratio: small images
+    lose features less than in proportion). The result has ``reference_width = width``.
+    """
+    if config.reference_width is None or config.reference_width == width:
+        return config
+    ref_work_w = config.reference_width * config.features.image_scale
+    image_scale = min(1.0, max(ref_work_w, _REFERENCE_WORK_WIDTH_MIN) / width)
+    work_w = width * image_scale
+    px = max(1.0, ref_work_w / work_w)  # angular size of a working pixel vs the reference
+    count = 1.0 / px
+
+    def n(value: int, floor: int) -> int:
+        return max(floor, math.ceil(value * count))
+
+    f, m, i, t, k = config.features, config.matching, config.init, config.tracking, config.keyframes
+    return config.model_copy(
+        update={
+            "reference_width": width,
+            "features": f.model_copy(
+                update={"image_scale": image_scale, "n_features": n(f.n_features, 50)}
+            ),
+            "matching": m.model_copy(
+                update={
+                    "search_radius_deg": m.search_radius_deg * px,
+                    "wide_search_radius_deg": m.wide_search_radius_deg * px,
+                }
+            ),
+            "init": i.model_copy(
+                update={
+                    "ransac_max_error_deg": i.ransac_max_error_deg * px,
+                    "min_flow_deg": i.min_flow_deg * px,
+                    "min_inliers": n(i.min_inliers, 8),
+                    "min_points": n(i.min_points, 8),
+                }
+            ),
+            "tracking": t.model_copy(
+                update={
+                    "max_error_deg": t.max_error_deg * px,
+                    "huber_deg": t.huber_deg * px,
+                    "pnp_ransac_max_error_deg": t.pnp_ransac_max_error_deg * px,
+                    "min_inliers": n(t.min_inliers, 6),
+                    "min_features": n(t.min_features, 8),
+                }
+            ),
+            "keyframes": k.model_copy(update={"min_parallax_deg": k.min_parallax_deg * px}),
+        }
+    )

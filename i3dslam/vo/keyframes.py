@@ -1,0 +1,127 @@
+"""Keyframe insertion: new points by triangulation, window bundle adjustment, culling, and
+the relative motions (with covariances) reported for every refined keyframe."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ..geometry import invert_pose, transform_points
+from .config import KeyframeConfig, RefineConfig
+from .features import match_epipolar
+from .local_map import LocalMap, MapKeyframe
+from .refine import bundle_adjust, relative_covariance
+from .results import Keyframe
+from .two_view import triangulate
+
+log = logging.getLogger(__name__)
+
+_MAX_HAMMING_NEW = 64  # new points come from unguided matches; BA culls the rest
+_RATIO_NEW = 0.9
+_MIN_FOUND_RATIO = 0.25
+
+
+class KeyframeInserter:
+    """Grows and refines the local map each time the tracker decides on a keyframe."""
+
+    def __init__(
+        self,
+        keyframes: KeyframeConfig,
+        refine: RefineConfig,
+        max_error_rad: float,
+        huber_rad: float,
+    ) -> None:
+        self.triangulate_with = keyframes.triangulate_with
+        self.min_parallax_rad = np.radians(keyframes.min_parallax_deg)
+        self.window = refine.window
+        self.n_fixed = refine.n_fixed
+        self.iterations = refine.iterations
+        self.min_obs = refine.min_point_observations
+        self.max_error_rad, self.huber_rad = max_error_rad, huber_rad
+
+    def insert(self, local_map: LocalMap, kf: MapKeyframe, keyframes: list[Keyframe]) -> None:
+        """``kf`` was just appended to ``local_map``: add points, refine, cull."""
+        tracked = kf.point_ids >= 0
+        local_map.descriptors[kf.point_ids[tracked]] = kf.features.descriptors[tracked]
+        n_new = sum(
+            self._triangulate(local_map, kf, prev)
+            for prev in local_map.keyframes[-1 - self.triangulate_with : -1][::-1]
+        )
+        self.refine(local_map, keyframes)
+        protect = np.flatnonzero(kf.point_ids >= 0)
+        n_culled = local_map.cull(_MIN_FOUND_RATIO, kf.point_ids[protect])
+        log.debug("keyframe %d: %d new points, %d culled", kf.kf_id, n_new, n_culled)
+
+    def _triangulate(self, local_map: LocalMap, kf: MapKeyframe, prev: MapKeyframe) -> int:
+        """New points from unmatched keypoints of ``kf`` and ``prev``; returns their number."""
+        free_prev = np.flatnonzero(prev.point_ids < 0)
+        free_cur = np.flatnonzero(kf.point_ids < 0)
+        T_cur_prev = kf.T_cam_vo @ invert_pose(prev.T_cam_vo)
+        kp_prev, kp_cur = match_epipolar(
+            prev.features,
+            free_prev,
+            kf.features,
+            free_cur,
+            T_cur_prev,
+            self.max_error_rad,
+            _MAX_HAMMING_NEW,
+            _RATIO_NEW,
+        )
+        if len(kp_prev) == 0:
+            return 0
+        X_prev, ok = triangulate(
+            T_cur_prev,
+            prev.features.bearings[kp_prev],
+            kf.features.bearings[kp_cur],
+            self.min_parallax_rad,
+            self.max_error_rad,
+        )
+        if not ok.any():
+            return 0
+        X_vo = transform_points(invert_pose(prev.T_cam_vo), X_prev[ok])
+        ids = local_map.add_points(X_vo, kf.features.descriptors[kp_cur[ok]])
+        prev.point_ids[kp_prev[ok]] = ids
+        kf.point_ids[kp_cur[ok]] = ids
+        return len(ids)
+
+    def refine(self, local_map: LocalMap, keyframes: list[Keyframe]) -> None:
+        """Bundle-adjust the last ``window`` keyframes (the oldest ``n_fixed`` held still),
+        write back poses and points, drop outlier observations, update the reports."""
+        window = local_map.window(self.window)
+        cams, pids, bearings, kps = local_map.observations(window)
+        uniq, point_index, counts = np.unique(pids, return_inverse=True, return_counts=True)
+        use = counts[point_index] >= self.min_obs
+        uniq, point_index = np.unique(pids[use], return_inverse=True)
+        cams, bearings, kps = cams[use], bearings[use], kps[use]
+        K = len(window)
+        fixed = np.arange(K) < (self.n_fixed if K > self.n_fixed else 1)
+        result = bundle_adjust(
+            np.stack([kf.T_cam_vo for kf in window]),
+            local_map.positions_vo[uniq],
+            cams,
+            point_index,
+            bearings,
+            fixed,
+            self.max_error_rad,
+            self.huber_rad,
+            self.iterations,
+        )
+        T, X = result.T_cam_vo, result.points_vo
+        if K == 2:  # two-view map: the scale is free, keep the baseline at 1
+            scale = 1.0 / max(np.linalg.norm(T[1, :3, 3]), 1e-12)
+            T[:, :3, 3] *= scale
+            X = X * scale
+        local_map.positions_vo[uniq] = X
+        for k, kf in enumerate(window):
+            kf.T_cam_vo = T[k]
+            bad = kps[(cams == k) & ~result.inlier]
+            kf.point_ids[bad] = -1
+            report = keyframes[kf.kf_id]
+            report.T_vo_cam = invert_pose(T[k])
+            if k > 0 and not fixed[k]:
+                prev = window[k - 1]
+                report.T_prev_cur = prev.T_cam_vo @ report.T_vo_cam
+                block = np.r_[6 * (k - 1) : 6 * k + 6]
+                cov = result.covariance[np.ix_(block, block)]
+                report.cov_prev_cur = relative_covariance(prev.T_cam_vo, T[k], cov)

@@ -1,0 +1,252 @@
+"""Robust Gauss-Newton pose refinement and a sliding-window bundle adjustment on the sphere.
+
+Residuals are angular: an observed unit bearing ``b`` spans a tangent plane with basis
+``(e1, e2)``; a point ``p_cam`` predicts ``r = [e1.p, e2.p] / (b.p)`` (about the angle in
+radians, valid while ``b.p > 0``). Poses are ``T_cam_vo`` and are perturbed on the left,
+``T <- Exp(xi) T`` with ``xi = (rho, phi)`` (translation, rotation) in the camera frame.
+Huber weights make both solvers robust; the window BA uses the Schur complement on points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+_MIN_DEPTH = 1e-6
+
+
+def tangent_bases(bearings: np.ndarray) -> np.ndarray:
+    """Unit bearings ``[N, 3]`` -> orthonormal tangent bases ``[N, 2, 3]``."""
+    helper = np.where(np.abs(bearings[:, 1:2]) < 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    e1 = np.cross(bearings, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(bearings, e1)
+    return np.stack([e1, e2], axis=1)
+
+
+def _skew(p: np.ndarray) -> np.ndarray:
+    """``[N, 3]`` -> ``[N, 3, 3]`` cross-product matrices."""
+    z = np.zeros(len(p))
+    return np.stack(
+        [z, -p[:, 2], p[:, 1], p[:, 2], z, -p[:, 0], -p[:, 1], p[:, 0], z], axis=1
+    ).reshape(-1, 3, 3)
+
+
+def residuals(p_cam: np.ndarray, bearings: np.ndarray, bases: np.ndarray):
+    """Angular residuals ``[N, 2]``, ``d r / d p_cam`` ``[N, 2, 3]`` and a validity mask."""
+    depth = np.einsum("ni,ni->n", bearings, p_cam)
+    valid = depth > _MIN_DEPTH
+    inv = 1.0 / np.where(valid, depth, 1.0)
+    r = np.einsum("nki,ni->nk", bases, p_cam) * inv[:, None]
+    J = (bases - r[:, :, None] * bearings[:, None, :]) * inv[:, None, None]
+    return r, J, valid
+
+
+def huber_weights(r: np.ndarray, k: float) -> np.ndarray:
+    """IRLS weights ``[N]`` of the Huber loss with knee ``k`` on residual norms ``[N, 2]``."""
+    norm = np.linalg.norm(r, axis=1)
+    return np.where(norm <= k, 1.0, k / np.maximum(norm, 1e-12))
+
+
+def retract(T_cam_vo: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """``Exp(xi) T`` (first-order exponential) for one pose ``[4, 4]`` and ``xi`` ``[6]``."""
+    R = Rotation.from_rotvec(xi[3:]).as_matrix()
+    out = np.eye(4)
+    out[:3, :3] = orthonormalize(R @ T_cam_vo[:3, :3])
+    out[:3, 3] = R @ T_cam_vo[:3, 3] + xi[:3]
+    return out
+
+
+def orthonormalize(R: np.ndarray) -> np.ndarray:
+    """The rotation ``[3, 3]`` nearest to ``R``: products of poses otherwise drift off SO(3),
+    and ``invert_pose`` (a transpose) amplifies that frame after frame."""
+    U, _, Vt = np.linalg.svd(R)
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+
+def pose_jacobian(p_cam: np.ndarray, J_p: np.ndarray) -> np.ndarray:
+    """``d r / d xi`` ``[N, 2, 6]`` from ``d r / d p_cam`` ``[N, 2, 3]``."""
+    return np.concatenate([J_p, -J_p @ _skew(p_cam)], axis=2)
+
+
+def refine_pose(
+    T_cam_vo: np.ndarray,
+    points_vo: np.ndarray,
+    bearings: np.ndarray,
+    max_error_rad: float,
+    huber_rad: float,
+    iterations: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robust pose-only refinement (map points fixed), with outlier rejection between rounds.
+
+    ``points_vo`` ``[N, 3]`` and their observed bearings ``[N, 3]``. Returns the refined
+    ``T_cam_vo`` and the inlier mask ``[N]`` (angular error below ``max_error_rad``).
+    """
+    bases = tangent_bases(bearings)
+    inlier = np.ones(len(points_vo), bool)
+    T = T_cam_vo.copy()
+    for it in range(iterations):
+        p_cam = points_vo @ T[:3, :3].T + T[:3, 3]
+        r, J_p, valid = residuals(p_cam, bearings, bases)
+        if it in (iterations // 2, iterations - 1) or it == 2:
+            inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
+        use = inlier & valid
+        if use.sum() < 6:
+            break
+        J = pose_jacobian(p_cam[use], J_p[use])
+        w = huber_weights(r[use], huber_rad)
+        H = np.einsum("n,nki,nkj->ij", w, J, J) + 1e-9 * np.eye(6)
+        g = np.einsum("n,nki,nk->i", w, J, r[use])
+        xi = -np.linalg.solve(H, g)
+        T = retract(T, xi)
+        if np.linalg.norm(xi) < 1e-10:
+            break
+    p_cam = points_vo @ T[:3, :3].T + T[:3, 3]
+    r, _, valid = residuals(p_cam, bearings, bases)
+    return T, valid & (np.linalg.norm(r, axis=1) < max_error_rad)
+
+
+@dataclass
+class BAResult:
+    """Refined window: ``T_cam_vo`` ``[K, 4, 4]``, ``points_vo`` ``[P, 3]``, the inlier mask
+    of the observations ``[O]``, and the joint covariance ``[6K, 6K]`` of all poses in the
+    ``xi`` parameterization (zero rows/columns for fixed poses; rad^2 and scale units^2)."""
+
+    T_cam_vo: np.ndarray
+    points_vo: np.ndarray
+    inlier: np.ndarray
+    covariance: np.ndarray
+
+
+def bundle_adjust(
+    T_cam_vo: np.ndarray,
+    points_vo: np.ndarray,
+    obs_cam: np.ndarray,
+    obs_point: np.ndarray,
+    obs_bearing: np.ndarray,
+    fixed: np.ndarray,
+    max_error_rad: float,
+    huber_rad: float,
+    iterations: int = 6,
+) -> BAResult:
+    """Levenberg-Marquardt over poses ``[K, 4, 4]`` (``fixed`` ``[K]`` bool held still) and
+    points ``[P, 3]``; observation ``o`` sees point ``obs_point[o]`` from camera
+    ``obs_cam[o]`` along the unit bearing ``obs_bearing[o]`` ``[O, 3]``."""
+    K, P = len(T_cam_vo), len(points_vo)
+    bases = tangent_bases(obs_bearing)
+    T, X = T_cam_vo.copy(), points_vo.copy()
+    inlier = np.ones(len(obs_cam), bool)
+    lam = 1e-4
+    free = np.repeat(~fixed, 6)
+
+    def linearize(T, X, inlier):
+        R, t = T[obs_cam, :3, :3], T[obs_cam, :3, 3]
+        p_cam = np.einsum("nij,nj->ni", R, X[obs_point]) + t
+        r, J_p, valid = residuals(p_cam, obs_bearing, bases)
+        use = inlier & valid
+        w = huber_weights(r, huber_rad) * use
+        cost = float(np.sum(w * np.minimum(np.linalg.norm(r, axis=1), 10.0) ** 2))
+        return r, J_p, p_cam, R, valid, w, cost
+
+    pair = obs_point * K + obs_cam
+
+    def normal_equations(r, J_p, p_cam, R, w):
+        Jc = pose_jacobian(p_cam, J_p)  # [O, 2, 6]
+        Jx = J_p @ R  # [O, 2, 3]
+        JcT_w = Jc.transpose(0, 2, 1) * w[:, None, None]
+        JxT_w = Jx.transpose(0, 2, 1) * w[:, None, None]
+        Hcc = _segment_sum(obs_cam, JcT_w @ Jc, K)
+        Hpp = _segment_sum(obs_point, JxT_w @ Jx, P)
+        Hcp = _segment_sum(pair, JcT_w @ Jx, P * K).reshape(P, K, 6, 3)
+        gc = _segment_sum(obs_cam, (JcT_w @ r[:, :, None])[:, :, 0], K)
+        gp = _segment_sum(obs_point, (JxT_w @ r[:, :, None])[:, :, 0], P)
+        return Hcc, Hpp, Hcp, gc, gp
+
+    def solve(Hcc, Hpp, Hcp, gc, gp, lam):
+        Hpp_d = Hpp + (lam * np.einsum("pii->pi", Hpp) + 1e-9)[:, :, None] * np.eye(3)
+        Hpp_inv = np.linalg.inv(Hpp_d)
+        Y = Hcp @ Hpp_inv[:, None]  # [P, K, 6, 3]
+        S = np.zeros((K, 6, K, 6))
+        S[np.arange(K), :, np.arange(K), :] = Hcc
+        S = S.reshape(6 * K, 6 * K)
+        Yf = Y.transpose(1, 2, 0, 3).reshape(6 * K, 3 * P)
+        # einsum, not BLAS: threaded GEMMs stall badly on a busy 2-core machine
+        S -= np.einsum("ip,jp->ij", Yf, Hcp.transpose(1, 2, 0, 3).reshape(6 * K, 3 * P))
+        rhs = -(gc.reshape(-1) - np.einsum("ip,p->i", Yf, gp.reshape(-1)))
+        Sf = S[np.ix_(free, free)]
+        Sf = Sf + np.diag(lam * np.diag(Sf) + 1e-9)
+        dc = np.zeros(6 * K)
+        dc[free] = np.linalg.solve(Sf, rhs[free])
+        dc = dc.reshape(K, 6)
+        Hpc_dc = np.einsum("pkia,ki->pa", Hcp, dc)
+        dp = -(Hpp_inv @ (gp + Hpc_dc)[:, :, None])[:, :, 0]
+        return dc, dp, S
+
+    state = linearize(T, X, inlier)
+    for it in range(iterations):
+        r, J_p, p_cam, R, valid, w, cost = state
+        if it == iterations // 2:  # drop outliers once, then converge without them
+            inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
+            state = linearize(T, X, inlier)
+            r, J_p, p_cam, R, valid, w, cost = state
+        dc, dp, _ = solve(*normal_equations(r, J_p, p_cam, R, w), lam)
+        T_new = np.stack([retract(T[k], dc[k]) if not fixed[k] else T[k] for k in range(K)])
+        X_new = X + dp
+        new_state = linearize(T_new, X_new, inlier)
+        if new_state[-1] < cost:
+            T, X, state, lam = T_new, X_new, new_state, max(lam / 10, 1e-7)
+        else:
+            lam *= 10
+    r, J_p, p_cam, R, valid, w, _ = state
+    inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
+    _, _, S = solve(*normal_equations(r, J_p, p_cam, R, w), 0.0)
+    sigma2 = _residual_variance(r[inlier])
+    cov = np.zeros((6 * K, 6 * K))
+    Sf = S[np.ix_(free, free)] + 1e-12 * np.eye(int(free.sum()))
+    cov[np.ix_(free, free)] = sigma2 * np.linalg.pinv(Sf, rcond=1e-12, hermitian=True)
+    return BAResult(T, X, inlier, cov)
+
+
+def _segment_sum(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """``out[i] = sum of values[index == i]`` for ``values`` ``[O, ...]`` -> ``[n, ...]``."""
+    flat = values.reshape(len(values), -1)
+    m = flat.shape[1]
+    bins = (index[:, None] * m + np.arange(m)).reshape(-1)
+    out = np.bincount(bins, weights=flat.reshape(-1), minlength=n * m)
+    return out.reshape(n, *values.shape[1:])
+
+
+def _residual_variance(r: np.ndarray) -> float:
+    """Robust per-component variance of angular residuals (rad^2), from the MAD."""
+    if len(r) < 10:
+        return float(np.radians(0.1) ** 2)
+    mad = np.median(np.abs(r - np.median(r, axis=0)))
+    return float((1.4826 * mad) ** 2 + 1e-12)
+
+
+def relative_covariance(
+    T_cam_vo_prev: np.ndarray, T_cam_vo_cur: np.ndarray, cov_joint: np.ndarray
+) -> np.ndarray:
+    """Covariance ``[6, 6]`` of ``T_prev_cur`` in gtsam ``Pose3`` order (rot, trans), right
+    perturbation, from the joint ``[12, 12]`` covariance of ``(xi_prev, xi_cur)``.
+
+    With ``T_prev_cur = T_cam_vo_prev inv(T_cam_vo_cur)``, left perturbations of the two
+    poses move it by ``eta = Ad(T_cur_prev) xi_prev - xi_cur`` on the right.
+    """
+    T_cur_prev = T_cam_vo_cur @ np.linalg.inv(T_cam_vo_prev)
+    A = np.hstack([_adjoint(T_cur_prev), -np.eye(6)])
+    cov = A @ cov_joint @ A.T
+    order = [3, 4, 5, 0, 1, 2]
+    return 0.5 * (cov + cov.T)[np.ix_(order, order)]
+
+
+def _adjoint(T: np.ndarray) -> np.ndarray:
+    """SE(3) adjoint for twists ordered (translation, rotation)."""
+    R, t = T[:3, :3], T[:3, 3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[3:, 3:] = R
+    Ad[:3, 3:] = _skew(t[None])[0] @ R
+    return Ad

@@ -1,0 +1,104 @@
+"""What the VO reports: per-frame ``FrameResult`` and per-keyframe ``Keyframe``, and their
+files ``vo.tum`` (keyframe poses ``T_vo_cam``) and ``vo_keyframes.json`` (everything)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import Trajectory, write_tum
+
+
+class TrackingStatus(StrEnum):
+    INITIALIZING = "initializing"  # no map yet: looking for a two-view initialization
+    TRACKING = "tracking"
+    LOST = "lost"  # this frame could not be tracked; the next ones re-initialize
+
+
+@dataclass
+class Keyframe:
+    """One keyframe as reported downstream.
+
+    ``T_vo_cam`` ``[4, 4]``: pose in the VO frame of its segment (arbitrary monocular scale;
+    the frame is the first keyframe of the segment). ``T_prev_cur`` ``[4, 4]``: motion from
+    the previous keyframe of the same segment (None for a segment's first keyframe), with
+    ``cov_prev_cur`` ``[6, 6]``: its covariance in gtsam ``Pose3`` tangent order (rotation
+    rad, translation in VO units), right perturbation. Poses keep being refined while the
+    keyframe is in the local bundle-adjustment window.
+    """
+
+    kf_id: int
+    frame_index: int
+    t_sec: float
+    segment_id: int
+    T_vo_cam: np.ndarray
+    n_tracked: int
+    new_segment: bool
+    T_prev_cur: np.ndarray | None = None
+    cov_prev_cur: np.ndarray | None = None
+
+    def to_json(self) -> dict:
+        def arr(a):
+            return None if a is None else np.asarray(a).tolist()
+
+        return {
+            "kf_id": self.kf_id,
+            "frame_index": self.frame_index,
+            "t_sec": self.t_sec,
+            "segment_id": self.segment_id,
+            "new_segment": self.new_segment,
+            "n_tracked": self.n_tracked,
+            "T_vo_cam": arr(self.T_vo_cam),
+            "T_prev_cur": arr(self.T_prev_cur),
+            "cov_prev_cur": arr(self.cov_prev_cur),
+        }
+
+
+@dataclass
+class FrameResult:
+    """Outcome of ``VisualOdometry.track`` for one frame.
+
+    ``T_vo_cam`` ``[4, 4]`` is None unless ``status`` is TRACKING (or the frame completed an
+    initialization). ``keyframe`` is set when this frame became a keyframe. ``lost_reason``
+    says why tracking failed (LOST frames only).
+    """
+
+    frame_index: int
+    t_sec: float
+    status: TrackingStatus
+    segment_id: int
+    n_features: int
+    n_tracked: int = 0
+    T_vo_cam: np.ndarray | None = None
+    keyframe: Keyframe | None = None
+    lost_reason: str | None = None
+
+
+def keyframe_trajectory(keyframes: list[Keyframe], segment_id: int | None = None) -> Trajectory:
+    """Keyframe poses ``T_vo_cam`` as a ``Trajectory`` (one segment, or all of them)."""
+    kfs = [k for k in keyframes if segment_id is None or k.segment_id == segment_id]
+    return Trajectory(
+        np.array([k.t_sec for k in kfs]), np.array([k.T_vo_cam for k in kfs]).reshape(-1, 4, 4)
+    )
+
+
+def write_vo_results(out_dir: str | Path, keyframes: list[Keyframe]) -> Path:
+    """Write ``vo.tum`` and ``vo_keyframes.json`` into ``out_dir``; returns ``out_dir``.
+
+    Segments have unrelated frames and scales: read ``segment_id`` before comparing poses
+    across them.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_tum(out_dir / "vo.tum", keyframe_trajectory(keyframes))
+    payload = {
+        "frame": "T_vo_cam; one VO frame and scale per segment",
+        "covariance_order": "gtsam Pose3 tangent (rx, ry, rz, tx, ty, tz), right perturbation",
+        "keyframes": [k.to_json() for k in keyframes],
+    }
+    (out_dir / "vo_keyframes.json").write_text(json.dumps(payload, indent=1))
+    return out_dir
