@@ -1,0 +1,65 @@
+"""Configuration of the factor-graph back end (``BackendConfig``) and of standalone fusion."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from ..config import StrictModel
+
+
+class RetrievalSigmaConfig(StrictModel):
+    """Mapping of a retrieval's confidence to a position sigma (see ``sigma_from_retrieval``).
+
+    Descriptor distances are in the descriptor's own metric (L2 of unit vectors: ``[0, 2]``).
+    """
+
+    sigma_min_m: float = Field(1.0, gt=0, description="sigma of a perfectly confident match")
+    sigma_max_m: float = Field(25.0, gt=0, description="sigma of a barely distinctive match")
+    distance_ref: float = Field(1.2, gt=0, description="distance at which confidence is zero")
+    margin_ref: float = Field(0.2, gt=0, description="margin to 2nd candidate for full trust")
+
+
+class BackendConfig(StrictModel):
+    """iSAM2 Sim(3) pose graph with robust, gated position priors."""
+
+    robust_kernel: Literal["cauchy", "huber", "none"] = "cauchy"
+    kernel_param: float = Field(2.0, gt=0, description="kernel width, in sigmas of the prior")
+    gate_chi2: float = Field(
+        16.27, gt=0, description="Mahalanobis^2 gate of a prior (3 dof; 16.27 = p 0.999)"
+    )
+    gate_inflation_m: float = Field(
+        2.0, ge=0, description="extra std added to the gate (absorbs VO drift under-estimation)"
+    )
+    min_priors_for_alignment: int = Field(6, ge=3, description="priors before RANSAC alignment")
+    min_inliers_for_alignment: int = Field(5, ge=3)
+    ransac_inlier_threshold_m: float = Field(3.0, gt=0, description="plus 2 sigma of the prior")
+    ransac_iterations: int = Field(200, ge=1)
+    alignment_window: int = Field(40, ge=3, description="most recent priors used to align")
+    min_spread_ratio: float = Field(
+        0.03, ge=0, description="2nd/1st singular value of aligned VO positions (no straight line)"
+    )
+    smoother_lag_keyframes: int = Field(
+        300, ge=0, description="keyframes kept in iSAM2; older ones are marginalized (0: all)"
+    )
+    factorization: Literal["QR", "CHOLESKY"] = "QR"
+    relinearize_threshold: float = Field(0.05, gt=0)
+    relinearize_skip: int = Field(10, ge=1)
+    partial_relinearization_check: bool = True
+    odom_sigma_rot_rad: float = Field(0.01, gt=0, description="default VO rotation sigma")
+    odom_sigma_trans_rel: float = Field(
+        0.05, gt=0, description="default VO translation sigma, fraction of the step length"
+    )
+    odom_sigma_trans_floor: float = Field(
+        0.01, gt=0, description="minimum VO translation sigma (odometry units)"
+    )
+    scale_drift_sigma: float = Field(
+        0.01, gt=0, description="log-scale random walk per keyframe (monocular VO)"
+    )
+    metric_scale_sigma: float = Field(1e-4, gt=0, description="log-scale sigma, metric odometry")
+    anchor_sigma_rot_rad: float = Field(0.5, gt=0, description="weak gauge prior of a segment")
+    anchor_sigma_trans_m: float = Field(10.0, gt=0)
+    anchor_sigma_log_scale: float = Field(0.5, gt=0)
+    match_tolerance_sec: float = Field(0.05, ge=0, description="prior-to-odometry time match")
+    retrieval_sigma: RetrievalSigmaConfig = RetrievalSigmaConfig()

@@ -1,0 +1,94 @@
+"""gtsam building blocks of the Sim(3) pose graph: conversions, noise models, the prior factor.
+
+A keyframe variable is a ``gtsam.Similarity3`` ``S_world_cam`` whose action
+``S.transformFrom(p) = s (R p + t)`` maps a point in the camera frame, in VO units, to the
+map frame in metres: ``R`` is ``R_world_cam``, ``s`` the metres per VO unit at that
+keyframe, and the camera centre is ``s t``. Tangent order is ``[rot (3), trans (3),
+log-scale (1)]`` with right perturbation ``S * Expmap(xi)``.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from ..geometry import make_pose
+
+SIM3_DIM = 7
+
+
+def sim3_from_pose(T_world_cam: np.ndarray, scale: float) -> gtsam.Similarity3:
+    """Metric pose ``[4, 4]`` and metres per VO unit -> ``Similarity3`` keyframe variable."""
+    return gtsam.Similarity3(gtsam.Rot3(T_world_cam[:3, :3]), T_world_cam[:3, 3] / scale, scale)
+
+
+def sim3_from_vo_step(T_prev_cur: np.ndarray) -> gtsam.Similarity3:
+    """VO relative motion ``[4, 4]`` (VO units) -> the between measurement (scale ratio 1)."""
+    return gtsam.Similarity3(gtsam.Rot3(T_prev_cur[:3, :3]), T_prev_cur[:3, 3], 1.0)
+
+
+def pose_from_sim3(S_world_cam: gtsam.Similarity3) -> np.ndarray:
+    """``Similarity3`` keyframe variable -> metric ``T_world_cam`` ``[4, 4]``."""
+    return make_pose(S_world_cam.rotation().matrix(), center_of(S_world_cam))
+
+
+def center_of(S_world_cam: gtsam.Similarity3) -> np.ndarray:
+    """Camera centre in the map frame (m), ``[3]``."""
+    return S_world_cam.scale() * np.asarray(S_world_cam.translation())
+
+
+def center_jacobian(S_world_cam: gtsam.Similarity3) -> np.ndarray:
+    """``d centre / d xi`` ``[3, 7]`` for the right perturbation ``S * Expmap(xi)``."""
+    H = np.zeros((3, SIM3_DIM))
+    H[:, 3:6] = S_world_cam.scale() * S_world_cam.rotation().matrix()
+    return H
+
+
+def position_cov_m2(S_world_cam: gtsam.Similarity3, cov_tangent: np.ndarray) -> np.ndarray:
+    """Map-frame covariance ``[3, 3]`` (m^2) of the centre from a tangent covariance ``[7, 7]``."""
+    H = center_jacobian(S_world_cam)
+    return H @ cov_tangent @ H.T
+
+
+def robust_noise(
+    base: gtsam.noiseModel.Base, kernel: str, kernel_param: float
+) -> gtsam.noiseModel.Base:
+    """Wrap ``base`` in a Cauchy or Huber M-estimator (``kernel`` ``'none'``: unchanged)."""
+    if kernel == "none":
+        return base
+    estimators = {
+        "cauchy": gtsam.noiseModel.mEstimator.Cauchy,
+        "huber": gtsam.noiseModel.mEstimator.Huber,
+    }
+    return gtsam.noiseModel.Robust.Create(estimators[kernel].Create(kernel_param), base)
+
+
+def position_prior_factor(
+    key: int, position_world_m: np.ndarray, noise: gtsam.noiseModel.Base
+) -> gtsam.CustomFactor:
+    """Unary factor ``centre(S_world_cam) - position_world_m`` (a GPSFactor for Sim(3))."""
+    measured = np.asarray(position_world_m, dtype=np.float64).copy()
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        S = values.atSimilarity3(this.keys()[0])
+        if H is not None:
+            H[0] = center_jacobian(S)
+        return center_of(S) - measured
+
+    return gtsam.CustomFactor(noise, [key], error)
+
+
+def between_noise(cov_prev_cur: np.ndarray, log_scale_sigma: float) -> gtsam.noiseModel.Base:
+    """VO covariance ``[6, 6]`` (Pose3 tangent, VO units) + log-scale walk -> a 7-d model."""
+    cov = np.zeros((SIM3_DIM, SIM3_DIM))
+    cov[:6, :6] = cov_prev_cur
+    cov[6, 6] = log_scale_sigma**2
+    return gtsam.noiseModel.Gaussian.Covariance(cov)
+
+
+def default_vo_cov(
+    T_prev_cur: np.ndarray, sigma_rot_rad: float, sigma_trans_rel: float, sigma_trans_floor: float
+) -> np.ndarray:
+    """Diagonal ``[6, 6]`` covariance of a VO step whose translation sigma grows with its length."""
+    sigma_trans = max(sigma_trans_floor, sigma_trans_rel * float(np.linalg.norm(T_prev_cur[:3, 3])))
+    return np.diag([sigma_rot_rad**2] * 3 + [sigma_trans**2] * 3)

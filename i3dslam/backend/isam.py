@@ -1,0 +1,431 @@
+"""Online fusion of monocular VO keyframes and map-frame position priors with iSAM2.
+
+Design
+------
+* **Variables**: one ``Similarity3`` ``S_world_cam`` per keyframe (see ``factors``): rotation,
+  metric centre and a per-keyframe scale (metres per VO unit). Monocular scale is thereby
+  estimated *in the graph* and may drift slowly along a segment, as monocular VO does.
+* **Odometry**: ``BetweenFactorSimilarity3`` with the VO step (VO units, scale ratio 1) and
+  the VO covariance plus a log-scale random walk (``scale_drift_sigma``; for metric odometry
+  ``metric_scale_sigma``, i.e. scale pinned to 1 by the segment anchor).
+* **Alignment**: a segment enters the graph only once RANSAC-Umeyama over its buffered
+  priors vs its VO positions finds a non-degenerate consensus; that Sim(3) initializes all
+  its keyframes from the first inlier prior on, and a weak Sim(3) prior on that keyframe
+  fixes the gauge. Keyframes before it, and all keyframes of unaligned segments, are
+  reported as not localized. Segments after tracking loss join the map through their priors.
+* **Priors**: unary centre factors (a GPSFactor for Sim(3), ``CustomFactor``) with a Cauchy or
+  Huber kernel. Each prior on an aligned segment is gated by its Mahalanobis distance to the
+  current estimate, with the marginal covariance of that one variable (computed only when a
+  prior arrives, so per-update cost stays bounded).
+* **Robustness**: QR factorization by default; if iSAM2 still throws (indeterminate system),
+  the graph is rebuilt from its factors at the current estimate.
+* **Bounded cost**: iSAM2's per-update cost grows with the number of variables even on a
+  plain chain, so keyframes older than ``smoother_lag_keyframes`` are marginalized
+  (``marginalizeLeaves``) and their estimates frozen (fixed-lag smoothing). ``refine`` runs
+  one batch optimization over every factor for offline use (``fuse``).
+
+VO pose refinements that arrive after a keyframe was added are not used (the first
+``T_prev_cur`` is kept).
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import X
+
+from ..geometry import Trajectory, invert_pose
+from . import factors as F
+from .alignment import ransac_umeyama
+from .state import BackendError, BackendStats, KeyframeRecord, PositionPrediction, SegmentRecord
+
+logger = logging.getLogger(__name__)
+
+
+class FusionBackend:
+    """iSAM2 Sim(3) pose graph; ``add_keyframe`` / ``add_prior`` buffer, ``update`` solves."""
+
+    def __init__(
+        self,
+        *,
+        robust_kernel: str = "cauchy",
+        kernel_param: float = 2.0,
+        gate_chi2: float = 16.27,
+        gate_inflation_m: float = 2.0,
+        metric_scale: bool = False,
+        min_priors_for_alignment: int = 6,
+        min_inliers_for_alignment: int = 5,
+        ransac_inlier_threshold_m: float = 3.0,
+        ransac_iterations: int = 200,
+        min_spread_ratio: float = 0.03,
+        alignment_window: int = 40,
+        factorization: str = "QR",
+        relinearize_threshold: float = 0.05,
+        relinearize_skip: int = 10,
+        partial_relinearization_check: bool = True,
+        odom_sigma_rot_rad: float = 0.01,
+        odom_sigma_trans_rel: float = 0.05,
+        odom_sigma_trans_floor: float = 0.01,
+        scale_drift_sigma: float = 0.01,
+        metric_scale_sigma: float = 1e-4,
+        anchor_sigmas: tuple[float, float, float] = (0.5, 10.0, 0.5),
+        smoother_lag_keyframes: int = 300,
+    ) -> None:
+        self.robust_kernel, self.kernel_param = robust_kernel, kernel_param
+        self.gate_chi2, self.gate_inflation_m = gate_chi2, gate_inflation_m
+        self.metric_scale = metric_scale
+        self.min_priors, self.min_inliers = min_priors_for_alignment, min_inliers_for_alignment
+        self.ransac_threshold_m, self.ransac_iterations = (
+            ransac_inlier_threshold_m,
+            ransac_iterations,
+        )
+        self.min_spread_ratio, self.alignment_window = min_spread_ratio, alignment_window
+        self.odom_sigmas = (odom_sigma_rot_rad, odom_sigma_trans_rel, odom_sigma_trans_floor)
+        self.log_scale_sigma = metric_scale_sigma if metric_scale else scale_drift_sigma
+        self.anchor_sigmas = anchor_sigmas
+        self.lag = smoother_lag_keyframes
+        self._isam_settings = (
+            relinearize_threshold,
+            relinearize_skip,
+            partial_relinearization_check,
+        )
+        self._factorization = factorization
+        self._isam = self._new_isam()
+        self._graph = gtsam.NonlinearFactorGraph()  # every factor, for recovery and refinement
+        self._keyframes: dict[int, KeyframeRecord] = {}
+        self._order: list[int] = []
+        self._t_sec_sorted: list[float] = []  # keyframe times, sorted, and their ids
+        self._ids_by_t: list[int] = []
+        self._segments: dict[int, SegmentRecord] = {}
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        self._pending_priors: list[tuple[int, np.ndarray, float]] = []
+        self._estimate: gtsam.Values | None = None
+        self._active: list[int] = []  # keyframes in the smoother, insertion order
+        self._frozen: dict[int, gtsam.Similarity3] = {}  # marginalized out: final estimates
+        self.stats = BackendStats()
+
+    # ------------------------------------------------------------------ input
+
+    def add_keyframe(
+        self,
+        kf_id: int,
+        t_sec: float,
+        segment_id: int,
+        *,
+        T_vo_cam: np.ndarray | None = None,
+        T_prev_cur: np.ndarray | None = None,
+        cov_prev_cur: np.ndarray | None = None,
+    ) -> None:
+        """Add a keyframe: its pose ``T_vo_cam`` ``[4, 4]`` in its segment's VO frame, or its
+        motion ``T_prev_cur`` from the segment's previous keyframe (VO units), with optional
+        covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units)."""
+        if kf_id in self._keyframes:
+            raise ValueError(f"keyframe {kf_id} added twice")
+        segment = self._segments.setdefault(segment_id, SegmentRecord())
+        prev = self._keyframes[segment.kf_ids[-1]] if segment.kf_ids else None
+        if T_vo_cam is None and T_prev_cur is None and prev is not None:
+            raise ValueError("give T_vo_cam or T_prev_cur")
+        if prev is None:
+            T_vo_cam, T_prev_cur = (np.eye(4) if T_vo_cam is None else T_vo_cam), None
+        elif T_vo_cam is None:
+            T_vo_cam = prev.T_vo_cam @ T_prev_cur
+        else:
+            T_prev_cur = invert_pose(prev.T_vo_cam) @ T_vo_cam
+        if T_prev_cur is not None and cov_prev_cur is None:
+            cov_prev_cur = F.default_vo_cov(T_prev_cur, *self.odom_sigmas)
+        kf = KeyframeRecord(
+            kf_id, t_sec, segment_id, np.asarray(T_vo_cam, float), T_prev_cur, cov_prev_cur
+        )
+        self._keyframes[kf_id] = kf
+        self._order.append(kf_id)
+        i = bisect.bisect_right(self._t_sec_sorted, t_sec)  # O(1) when added in time order
+        self._t_sec_sorted.insert(i, t_sec)
+        self._ids_by_t.insert(i, kf_id)
+        segment.kf_ids.append(kf_id)
+        if segment.aligned:
+            self._add_odometry(prev, kf)
+
+    def add_prior(self, kf_id: int, position_world_m: np.ndarray, sigma_m: float) -> None:
+        """A map-frame position prior (m) on keyframe ``kf_id``; gated and used at ``update``."""
+        if kf_id not in self._keyframes:
+            raise ValueError(f"prior on unknown keyframe {kf_id}")
+        if not sigma_m > 0:
+            raise ValueError(f"prior sigma must be positive, got {sigma_m}")
+        prior = (kf_id, np.asarray(position_world_m, dtype=np.float64).reshape(3), float(sigma_m))
+        segment = self._segments[self._keyframes[kf_id].segment_id]
+        if segment.aligned:
+            self._pending_priors.append(prior)
+        else:
+            segment.buffered.append(prior)
+            segment.dirty = True
+            if len(segment.buffered) > self.alignment_window:
+                segment.buffered.pop(0)
+                self.stats.n_priors_unused += 1
+
+    # ------------------------------------------------------------------ solve
+
+    def update(self) -> None:
+        """Align segments that can be, insert new keyframes, gate and insert new priors."""
+        for segment_id, segment in self._segments.items():
+            if segment.dirty and len(segment.buffered) >= self.min_priors:
+                self._try_align(segment_id, segment)
+            segment.dirty = False
+        if self._new_values.size() or self._new_factors.size():
+            self._solve()
+        if self._pending_priors:
+            for kf_id, p_world, sigma_m in self._pending_priors:
+                usable = self._keyframes[kf_id].in_graph and kf_id not in self._frozen
+                if usable and self._passes_gate(kf_id, p_world, sigma_m):
+                    self._add_prior_factor(kf_id, p_world, sigma_m)
+                elif usable:
+                    self.stats.n_priors_gated_out += 1
+                else:  # before the segment's first inlier prior, or already marginalized
+                    self.stats.n_priors_unused += 1
+            self._pending_priors = []
+            if self._new_factors.size():
+                self._solve()
+        if self.lag and len(self._active) > self.lag + max(50, self.lag // 4):
+            self._marginalize_old()
+
+    def _marginalize_old(self) -> None:
+        """Fixed lag: freeze and marginalize keyframes older than the last ``lag`` (keeping
+        each segment's newest), which keeps the Bayes tree, hence the update cost, bounded."""
+        newest = {self._segments[s].kf_ids[-1] for s in self._segments}
+        old = [k for k in self._active[: -self.lag] if k not in newest]
+        keys = gtsam.KeyList()
+        for k in old:
+            keys.push_back(X(k))
+        estimates = {k: self._isam.calculateEstimateSimilarity3(X(k)) for k in old}
+        try:
+            self._isam.marginalizeLeaves(keys)
+        except RuntimeError as exc:  # not leaves (unusual ordering): retry at a later update
+            logger.debug("marginalization postponed: %s", str(exc).splitlines()[0])
+            return
+        self._frozen.update(estimates)
+        old_set = set(old)
+        self._active = [k for k in self._active if k not in old_set]
+        self._estimate = None
+
+    def _solve(self) -> None:
+        try:
+            self._isam.update(self._new_factors, self._new_values)
+        except RuntimeError as exc:  # e.g. "Indeterminate linear system detected"
+            self.stats.n_recoveries += 1
+            logger.warning(
+                "iSAM2 update failed (%s); rebuilding the graph", str(exc).splitlines()[0]
+            )
+            self._rebuild()
+        self._new_factors = gtsam.NonlinearFactorGraph()
+        self._new_values = gtsam.Values()
+        self._estimate = None
+
+    def _rebuild(self) -> None:
+        values = (
+            gtsam.Values(self._isam.calculateEstimate()) if self._isam.size() else gtsam.Values()
+        )
+        for key in self._new_values.keys():
+            if not values.exists(key):
+                values.insert(key, self._new_values.atSimilarity3(key))
+        for kf_id, S in self._frozen.items():
+            values.insert(X(kf_id), S)
+        self._frozen, self._active = {}, [k for k in self._order if values.exists(X(k))]
+        self._factorization = "QR"  # the robust choice; keep it from now on
+        self._isam = self._new_isam()
+        try:
+            self._isam.update(self._graph, values)
+        except RuntimeError as exc:
+            raise BackendError(f"factor graph is degenerate even after a rebuild: {exc}") from exc
+
+    def _new_isam(self) -> gtsam.ISAM2:
+        params = gtsam.ISAM2Params()
+        params.setFactorization(self._factorization)
+        params.setRelinearizeThreshold(self._isam_settings[0])
+        params.relinearizeSkip = self._isam_settings[1]
+        params.enablePartialRelinearizationCheck = self._isam_settings[2]
+        params.findUnusedFactorSlots = True
+        return gtsam.ISAM2(params)
+
+    def _push(self, factor: gtsam.NonlinearFactor) -> None:
+        self._new_factors.push_back(factor)
+        self._graph.push_back(factor)
+
+    def _initial_guess(self, kf_id: int) -> gtsam.Similarity3:
+        key = X(kf_id)
+        if self._new_values.exists(key):
+            return self._new_values.atSimilarity3(key)
+        if kf_id in self._frozen:
+            return self._frozen[kf_id]
+        return self._isam.calculateEstimateSimilarity3(key)
+
+    def _add_odometry(self, prev: KeyframeRecord, kf: KeyframeRecord) -> None:
+        measured = F.sim3_from_vo_step(kf.T_prev_cur)
+        self._new_values.insert(X(kf.kf_id), self._initial_guess(prev.kf_id).compose(measured))
+        noise = F.between_noise(kf.cov_prev_cur, self.log_scale_sigma)
+        self._push(gtsam.BetweenFactorSimilarity3(X(prev.kf_id), X(kf.kf_id), measured, noise))
+        kf.in_graph = True
+        self._active.append(kf.kf_id)
+
+    def _add_prior_factor(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> None:
+        noise = F.robust_noise(
+            gtsam.noiseModel.Isotropic.Sigma(3, sigma_m), self.robust_kernel, self.kernel_param
+        )
+        self._push(F.position_prior_factor(X(kf_id), p_world, noise))
+        self.stats.n_priors_accepted += 1
+
+    def _passes_gate(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> bool:
+        prediction = self.predicted_position(kf_id)
+        r = p_world - prediction.position_world_m
+        S = prediction.cov_world_m2 + (sigma_m**2 + self.gate_inflation_m**2) * np.eye(3)
+        return float(r @ np.linalg.solve(S, r)) <= self.gate_chi2
+
+    def _try_align(self, segment_id: int, segment: SegmentRecord) -> None:
+        kf_ids = [p[0] for p in segment.buffered]
+        p_vo = np.stack([self._keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
+        p_world = np.stack([p[1] for p in segment.buffered])
+        sigma_m = np.array([p[2] for p in segment.buffered])
+        alignment = ransac_umeyama(
+            p_vo, p_world, sigma_m, threshold_m=self.ransac_threshold_m,
+            iterations=self.ransac_iterations, min_inliers=self.min_inliers,
+            min_spread_ratio=self.min_spread_ratio, with_scale=not self.metric_scale,
+        )  # fmt: skip
+        if alignment is None:
+            return
+        logger.info(
+            "segment %d aligned: scale %.3f m/unit, %d/%d priors agree",
+            segment_id, alignment.scale, alignment.n_inliers, len(kf_ids),
+        )  # fmt: skip
+        segment.aligned, segment.alignment_scale = True, alignment.scale
+        position_in_segment = {k: i for i, k in enumerate(segment.kf_ids)}
+        start = min(position_in_segment[k] for k, ok in zip(kf_ids, alignment.inlier_mask) if ok)
+        T_world_vo = np.eye(4)
+        T_world_vo[:3, :3], T_world_vo[:3, 3] = alignment.R_world_vo, alignment.t_world_vo
+        for i, kf_id in enumerate(segment.kf_ids[start:]):
+            kf = self._keyframes[kf_id]
+            if i == 0:
+                T_world_cam = T_world_vo @ kf.T_vo_cam
+                T_world_cam[:3, 3] = alignment.apply(kf.T_vo_cam[:3, 3][None])[0]
+                S0 = F.sim3_from_pose(T_world_cam, alignment.scale)
+                self._new_values.insert(X(kf_id), S0)
+                self._push(gtsam.PriorFactorSimilarity3(X(kf_id), S0, self._anchor_noise(S0)))
+                kf.in_graph = True
+                self._active.append(kf_id)
+            else:
+                self._add_odometry(self._keyframes[segment.kf_ids[start + i - 1]], kf)
+        for (kf_id, p_world_i, sigma_i), inlier in zip(segment.buffered, alignment.inlier_mask):
+            if inlier and self._keyframes[kf_id].in_graph:
+                self._add_prior_factor(kf_id, p_world_i, sigma_i)
+            elif self._keyframes[kf_id].in_graph:
+                self.stats.n_priors_ransac_out += 1
+            else:
+                self.stats.n_priors_unused += 1
+        segment.buffered = []
+
+    def _anchor_noise(self, S0: gtsam.Similarity3) -> gtsam.noiseModel.Base:
+        rot, trans_m, log_scale = self.anchor_sigmas
+        if self.metric_scale:
+            log_scale = self.log_scale_sigma
+        return gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([rot] * 3 + [trans_m / S0.scale()] * 3 + [log_scale])
+        )
+
+    # ------------------------------------------------------------------ output
+
+    def is_localized(self, kf_id: int) -> bool:
+        """True once the keyframe is in the graph and the graph has been solved with it."""
+        return kf_id in self._frozen or self._isam.valueExists(X(kf_id))
+
+    def pose(self, kf_id: int) -> np.ndarray | None:
+        """Current ``T_world_cam`` ``[4, 4]`` (metric, map frame) or None if not localized."""
+        if not self.is_localized(kf_id):
+            return None
+        return F.pose_from_sim3(self._initial_guess(kf_id))
+
+    def predicted_position(
+        self, kf_id: int | None = None, *, t_sec: float | None = None
+    ) -> PositionPrediction | None:
+        """Where keyframe ``kf_id`` (or the latest keyframe at or before ``t_sec``) is, for
+        retrieval gating; None when it is not localized (the retrieval should be global).
+
+        Keyframes added since the last ``update`` are predicted by chaining VO from their
+        predecessor, adding each step's translation variance (approximate); marginalized
+        keyframes borrow the covariance of their segment's oldest keyframe still solved.
+        """
+        if kf_id is None:
+            i = bisect.bisect_right(self._t_sec_sorted, t_sec)
+            if i == 0:
+                return None
+            kf_id = self._ids_by_t[i - 1]
+        kf = self._keyframes[kf_id]
+        if not kf.in_graph:
+            return None
+        segment = self._segments[kf.segment_id]
+        extra_m2, solved = 0.0, kf
+        while not self.is_localized(solved.kf_id):  # inserted, not yet solved: chain back
+            S = self._new_values.atSimilarity3(X(solved.kf_id))
+            extra_m2 += S.scale() ** 2 * float(np.trace(solved.cov_prev_cur[3:, 3:])) / 3.0
+            solved = self._keyframes[segment.kf_ids[segment.kf_ids.index(solved.kf_id) - 1]]
+        if solved.kf_id in self._frozen:
+            solved = self._keyframes[next(k for k in segment.kf_ids if k not in self._frozen)]
+        key = X(solved.kf_id)
+        cov_tangent = self._isam.marginalCovariance(key)
+        cov_m2 = F.position_cov_m2(self._isam.calculateEstimateSimilarity3(key), cov_tangent)
+        return PositionPrediction(
+            F.center_of(self._initial_guess(kf_id)), cov_m2 + extra_m2 * np.eye(3)
+        )
+
+    def _all_values(self) -> dict[int, gtsam.Similarity3]:
+        if self._estimate is None:
+            self._estimate = self._isam.calculateEstimate()
+        out = {k: S for k, S in self._frozen.items()}
+        for k in self._active:
+            if self._estimate.exists(X(k)):
+                out[k] = self._estimate.atSimilarity3(X(k))
+        return out
+
+    def estimate(self) -> dict[int, np.ndarray]:
+        """``kf_id -> T_world_cam`` ``[4, 4]`` of every localized keyframe (costs O(N))."""
+        return {k: F.pose_from_sim3(S) for k, S in self._all_values().items()}
+
+    def trajectory(self) -> tuple[Trajectory, np.ndarray]:
+        """Localized keyframes as a map-frame ``Trajectory`` (time order) and the bool mask
+        ``[N]`` over all keyframes in the order they were added."""
+        poses = self.estimate()
+        mask = np.array([k in poses for k in self._order], dtype=bool)
+        ids = sorted(poses, key=lambda k: self._keyframes[k].t_sec)
+        T = np.stack([poses[k] for k in ids]) if ids else np.zeros((0, 4, 4))
+        return Trajectory(np.array([self._keyframes[k].t_sec for k in ids]), T), mask
+
+    def scales(self) -> dict[int, float]:
+        """Median estimated metres per VO unit of each aligned segment."""
+        values = self._all_values()
+        out = {}
+        for segment_id, segment in self._segments.items():
+            s = [values[k].scale() for k in segment.kf_ids if k in values]
+            if s:
+                out[segment_id] = float(np.median(s))
+        return out
+
+    def alignment_scales(self) -> dict[int, float]:
+        """Metres per VO unit found by each segment's RANSAC initialization."""
+        return {i: s.alignment_scale for i, s in self._segments.items() if s.aligned}
+
+    def refine(self, max_iterations: int = 20) -> None:
+        """Batch Levenberg-Marquardt over the whole graph (all factors, none marginalized)
+        from the current estimate, then restart iSAM2 there: O(N), for offline use."""
+        self.update()
+        initial = gtsam.Values()
+        for k, S in self._all_values().items():
+            initial.insert(X(k), S)
+        if not initial.size():
+            return
+        params = gtsam.LevenbergMarquardtParams()
+        params.setMaxIterations(max_iterations)
+        values = gtsam.LevenbergMarquardtOptimizer(self._graph, initial, params).optimize()
+        self._isam = self._new_isam()
+        self._isam.update(self._graph, values)
+        self._frozen, self._active = {}, [k for k in self._order if values.exists(X(k))]
+        self._estimate = None

@@ -1,0 +1,114 @@
+"""Position priors: the ``priors.txt`` file format, time matching and confidence -> sigma.
+
+File format: one prior per line, ``t_sec x_m y_m z_m sigma_m`` (map frame, whitespace or
+comma separated); blank lines and lines starting with ``#`` are ignored. Timestamps need not
+be sorted; sigma must be positive and every value finite. Errors name the file and line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from .config import RetrievalSigmaConfig
+
+
+@dataclass
+class PriorSet:
+    """``t_sec`` ``[N]``, ``position_world_m`` ``[N, 3]`` (map frame), ``sigma_m`` ``[N]``."""
+
+    t_sec: np.ndarray
+    position_world_m: np.ndarray
+    sigma_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.t_sec = np.asarray(self.t_sec, dtype=np.float64).reshape(-1)
+        self.position_world_m = np.asarray(self.position_world_m, dtype=np.float64).reshape(-1, 3)
+        self.sigma_m = np.asarray(self.sigma_m, dtype=np.float64).reshape(-1)
+        if not len(self.t_sec) == len(self.position_world_m) == len(self.sigma_m):
+            raise ValueError("t_sec, position_world_m and sigma_m differ in length")
+
+    def __len__(self) -> int:
+        return len(self.t_sec)
+
+
+def read_priors(path: str | Path) -> PriorSet:
+    """Read a priors file (format in the module docstring); raises ``DataError`` naming the line."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: priors file not found")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text priors file") from None
+    rows = []
+    for line_no, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        fields = stripped.replace(",", " ").split()
+        if len(fields) != 5:
+            raise DataError(
+                f"{path}:{line_no}: expected 5 numbers 't x y z sigma_m', found {len(fields)}"
+            )
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise DataError(f"{path}:{line_no}: non-numeric value in prior line") from None
+        if not np.all(np.isfinite(values)):
+            raise DataError(f"{path}:{line_no}: non-finite value in prior line")
+        if values[4] <= 0.0:
+            raise DataError(f"{path}:{line_no}: sigma_m must be positive, got {values[4]}")
+        rows.append(values)
+    if not rows:
+        raise DataError(f"{path}: priors file has no priors")
+    data = np.asarray(rows)
+    return PriorSet(data[:, 0], data[:, 1:4], data[:, 4])
+
+
+def write_priors(path: str | Path, priors: PriorSet) -> Path:
+    """Write ``priors`` in the format ``read_priors`` reads; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = ["# t_sec x_m y_m z_m sigma_m (map frame)"]
+    for t, p, s in zip(priors.t_sec, priors.position_world_m, priors.sigma_m):
+        lines.append(f"{t:.6f} {p[0]:.4f} {p[1]:.4f} {p[2]:.4f} {s:.4f}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def match_priors(
+    t_odom_sec: np.ndarray, t_prior_sec: np.ndarray, tolerance_sec: float
+) -> np.ndarray:
+    """Index ``[M]`` of the nearest odometry time for each prior, -1 beyond ``tolerance_sec``.
+
+    ``t_odom_sec`` ``[N]`` must be increasing.
+    """
+    t_odom_sec = np.asarray(t_odom_sec, dtype=np.float64)
+    right = np.clip(np.searchsorted(t_odom_sec, t_prior_sec), 1, len(t_odom_sec) - 1)
+    left = right - 1
+    if len(t_odom_sec) == 1:
+        left = right = np.zeros_like(right)
+    nearer_left = np.abs(t_prior_sec - t_odom_sec[left]) <= np.abs(t_odom_sec[right] - t_prior_sec)
+    idx = np.where(nearer_left, left, right)
+    return np.where(np.abs(t_odom_sec[idx] - t_prior_sec) <= tolerance_sec, idx, -1)
+
+
+def sigma_from_retrieval(
+    distance: float, margin: float, config: RetrievalSigmaConfig | None = None
+) -> float:
+    """Position sigma (m) of a retrieval from its descriptor ``distance`` to the best candidate
+    and ``margin`` (distance of the second-best distinct place minus ``distance``).
+
+    Confidence ``c = clip(1 - distance / distance_ref) * clip(margin / margin_ref)`` in
+    ``[0, 1]``; sigma interpolates geometrically from ``sigma_max_m`` (c = 0) to
+    ``sigma_min_m`` (c = 1), so an ambiguous match is a weak prior, never a hard one.
+    """
+    cfg = config or RetrievalSigmaConfig()
+    c_distance = np.clip(1.0 - distance / cfg.distance_ref, 0.0, 1.0)
+    c_margin = np.clip(margin / cfg.margin_ref, 0.0, 1.0)
+    confidence = float(c_distance * c_margin)
+    return float(cfg.sigma_min_m * (cfg.sigma_max_m / cfg.sigma_min_m) ** (1.0 - confidence))

@@ -1,0 +1,50 @@
+"""Records kept by ``FusionBackend``: its keyframes, segments, counters, and its outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import I3dslamError
+
+
+class BackendError(I3dslamError):
+    """The factor graph cannot be solved (degenerate even after recovery)."""
+
+
+@dataclass
+class PositionPrediction:
+    """Predicted camera centre ``position_world_m`` ``[3]`` and its ``cov_world_m2`` ``[3, 3]``."""
+
+    position_world_m: np.ndarray
+    cov_world_m2: np.ndarray
+
+
+@dataclass
+class KeyframeRecord:
+    kf_id: int
+    t_sec: float
+    segment_id: int
+    T_vo_cam: np.ndarray
+    T_prev_cur: np.ndarray | None
+    cov_prev_cur: np.ndarray | None
+    in_graph: bool = False
+
+
+@dataclass
+class SegmentRecord:
+    kf_ids: list[int] = field(default_factory=list)
+    aligned: bool = False
+    buffered: list[tuple[int, np.ndarray, float]] = field(default_factory=list)
+    alignment_scale: float | None = None
+    dirty: bool = False  # priors buffered since the last alignment attempt
+
+
+@dataclass
+class BackendStats:
+    n_priors_accepted: int = 0
+    n_priors_gated_out: int = 0
+    n_priors_ransac_out: int = 0
+    n_priors_unused: int = 0
+    n_recoveries: int = 0

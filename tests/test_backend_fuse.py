@@ -1,0 +1,148 @@
+"""Standalone fusion on synthetic routes: drift, unknown scale, outliers, segment breaks.
+
+The generators here (``route``, ``drifting_vo``, ``noisy_priors``) are shared with
+``test_backend_isam.py``. Fused results are scored with evo's APE and NO alignment.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from evo.core import metrics, sync
+from scipy.spatial.transform import Rotation
+
+from i3dslam.backend import BackendConfig, PriorSet, fuse
+from i3dslam.geometry import R_world_cam_from_yaw_pitch_roll, Trajectory, invert_pose, make_pose
+
+VO_SCALE = 0.37  # VO units per metre
+
+
+def route(n: int = 300, seed: int = 0) -> Trajectory:
+    """A smooth ~300 m walk (1 m per keyframe, 1 s apart), gently undulating in z."""
+    rng = np.random.default_rng(seed)
+    yaw = np.cumsum(np.convolve(rng.normal(0.0, 0.08, n), np.ones(15) / 15, mode="same"))
+    xy = np.cumsum(np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0)
+    z = 1.6 + 0.5 * np.sin(np.arange(n) / 40.0)
+    T = [
+        make_pose(R_world_cam_from_yaw_pitch_roll(y, 0.0, 0.0), [p[0], p[1], h])
+        for y, p, h in zip(yaw, xy, z)
+    ]
+    return Trajectory(np.arange(n, dtype=float), np.stack(T))
+
+
+def drifting_vo(gt: Trajectory, seed: int = 1, T_vo_start: np.ndarray | None = None) -> Trajectory:
+    """Monocular-like odometry of ``gt``: scale 0.37, 0.17 deg/keyframe yaw drift, noise; in
+    a frame whose origin is ``T_vo_start`` (identity: the first camera)."""
+    rng = np.random.default_rng(seed)
+    T = [np.eye(4) if T_vo_start is None else T_vo_start]
+    for i in range(1, len(gt)):
+        d = invert_pose(gt.T_world_cam[i - 1]) @ gt.T_world_cam[i]
+        rotvec = np.array([0.0, -0.003, 0.0]) + rng.normal(0.0, 0.003, 3)  # -y_cam = up
+        R = d[:3, :3] @ Rotation.from_rotvec(rotvec).as_matrix()
+        T.append(T[-1] @ make_pose(R, VO_SCALE * (d[:3, 3] + rng.normal(0.0, 0.01, 3))))
+    return Trajectory(gt.t_sec, np.stack(T))
+
+
+def noisy_priors(
+    gt: Trajectory, every: int = 3, sigma_m: float = 1.0, outlier_share: float = 0.0, seed: int = 2
+) -> PriorSet:
+    """A prior every ``every`` poses (sigma ``sigma_m``); a share are 10-110 m off."""
+    rng = np.random.default_rng(seed)
+    idx = np.arange(0, len(gt), every)
+    p = gt.positions_xyz[idx] + rng.normal(0.0, sigma_m, (len(idx), 3))
+    bad = rng.random(len(idx)) < outlier_share
+    direction = rng.normal(size=(int(bad.sum()), 3)) * [1.0, 1.0, 0.1]
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    p[bad] += direction * rng.uniform(10.0, 110.0, (int(bad.sum()), 1))
+    return PriorSet(gt.t_sec[idx], p, np.full(len(idx), sigma_m))
+
+
+def ape_rmse_m(gt: Trajectory, est: Trajectory) -> float:
+    """Translation APE RMSE (m), no alignment."""
+    ref, e = sync.associate_trajectories(gt.to_evo(), est.to_evo(), max_diff=0.01)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, e))
+    return float(ape.get_statistic(metrics.StatisticsType.rmse))
+
+
+@pytest.fixture(scope="module")
+def gt() -> Trajectory:
+    return route()
+
+
+@pytest.fixture(scope="module")
+def vo(gt) -> Trajectory:
+    return drifting_vo(gt)
+
+
+def test_drift_and_scale_recovered(gt, vo):
+    result = fuse(vo, noisy_priors(gt), BackendConfig(), odometry_scale="unknown")
+    assert gt.path_length_m() > 290
+    assert ape_rmse_m(gt, vo) > 50.0  # VO alone is nowhere near the map frame
+    assert result.localized_mask.all()
+    assert ape_rmse_m(gt, result.trajectory) < 1.5
+    assert result.scale_per_segment[0] == pytest.approx(1.0 / VO_SCALE, rel=0.03)
+    assert result.alignment_scale_per_segment[0] == pytest.approx(1.0 / VO_SCALE, rel=0.1)
+
+
+def test_gross_outliers_rejected(gt, vo):
+    priors = noisy_priors(gt, outlier_share=0.3, seed=5)
+    result = fuse(vo, priors, BackendConfig())
+    assert ape_rmse_m(gt, result.trajectory) < 2.0
+    rejected = result.stats.n_priors_gated_out + result.stats.n_priors_ransac_out
+    assert rejected >= 0.2 * len(priors)
+    assert result.scale_per_segment[0] == pytest.approx(1.0 / VO_SCALE, rel=0.03)
+
+
+@pytest.mark.parametrize("kernel", ["huber", "none"])
+def test_other_kernels(gt, vo, kernel):
+    result = fuse(
+        vo, noisy_priors(gt, outlier_share=0.3, seed=5), BackendConfig(robust_kernel=kernel)
+    )
+    assert ape_rmse_m(gt, result.trajectory) < 2.5
+
+
+def test_metric_odometry(gt):
+    odom = drifting_vo(gt)
+    odom.T_world_cam[:, :3, 3] /= VO_SCALE  # metric, still drifting in yaw
+    result = fuse(odom, noisy_priors(gt), BackendConfig(), odometry_scale="metric")
+    assert ape_rmse_m(gt, result.trajectory) < 1.5
+    assert result.scale_per_segment[0] == pytest.approx(1.0, abs=0.01)
+
+
+def test_not_localized_before_first_prior(gt, vo):
+    priors = noisy_priors(gt)
+    late = priors.t_sec >= 60.0
+    result = fuse(
+        vo,
+        PriorSet(priors.t_sec[late], priors.position_world_m[late], priors.sigma_m[late]),
+        BackendConfig(),
+    )
+    assert not result.localized_mask[:60].any()
+    assert result.localized_mask[60:].all()
+    assert result.trajectory.t_sec[0] == 60.0
+    assert ape_rmse_m(gt, result.trajectory) < 1.5
+
+
+def test_segment_break_bridged(gt):
+    """Tracking lost at pose 150: the second segment starts in another random Sim(3) frame."""
+    vo_a = drifting_vo(gt)
+    T_other = make_pose(Rotation.random(random_state=3).as_matrix(), [40.0, -7.0, 3.0])
+    vo_b = drifting_vo(Trajectory(gt.t_sec[150:], gt.T_world_cam[150:]), seed=4, T_vo_start=T_other)
+    vo_b.T_world_cam[:, :3, 3] *= 2.5  # and another scale
+    odom = Trajectory(gt.t_sec, np.concatenate([vo_a.T_world_cam[:150], vo_b.T_world_cam]))
+    segment_ids = np.repeat([0, 1], 150)
+    result = fuse(
+        odom, noisy_priors(gt, outlier_share=0.2), BackendConfig(), segment_ids=segment_ids
+    )
+    assert result.localized_mask.sum() > 280
+    assert set(result.scale_per_segment) == {0, 1}
+    assert result.scale_per_segment[1] == pytest.approx(1.0 / (2.5 * VO_SCALE), rel=0.03)
+    assert ape_rmse_m(gt, result.trajectory) < 2.0
+
+
+def test_bad_arguments(gt, vo):
+    with pytest.raises(ValueError, match="odometry_scale"):
+        fuse(vo, noisy_priors(gt), BackendConfig(), odometry_scale="meters")
+    with pytest.raises(ValueError, match="segment ids"):
+        fuse(vo, noisy_priors(gt), BackendConfig(), segment_ids=np.zeros(3))

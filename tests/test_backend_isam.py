@@ -1,0 +1,91 @@
+"""The online ``FusionBackend``: localization state, predictions, robustness, recovery."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+from test_backend_fuse import VO_SCALE, drifting_vo, noisy_priors, route
+
+from i3dslam.backend import BackendConfig, FusionBackend, get_backend
+from i3dslam.geometry import invert_pose
+
+
+def _feed(backend: FusionBackend, vo, priors, start: int, stop: int) -> None:
+    by_kf = {
+        int(t): (p, s) for t, p, s in zip(priors.t_sec, priors.position_world_m, priors.sigma_m)
+    }
+    for i in range(start, stop):
+        T_prev_cur = invert_pose(vo.T_world_cam[i - 1]) @ vo.T_world_cam[i] if i else None
+        backend.add_keyframe(i, float(vo.t_sec[i]), 0, T_prev_cur=T_prev_cur)
+        if i in by_kf:
+            backend.add_prior(i, *by_kf[i])
+        backend.update()
+
+
+def test_online_localization_and_prediction():
+    gt = route(200)
+    vo, priors = drifting_vo(gt), noisy_priors(gt)
+    backend = get_backend(BackendConfig())
+    _feed(backend, vo, priors, 0, 5)
+    assert backend.predicted_position(4) is None  # no alignment yet: global retrieval
+    assert not backend.is_localized(4) and backend.pose(4) is None
+    traj, mask = backend.trajectory()
+    assert len(traj) == 0 and not mask.any()
+    _feed(backend, vo, priors, 5, 200)
+    assert backend.is_localized(199)
+    for query in ({"kf_id": 199}, {"t_sec": 199.4}):
+        prediction = backend.predicted_position(**query)
+        err_m = prediction.position_world_m - gt.positions_xyz[199]
+        assert np.linalg.norm(err_m) < 3.0
+        assert err_m @ np.linalg.solve(prediction.cov_world_m2 + np.eye(3), err_m) < 16.3
+        assert np.all(np.linalg.eigvalsh(prediction.cov_world_m2) > 0)
+    backend.add_keyframe(200, 200.0, 0, T_prev_cur=np.eye(4))  # not yet solved: chained VO
+    assert backend.predicted_position(200) is not None
+    assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.05)
+
+
+def test_gross_outliers_over_3000_updates_do_not_crash():
+    gt = route(3000, seed=7)
+    vo, priors = drifting_vo(gt, seed=8), noisy_priors(gt, outlier_share=0.35, seed=9)
+    backend = get_backend(BackendConfig(robust_kernel="cauchy", factorization="CHOLESKY"))
+    _feed(backend, vo, priors, 0, 3000)
+    poses = backend.estimate()
+    assert len(poses) > 2900
+    err_m = np.array([np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in poses])
+    assert np.sqrt(np.mean(err_m**2)) < 3.0
+    assert backend.stats.n_priors_gated_out > 0.2 * len(priors)
+
+
+def test_recovers_from_failed_update(monkeypatch):
+    gt = route(120)
+    vo, priors = drifting_vo(gt), noisy_priors(gt)
+    backend = get_backend(BackendConfig())
+    _feed(backend, vo, priors, 0, 100)
+    failing = backend._isam
+
+    class Failing:
+        def __getattr__(self, name):
+            return getattr(failing, name)
+
+        def update(self, *args):
+            raise RuntimeError("Indeterminate linear system detected while working near variable")
+
+    backend._isam = Failing()
+    _feed(backend, vo, priors, 100, 120)
+    assert backend.stats.n_recoveries == 1
+    assert isinstance(backend._isam, gtsam.ISAM2)
+    assert np.linalg.norm(backend.pose(119)[:3, 3] - gt.positions_xyz[119]) < 3.0
+
+
+def test_input_errors():
+    backend = get_backend(BackendConfig())
+    backend.add_keyframe(0, 0.0, 0)
+    with pytest.raises(ValueError, match="twice"):
+        backend.add_keyframe(0, 0.0, 0)
+    with pytest.raises(ValueError, match="T_vo_cam or T_prev_cur"):
+        backend.add_keyframe(1, 1.0, 0)
+    with pytest.raises(ValueError, match="unknown keyframe"):
+        backend.add_prior(5, np.zeros(3), 1.0)
+    with pytest.raises(ValueError, match="positive"):
+        backend.add_prior(0, np.zeros(3), 0.0)
