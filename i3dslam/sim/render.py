@@ -230,18 +230,20 @@ class EquirectRenderer:
     # ------------------------------------------------------------------ geometry
 
     def _cast(self, T_world_cam: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Rays through all pixel centres -> (directions ``[H * W, 3]``, raycast results)."""
+        """Rays through all pixel centres -> (directions ``[3, H * W]``, raycast results)."""
         import open3d as o3d
 
         T = np.asarray(T_world_cam, np.float64)
-        rays = np.empty((len(self._bearings), 6), np.float32)
-        rays[:, :3] = T[:3, 3]
-        np.matmul(self._bearings, T[:3, :3].T.astype(np.float32), out=rays[:, 3:])
+        # [3, 3] @ [3, N] and a transposed copy: ~5x faster here than [N, 3] @ [3, 3].
+        dirs_t = T[:3, :3].astype(np.float32) @ self._bearings_t
         if self._table is None:
-            return rays[:, 3:], {"t_hit": np.full(len(rays), np.inf, np.float32)}
-        res = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
+            return dirs_t, {"t_hit": np.full(dirs_t.shape[1], np.inf, np.float32)}
+        rays_t = np.empty((6, dirs_t.shape[1]), np.float32)
+        rays_t[:3] = T[:3, 3, None]
+        rays_t[3:] = dirs_t
+        res = self._scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays_t.T)))
         keys = ("t_hit", "primitive_ids", "geometry_ids")
-        return rays[:, 3:], {k: res[k].numpy() for k in keys}
+        return dirs_t, {k: res[k].numpy() for k in keys}
 
     def range_image(self, T_world_cam: np.ndarray) -> np.ndarray:
         """Distance (m) along each pixel-centre ray, ``[H, W]`` float32; ``inf`` = no hit."""
@@ -253,13 +255,12 @@ class EquirectRenderer:
     def render(self, T_world_cam: np.ndarray, frame_index: int) -> np.ndarray:
         """Image ``[H, W, 3]`` uint8 RGB seen from camera pose ``T_world_cam`` ``[4, 4]``."""
         T = np.asarray(T_world_cam, np.float64)
-        _, res = self._cast(T)
+        dirs_t, res = self._cast(T)
         planes = self._sky(T)  # 3 x [H * W] float32, overwritten at hits
         hit = np.flatnonzero(np.isfinite(res["t_hit"]))
         if hit.size:
             cam_xyz = T[:3, 3]
             window = self._shadows.window(cam_xyz) if self._shadows is not None else None
-            dirs_t = T[:3, :3].astype(np.float32) @ self._bearings_t  # [3, H * W]
             # numpy releases the GIL in its loops: shade two halves of the hits in parallel.
             chunks = np.array_split(hit, 2) if hit.size > 20000 else [hit]
             shaded = _pool().map(lambda h: self._shade(cam_xyz, dirs_t, res, h, window), chunks)
