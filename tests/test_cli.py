@@ -51,9 +51,23 @@ def test_unknown_world_is_usage_error(tmp_path):
     assert result.exit_code == 2
 
 
-def test_demo(tmp_path):
-    result = runner.invoke(app, ["demo", "--out", str(tmp_path / "demo")])
+def test_demo_smoke(tmp_path):
+    """The demo path end to end at toy scale: simulate, map database, localize, table."""
+    import json
+
+    from i3dslam.models import get_model, save_checkpoint, tiny_model_config
+
+    config = tiny_model_config("i3dloc")
+    ckpt = save_checkpoint(tmp_path / "tiny.pt", get_model(config), config)
+    out = tmp_path / "demo"
+    args = ["demo", "--out", str(out), "--ckpt", str(ckpt), "--sim-preset", "demo_tiny"]
+    result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert (tmp_path / "demo" / "preview.png").is_file()
-    again = runner.invoke(app, ["demo", "--out", str(tmp_path / "demo")])  # replaces its own
+    summary = json.loads((out / "demo.json").read_text())
+    assert [r["condition"] for r in summary["traversals"]] == ["sunny_noon", "overcast"]
+    for row in summary["traversals"]:
+        assert (out / "runs" / row["traversal"] / "fused.tum").is_file()
+        assert row["vo_ape_sim3_m"] is not None
+    assert (out / "preview.png").is_file() and "fused APE" in result.output
+    again = runner.invoke(app, args)  # replaces its own earlier dataset
     assert again.exit_code == 0, again.output

@@ -10,7 +10,7 @@ from i3dslam.geometry import (
     equirect_bearing_grid,
     make_pose,
 )
-from i3dslam.vo.config import FeatureConfig, VOConfig
+from i3dslam.vo.config import VOConfig
 from i3dslam.vo.results import TrackingStatus, write_vo_results
 from i3dslam.vo.visual_odometry import get_visual_odometry
 
@@ -73,15 +73,8 @@ def sequence():
 
 
 def small_config():
-    # 384 px wide at scale 1: ~0.94 degrees per pixel, thresholds scaled accordingly.
-    return VOConfig.model_validate(
-        {
-            "features": FeatureConfig(image_scale=1.0, n_features=1000).model_dump(),
-            "tracking": {"max_error_deg": 1.6, "huber_deg": 0.8, "min_inliers": 30},
-            "matching": {"search_radius_deg": 4.0},
-            "init": {"ransac_max_error_deg": 1.0, "min_inliers": 80, "min_points": 50},
-        }
-    )
+    # The defaults, adapted to 384 px wide frames by get_visual_odometry.
+    return VOConfig()
 
 
 def test_tracks_a_rendered_walk_with_bounded_error(sequence, tmp_path):
@@ -114,6 +107,6 @@ def test_black_frames_lose_tracking_and_start_a_new_segment(sequence):
     results = [vo.track(img, 0.1 * k) for k, img in enumerate(frames)]
     lost = [r for r in results if r.status is TrackingStatus.LOST]
     assert [r.frame_index for r in lost] == [10, 11, 12] and all(r.T_vo_cam is None for r in lost)
-    assert "keypoints" in lost[0].lost_reason
+    assert "blank" in lost[0].lost_reason
     assert results[-1].status is TrackingStatus.TRACKING and results[-1].segment_id == 1
     assert [k.segment_id for k in vo.keyframes if k.new_segment] == [0, 1]

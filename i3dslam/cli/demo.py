@@ -5,29 +5,43 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.table import Table
 
-from ..config import SimConfig, load_preset
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
-# --------------------------------------------------------------------------- demo
+
+def _fmt(value, pattern: str) -> str:
+    return "-" if value is None else pattern.format(value)
 
 
 @app.command()
 @handle_errors
 def demo(
     out: Path = typer.Option(Path("runs/demo"), help="folder for the demo's outputs"),
-    seed: int = typer.Option(0, help="seed of the simulated world"),
+    seed: int = typer.Option(0, help="seed of the simulated world (the checkpoint's is 0)"),
+    ckpt: Path = typer.Option(None, help="descriptor checkpoint (default: the shipped one)"),
+    sim_preset: str = typer.Option("demo", help="sim preset of the demo dataset"),
 ):
-    """Run the demo on an embedded default: simulate a tiny campus and preview it."""
-    from ..preview import write_preview
-    from ..sim.simulate import simulate
+    """Simulate the campus, build the map database with the shipped checkpoint, localize
+    the eval traversals and compare VO-only with fused APE."""
+    from ..models.checkpoint import shipped_checkpoint
+    from ..pipelines.demo import run_demo
 
-    dataset_dir = out / "dataset"
-    config = load_preset("sim", "tiny", SimConfig)
-    # Only replace a dataset that an earlier demo wrote.
-    overwrite = (dataset_dir / "sim_config.yaml").is_file()
+    ckpt = ckpt or shipped_checkpoint("i3dloc")
     with progress_bar() as bar:
-        simulate("campus", config, seed, dataset_dir, overwrite=overwrite,
-                 progress=RichProgress(bar))  # fmt: skip
-    sheet = write_preview(dataset_dir, out / "preview.png")
-    console.print(f"dataset: [bold]{dataset_dir}[/bold]\npreview: [bold]{sheet}[/bold]")
+        summary = run_demo(out, ckpt, seed=seed, sim_preset=sim_preset,
+                           progress=RichProgress(bar))  # fmt: skip
+    table = Table(title=f"i3dslam demo ({summary['model']}, {out})")
+    for col in ("traversal", "condition", "frames", "localized", "VO-only APE (Sim3)",
+                "fused APE (no alignment)", "real time (wall / CPU)"):  # fmt: skip
+        table.add_column(col)
+    for row in summary["traversals"]:
+        table.add_row(
+            row["traversal"], row["condition"], str(row["frames"]),
+            _fmt(row["localized_fraction"], "{:.0%}"),
+            _fmt(row["vo_ape_sim3_m"], "{:.2f} m"), _fmt(row["fused_ape_m"], "{:.2f} m"),
+            f"{_fmt(row['realtime_factor'], '{:.1f}x')} / "
+            f"{_fmt(row['realtime_factor_cpu'], '{:.1f}x')}",
+        )  # fmt: skip
+    console.print(table)
+    console.print(f"runs, plots and metrics in [bold]{out}[/bold]; preview: {summary['preview']}")

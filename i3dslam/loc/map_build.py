@@ -17,6 +17,7 @@ import torch
 
 from ..dataset import Dataset, Sequence
 from ..models.base import DescriptorModel
+from ..models.errors import ModelError
 from ..progress import NoProgress, Progress
 from ..projection import MapProjector
 from .database import MapDatabase
@@ -72,9 +73,11 @@ def describe_ranges_at(
         range_m = projector.project(T_world_cam[i], max_range_m, model.height, model.width)
         return range_input(range_m, max_range_m)
 
+    advance = advance or (lambda n=1: None)
     with torch.no_grad():
-        return _describe_in_batches(make_input, len(T_world_cam), model.describe_ranges,
-                                    model.device, batch_size, advance or (lambda n=1: None))  # fmt: skip
+        return _describe_in_batches(
+            make_input, len(T_world_cam), model.describe_ranges, model.device, batch_size, advance
+        )
 
 
 def build_map_database(
@@ -132,7 +135,7 @@ def describe_sequence_images(
         return image_input(sequence.load_image(frames[i]), model.height)
 
     if model.height != model.width:  # image_input squeezes to a square
-        raise ValueError(f"image inputs are square, model wants {model.height}x{model.width}")
+        raise ModelError(f"image inputs are square, model wants {model.height}x{model.width}")
     with torch.no_grad():
         return _describe_in_batches(make_input, len(frames), model.describe_images, model.device,
                                     batch_size, advance)  # fmt: skip

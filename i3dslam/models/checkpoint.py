@@ -87,3 +87,21 @@ def load_checkpoint(
         ) from None
     logger.info("loaded %s model from %s", config.name, path)
     return model.eval(), config, extra
+
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
+SHIPPED_METHODS = ("i3dloc", "netvlad", "twobranch", "i3dnet")
+
+
+def shipped_checkpoint(method: str = "i3dloc") -> Path:
+    """``i3dslam/checkpoints/<method>_small.pt`` (trained on the simulated campus ``small``
+    preset); ``ModelError`` for an unknown method or one that is not shipped."""
+    if method not in SHIPPED_METHODS:
+        raise ModelError(f"unknown method '{method}' (choose {', '.join(SHIPPED_METHODS)})")
+    path = CHECKPOINT_DIR / f"{method}_small.pt"
+    if not path.is_file():
+        shipped = sorted(p.stem.removesuffix("_small") for p in CHECKPOINT_DIR.glob("*_small.pt"))
+        raise ModelError(f"no shipped checkpoint for method '{method}' (shipped: "
+                         f"{', '.join(shipped) or 'none'}); train one with 'i3dslam train' "
+                         "and pass --ckpt")  # fmt: skip
+    return path

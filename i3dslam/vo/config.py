@@ -73,7 +73,7 @@ class QualityConfig(StrictModel):
 
     min_contrast: float = Field(3.0, ge=0, description="std of grey levels (0..255) at least")
     min_sharpness: float = Field(
-        0.5, ge=0, description="mean |Laplacian| of the working image (grey levels) at least"
+        1.2, ge=0, description="mean |Laplacian| of the working image (grey levels) at least"
     )
 
 
@@ -81,16 +81,19 @@ class KeyframeConfig(StrictModel):
     track_ratio: float = Field(0.5, gt=0, le=1, description="new KF below this x KF's tracks")
     min_interval: int = Field(3, ge=1, description="frames between keyframes, at least")
     max_interval: int = Field(10, ge=1, description="frames between keyframes, at most")
-    min_parallax_deg: float = Field(1.0, gt=0, description="triangulation needs this parallax")
+    # Low on purpose: a high bar keeps only points whose noise made them look close, which
+    # biases depths low and shrinks the scale keyframe after keyframe (measured: 23 % per
+    # 50 m at 1.0 degree; window BA settles the weak points instead).
+    min_parallax_deg: float = Field(0.3, gt=0, description="triangulation needs this parallax")
     triangulate_with: int = Field(2, ge=1, description="previous keyframes matched for new points")
 
 
 class RefineConfig(StrictModel):
     """Local bundle adjustment over a sliding window of keyframes."""
 
-    window: int = Field(7, ge=3, description="keyframes in the local BA (incl. fixed ones)")
+    window: int = Field(10, ge=3, description="keyframes in the local BA (incl. fixed ones)")
     n_fixed: int = Field(2, ge=1, description="oldest window keyframes held fixed (gauge)")
-    iterations: int = Field(6, ge=1)
+    iterations: int = Field(4, ge=1)
     min_point_observations: int = Field(2, ge=2)
 
     @model_validator(mode="after")

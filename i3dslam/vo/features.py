@@ -93,7 +93,8 @@ class OrbExtractor:
         mask = feature_mask(self.work_w, self.work_h, pole_mask_lat_deg, bottom_mask_lat_deg)
         rows = np.flatnonzero(mask.any(axis=1))
         self.rows = slice(rows[0], rows[-1] + 1) if len(rows) else slice(0, self.work_h)
-        self.mask = np.pad(mask, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), mode="wrap")
+        # The padding only gives seam corners their neighbourhood: detect in the image proper.
+        self.mask = np.pad(mask, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), constant_values=False)
         self.mask = self.mask.astype(np.uint8) * 255
 
     def extract(self, image_rgb: np.ndarray) -> Features:
@@ -103,15 +104,13 @@ class OrbExtractor:
             grey = cv2.resize(grey, (self.work_w, self.work_h), interpolation=cv2.INTER_AREA)
         contrast, sharpness = self._quality(grey)
         padded = np.pad(grey, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), mode="wrap")
-        keypoints = self.orb.detect(padded, self.mask)
-        keypoints = [k for k in keypoints if _SEAM_PAD_PX <= k.pt[0] < _SEAM_PAD_PX + self.work_w]
-        keypoints = self._spread(keypoints)
+        keypoints = self._spread(self.orb.detect(padded, self.mask))
         keypoints, desc = self.orb.compute(padded, keypoints)
         if desc is None or len(keypoints) == 0:
             empty = np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 32), np.uint8)
             return Features(*empty, contrast, sharpness)
         # OpenCV puts pixel centres on integers; ours are at +0.5 (see geometry).
-        uv_work = np.array([k.pt for k in keypoints]) + 0.5
+        uv_work = cv2.KeyPoint_convert(keypoints).astype(np.float64) + 0.5
         uv_work[:, 0] -= _SEAM_PAD_PX
         bearings = pixel_to_bearing(uv_work, self.work_w, self.work_h)
         pixels = uv_work * [self.width / self.work_w, self.height / self.work_h]
@@ -128,8 +127,8 @@ class OrbExtractor:
         """Keep the strongest ``n_features``, at most a fair share per grid cell first."""
         if len(keypoints) <= self.n_features:
             return keypoints
-        pts = np.array([k.pt for k in keypoints])
-        response = np.array([k.response for k in keypoints])
+        pts = cv2.KeyPoint_convert(keypoints)
+        response = np.fromiter((k.response for k in keypoints), np.float32, len(keypoints))
         cols, rows = self.grid
         cx = np.clip(((pts[:, 0] - _SEAM_PAD_PX) * cols / self.work_w).astype(int), 0, cols - 1)
         cy = np.clip((pts[:, 1] * rows / self.work_h).astype(int), 0, rows - 1)
@@ -143,7 +142,7 @@ class OrbExtractor:
         # Fair share per cell first, then the strongest of the rest.
         priority = np.where(rank < quota, 0, 1)
         keep = np.lexsort((-response, priority))[: self.n_features]
-        return [keypoints[i] for i in keep]
+        return [keypoints[i] for i in keep.tolist()]
 
 
 def get_orb_extractor(config: FeatureConfig, width: int, height: int) -> OrbExtractor:

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 _MIN_DEPTH = 1e-6
 
@@ -50,13 +49,30 @@ def huber_weights(r: np.ndarray, k: float) -> np.ndarray:
     return np.where(norm <= k, 1.0, k / np.maximum(norm, 1e-12))
 
 
-def retract(T_cam_vo: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """``Exp(xi) T`` (first-order exponential) for one pose ``[4, 4]`` and ``xi`` ``[6]``."""
-    R = Rotation.from_rotvec(xi[3:]).as_matrix()
+def retract(T_cam_vo: np.ndarray, xi: np.ndarray, exact: bool = True) -> np.ndarray:
+    """``Exp(xi) T`` (first-order exponential) for one pose ``[4, 4]`` and ``xi`` ``[6]``.
+
+    ``exact=False`` skips re-orthonormalizing the rotation (Rodrigues keeps it a rotation
+    to rounding; inner loops re-orthonormalize once at their end)."""
+    R = _rodrigues(xi[3:])
     out = np.eye(4)
-    out[:3, :3] = orthonormalize(R @ T_cam_vo[:3, :3])
+    out[:3, :3] = R @ T_cam_vo[:3, :3]
+    if exact:
+        out[:3, :3] = orthonormalize(out[:3, :3])
     out[:3, 3] = R @ T_cam_vo[:3, 3] + xi[:3]
     return out
+
+
+def _rodrigues(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation vector ``[3]`` -> rotation matrix ``[3, 3]`` (cheaper than scipy for one)."""
+    theta = float(np.sqrt(rotvec @ rotvec))
+    K = np.array(
+        [[0.0, -rotvec[2], rotvec[1]], [rotvec[2], 0.0, -rotvec[0]], [-rotvec[1], rotvec[0], 0.0]]
+    )
+    if theta < 1e-8:
+        return np.eye(3) + K
+    K /= theta
+    return np.eye(3) + np.sin(theta) * K + (1.0 - np.cos(theta)) * (K @ K)
 
 
 def orthonormalize(R: np.ndarray) -> np.ndarray:
@@ -95,14 +111,16 @@ def refine_pose(
         use = inlier & valid
         if use.sum() < 6:
             break
-        J = pose_jacobian(p_cam[use], J_p[use])
-        w = huber_weights(r[use], huber_rad)
-        H = np.einsum("n,nki,nkj->ij", w, J, J) + 1e-9 * np.eye(6)
-        g = np.einsum("n,nki,nk->i", w, J, r[use])
+        J = pose_jacobian(p_cam[use], J_p[use]).reshape(-1, 6)
+        w = np.repeat(huber_weights(r[use], huber_rad), 2)
+        Jw = J.T * w
+        H = Jw @ J + 1e-9 * np.eye(6)
+        g = Jw @ r[use].reshape(-1)
         xi = -np.linalg.solve(H, g)
-        T = retract(T, xi)
+        T = retract(T, xi, exact=False)
         if np.linalg.norm(xi) < 1e-10:
             break
+    T[:3, :3] = orthonormalize(T[:3, :3])
     p_cam = points_vo @ T[:3, :3].T + T[:3, 3]
     r, _, valid = residuals(p_cam, bearings, bases)
     return T, valid & (np.linalg.norm(r, axis=1) < max_error_rad)

@@ -1,5 +1,6 @@
 """What the VO reports: per-frame ``FrameResult`` and per-keyframe ``Keyframe``, and their
-files ``vo.tum`` (keyframe poses ``T_vo_cam``) and ``vo_keyframes.json`` (everything)."""
+files ``vo.tum`` (poses ``T_vo_cam``) and ``vo_keyframes.json`` (keyframes with relative
+motions and covariances, segments, lost events, per-frame status)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import Trajectory, write_tum
+from ..errors import DataError
+from ..geometry import Trajectory, read_tum, write_tum
 
 
 class TrackingStatus(StrEnum):
@@ -86,19 +88,86 @@ def keyframe_trajectory(keyframes: list[Keyframe], segment_id: int | None = None
     )
 
 
-def write_vo_results(out_dir: str | Path, keyframes: list[Keyframe]) -> Path:
+def write_vo_results(
+    out_dir: str | Path,
+    keyframes: list[Keyframe],
+    frames: list[FrameResult] | None = None,
+    segments: dict[int, Trajectory] | None = None,
+) -> Path:
     """Write ``vo.tum`` and ``vo_keyframes.json`` into ``out_dir``; returns ``out_dir``.
 
-    Segments have unrelated frames and scales: read ``segment_id`` before comparing poses
-    across them.
+    ``segments`` (per segment id, every tracked frame's final pose) become ``vo.tum``;
+    without them it holds the keyframe poses. ``frames`` add the per-frame status and the
+    lost events. Segments have unrelated frames and scales: ``vo_keyframes.json`` lists
+    each one's time span, so ``read_vo_trajectory`` can split ``vo.tum`` again.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_tum(out_dir / "vo.tum", keyframe_trajectory(keyframes))
+    if segments is None:
+        ids = sorted({k.segment_id for k in keyframes})
+        segments = {s: keyframe_trajectory(keyframes, s) for s in ids}
+    segments = {s: traj for s, traj in sorted(segments.items()) if len(traj)}
+    poses = [traj.T_world_cam for traj in segments.values()]
+    write_tum(
+        out_dir / "vo.tum",
+        Trajectory(
+            np.concatenate([traj.t_sec for traj in segments.values()] or [np.zeros(0)]),
+            np.concatenate(poses or [np.zeros((0, 4, 4))]),
+        ),
+    )
     payload = {
         "frame": "T_vo_cam; one VO frame and scale per segment",
         "covariance_order": "gtsam Pose3 tangent (rx, ry, rz, tx, ty, tz), right perturbation",
+        "segments": [
+            {
+                "segment_id": s,
+                "t_start_sec": float(traj.t_sec[0]),
+                "t_end_sec": float(traj.t_sec[-1]),
+                "n_poses": len(traj),
+                "n_keyframes": sum(k.segment_id == s for k in keyframes),
+            }
+            for s, traj in segments.items()
+        ],
+        "lost_events": [
+            {"frame_index": f.frame_index, "t_sec": f.t_sec, "reason": f.lost_reason}
+            for f in frames or []
+            if f.status is TrackingStatus.LOST
+        ],
+        "frames_columns": [
+            "frame_index",
+            "t_sec",
+            "status",
+            "segment_id",
+            "n_features",
+            "n_tracked",
+        ],  # fmt: skip
+        "frames": [
+            [f.frame_index, f.t_sec, f.status.value, f.segment_id, f.n_features, f.n_tracked]
+            for f in frames or []
+        ],
         "keyframes": [k.to_json() for k in keyframes],
     }
     (out_dir / "vo_keyframes.json").write_text(json.dumps(payload, indent=1))
     return out_dir
+
+
+def read_vo_trajectory(run_dir: str | Path) -> tuple[Trajectory, np.ndarray]:
+    """``vo.tum`` of a run folder and the segment id ``[N]`` of each pose."""
+    run_dir = Path(run_dir)
+    traj = read_tum(run_dir / "vo.tum")
+    path = run_dir / "vo_keyframes.json"
+    if not path.is_file():
+        raise DataError(f"{path}: file not found (not a VO run folder?)")
+    try:
+        spans = json.loads(path.read_text())["segments"]
+        segment_ids = np.full(len(traj), -1)
+        for span in spans:
+            inside = (traj.t_sec >= span["t_start_sec"] - 1e-6) & (
+                traj.t_sec <= span["t_end_sec"] + 1e-6
+            )
+            segment_ids[inside] = int(span["segment_id"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{path}: malformed VO results ({exc!r})") from None
+    if (segment_ids < 0).any():
+        raise DataError(f"{path}: {(segment_ids < 0).sum()} poses of vo.tum in no segment")
+    return traj, segment_ids

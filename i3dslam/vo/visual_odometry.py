@@ -72,7 +72,9 @@ class VisualOdometry:
         self._frame_index += 1
         features = self.extractor.extract(image_rgb)
         if features.contrast < self.quality.min_contrast:
-            return self._lose(t_sec, len(features), f"blank frame (contrast {features.contrast:.1f})")
+            return self._lose(
+                t_sec, len(features), f"blank frame (contrast {features.contrast:.1f})"
+            )
         if features.sharpness < self.quality.min_sharpness:
             reason = f"blurred frame (sharpness {features.sharpness:.2f})"
             return self._lose(t_sec, len(features), reason)

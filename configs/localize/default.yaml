@@ -1,0 +1,22 @@
+# Online localization (i3dslam localize): VO -> i3dLoc descriptor -> retrieval -> iSAM2.
+# `vo` and `backend` are the stages' own configs; keys left out take the defaults of
+# configs/vo/default.yaml and configs/backend/default.yaml. The resolved tree is written to
+# each run folder as localize_config.yaml.
+vo: {}
+backend:
+  # Monocular scale drifts faster along a walk than the back end's default random walk
+  # (0.01 per keyframe) follows: the newest keyframe then lags ~0.5 m behind (measured on
+  # campus_small with oracle retrieval: online APE 0.76 -> 0.40 m at keyframes; 20 %
+  # gross-outlier priors: 2.1 -> 1.3 m).
+  scale_drift_sigma: 0.03
+retrieval:
+  top_k: 10                    # candidates per query
+  every_n_keyframes: 1         # query the map at every Nth keyframe
+  gate_k_sigma: 3.0            # gated query radius: k x sqrt(largest eigenvalue of the
+  gate_min_radius_m: 5.0       #   predicted position covariance), clipped to [min, max]
+  gate_max_radius_m: 40.0
+  global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
+  distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
+  max_descriptor_distance: 2.0 # best distance above this: no prior (2 keeps all)
+device: cpu
+threads: 1                     # torch threads: batch-1 inference does not gain from more

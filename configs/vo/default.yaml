@@ -1,0 +1,53 @@
+# Monocular equirect VO (i3dslam vo). Pixel-bound thresholds below are tuned for frames
+# `reference_width` pixels wide; other widths rescale them automatically (set
+# reference_width: null to use the values exactly as written). Angles in degrees.
+reference_width: 1024
+features:
+  n_features: 1500        # ORB keypoints per frame, spread over a grid
+  image_scale: 0.5        # ORB runs on the frame downscaled by this
+  scale_factor: 1.2
+  n_levels: 4
+  fast_threshold: 12
+  grid_cols: 16
+  grid_rows: 6
+  pole_mask_lat_deg: 65.0
+  bottom_mask_lat_deg: -45.0   # hides the carrier's body
+quality:                  # frames rejected before tracking (reported LOST with the reason)
+  min_contrast: 3.0       # std of grey levels: black, white and fogged-out frames fall below
+  min_sharpness: 1.2      # mean |Laplacian|: heavy blur falls below
+matching:
+  max_hamming: 64
+  ratio: 0.85
+  search_radius_deg: 3.0
+  wide_search_radius_deg: 8.0
+  max_candidates: 8
+init:                     # two-view initialization (essential matrix)
+  search_radius_deg: 12.0
+  min_flow_deg: 1.0
+  min_parallax_deg: 2.0
+  min_point_parallax_deg: 1.0
+  ransac_max_error_deg: 0.8
+  min_inliers: 120
+  min_points: 80
+  max_frames: 30
+tracking:
+  max_error_deg: 1.2
+  huber_deg: 0.6
+  pose_iterations: 8
+  pnp_ransac_max_error_deg: 1.2
+  min_inliers: 40               # fewer pose inliers = LOST
+  min_features: 100             # fewer keypoints = LOST
+  min_inlier_ratio: 0.3         # pose inliers / guided matches, at least
+  max_rotation_jump_deg: 20.0   # refined pose vs constant-velocity prediction
+  max_translation_jump: 5.0     # ... in typical per-frame steps of the segment
+keyframes:
+  track_ratio: 0.5
+  min_interval: 3
+  max_interval: 10
+  min_parallax_deg: 0.3     # low: a high bar biases depths low -> scale drift
+  triangulate_with: 2
+refine:                   # local bundle adjustment, on keyframes only
+  window: 10
+  n_fixed: 2
+  iterations: 4
+  min_point_observations: 2

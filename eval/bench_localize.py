@@ -1,0 +1,219 @@
+"""Benchmark: online localization of a dataset's eval traversals in its prior map.
+
+Each traversal runs ``i3dslam.loc.localize`` (VO -> i3dLoc descriptor -> retrieval ->
+iSAM2, every frame only seeing the past) in a fresh process, so that its peak RSS is its
+own. Per traversal: condition, VO-only APE (Sim(3) aligned per VO segment), fused APE (no
+alignment: the map frame), their ratio, the fraction of frames localized, the real-time
+factor at 10 Hz (sequence duration at 10 Hz over processing time, image decoding
+excluded) and peak RSS. Prints a markdown table and writes ``bench_localize.{md,json}``
+plus one run folder per traversal under ``--out``.
+
+Issue targets: fused APE mean <= 1/10 of the VO-only APE and <= 2 m; >= 2x real time at
+1024 x 512; peak RSS <= 1.5 GB.
+
+    .venv/bin/python eval/bench_localize.py --data data/campus_small --db runs/db.npz \
+        [--ckpt i3dslam/checkpoints/i3dloc_small.pt] [--sequences NAME ...] --out runs/bench
+
+``--oracle`` replaces the descriptor by a perfect place recognizer (codes of the true
+position against the map keyframes): a diagnostic of everything downstream of retrieval,
+not a result of the method (no ``--db`` / ``--ckpt`` needed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+TARGETS = {"ape_ratio_max": 0.1, "fused_ape_max_m": 2.0, "realtime_min": 2.0,
+           "peak_rss_max_mb": 1536.0}  # fmt: skip
+RATE_HZ = 10.0
+
+
+def _sequences(data: Path, names: list[str] | None) -> list[Path]:
+    import yaml
+
+    if not names:
+        splits = data / "splits.yaml"
+        if not splits.is_file():
+            raise SystemExit(f"{splits}: not found (dataset incomplete?); name --sequences")
+        names = yaml.safe_load(splits.read_text())["eval"]
+    return [data / "sequences" / n for n in names]
+
+
+def _oracle(sequence, lidar_poses):
+    """A ``DescriptorModel`` that knows each frame's true position, and its ``MapDatabase``."""
+    import torch
+
+    from i3dslam.loc.database import MapDatabase
+    from i3dslam.loc.inputs import image_input
+    from i3dslam.loc.map_keyframes import map_keyframe_poses
+    from i3dslam.models.base import DescriptorModel
+
+    T_world_key = map_keyframe_poses(lidar_poses, 1.0)
+    keys = T_world_key[:, :3, 3]
+
+    def code(p: np.ndarray) -> np.ndarray:
+        c = np.exp(-np.sum((keys - p) ** 2, axis=1) / (2.0 * 2.0**2))
+        return (c / np.linalg.norm(c)).astype(np.float32)
+
+    def key(a: np.ndarray) -> str:
+        return hashlib.sha1(np.ascontiguousarray(a, dtype=np.float32).tobytes()).hexdigest()
+
+    class Oracle(DescriptorModel):
+        def __init__(self):
+            super().__init__(64, 64, len(keys))
+            self.dummy = torch.nn.Parameter(torch.zeros(1))
+            self.position_of = {key(image_input(sequence.load_image(i))): p
+                                for i, p in enumerate(sequence.poses_gt.positions_xyz)}  # fmt: skip
+
+        def _describe_images(self, x):
+            return torch.from_numpy(np.stack([code(self.position_of[key(xi.numpy())]) for xi in x]))
+
+    return Oracle(), MapDatabase(np.stack([code(k) for k in keys]), T_world_key, {"oracle": 1})
+
+
+def run_one(args: dict) -> dict:
+    """Localize one traversal (in a fresh process) and return its benchmark row."""
+    import torch
+
+    from i3dslam.config import load_config
+    from i3dslam.dataset import Sequence
+    from i3dslam.geometry import read_tum
+    from i3dslam.loc.config import LocalizeConfig
+    from i3dslam.loc.database import MapDatabase
+    from i3dslam.loc.localize_run import localize
+    from i3dslam.models import load_checkpoint
+
+    torch.set_num_threads(1)
+    seq = Sequence.open(Path(args["sequence"]))
+    config = load_config(args["config"], LocalizeConfig)
+    if args["oracle"]:
+        model, db = _oracle(seq, read_tum(Path(args["data"]) / "map" / "lidar_poses.tum"))
+    else:
+        db = MapDatabase.load(args["db"])
+        model, _, _ = load_checkpoint(args["ckpt"], config.device)
+    start = time.perf_counter()
+    run_dir = localize(seq, db, model, config, Path(args["out"]) / seq.name, gt=seq.poses_gt,
+                       max_frames=args["max_frames"])  # fmt: skip
+    wall_sec = time.perf_counter() - start
+    m = json.loads((run_dir / "metrics.json").read_text())
+    timing = json.loads((run_dir / "timing.json").read_text())
+    e = m["eval"]
+    processing_sec = timing["total_ms"]["mean"] * timing["n_frames"] / 1000.0
+    cpu_sec = timing["cpu_ms"]["mean"] * timing["n_frames"] / 1000.0
+    return {
+        "sequence": seq.name,
+        "condition": seq.meta.condition,
+        "resolution": f"{seq.meta.camera.width}x{seq.meta.camera.height}",
+        "frames": m["n_frames"],
+        "vo_ape_sim3_m": e["vo"]["ape_rmse_m"],
+        "vo_tracked_fraction": e["vo"]["tracked_fraction"],
+        "fused_ape_m": (e["fused"]["ape"] or {}).get("rmse_m"),
+        "ape_ratio": e["ape_ratio_fused_to_vo"],
+        "localized_fraction": m["localized_fraction"],
+        "realtime_factor_10hz": (m["n_frames"] / RATE_HZ) / max(processing_sec, 1e-9),
+        "realtime_factor_10hz_cpu": (m["n_frames"] / RATE_HZ) / max(cpu_sec, 1e-9),
+        "mean_ms": timing["per_stage_ms"] | {"total": timing["total_ms"]},
+        "peak_rss_mb": m["peak_rss_mb"],
+        "wall_sec_with_io_and_eval": wall_sec,
+        "run_dir": str(run_dir),
+    }
+
+
+def _fmt(v, digits=2) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def markdown(rows: list[dict], summary: dict, title: str) -> str:
+    lines = [f"## {title}", "",
+             "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | ratio | "
+             "localized | RT factor @10 Hz | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        ms = r["mean_ms"]
+        stages = "/".join(_fmt(ms[k]["mean"], 1) for k in ("vo", "descriptor", "retrieval",
+                                                             "backend"))  # fmt: skip
+        lines.append(
+            f"| {r['sequence']} | {r['condition']} | {_fmt(r['vo_ape_sim3_m'])} | "
+            f"{_fmt(r['fused_ape_m'])} | {_fmt(r['ape_ratio'], 3)} | "
+            f"{r['localized_fraction']:.0%} | {_fmt(r['realtime_factor_10hz'], 1)} | {stages} | "
+            f"{r['peak_rss_mb']:.0f} |"
+        )
+    s = summary
+    meets = s["meets"]
+    lines += [
+        "",
+        f"mean fused APE {_fmt(s['fused_ape_mean_m'])} m (target <= 2 m and <= 1/10 of VO's "
+        f"{_fmt(s['vo_ape_mean_m'])} m: {meets['ape']}); real time "
+        f"{_fmt(s['realtime_min'], 1)}x worst (target >= 2x: {meets['realtime']}); "
+        f"peak RSS {s['peak_rss_max_mb']:.0f} MB (target <= 1536: {meets['rss']})",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def summarize(rows: list[dict]) -> dict:
+    def mean(key):
+        vals = [r[key] for r in rows if r[key] is not None]
+        return float(np.mean(vals)) if vals else None
+
+    fused, vo = mean("fused_ape_m"), mean("vo_ape_sim3_m")
+    rt = min((r["realtime_factor_10hz"] for r in rows), default=None)
+    rss = max((r["peak_rss_mb"] for r in rows), default=0.0)
+    ape_ok = (
+        fused is not None
+        and vo is not None
+        and fused <= min(TARGETS["fused_ape_max_m"], TARGETS["ape_ratio_max"] * vo)
+    )
+    return {"fused_ape_mean_m": fused, "vo_ape_mean_m": vo,
+            "localized_fraction_mean": mean("localized_fraction"), "realtime_min": rt,
+            "peak_rss_max_mb": rss, "targets": TARGETS,
+            "meets": {"ape": ape_ok, "realtime": rt is not None and rt >= TARGETS["realtime_min"],
+                      "rss": rss <= TARGETS["peak_rss_max_mb"]}}  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, required=True, help="dataset folder")
+    parser.add_argument("--db", type=Path, help="map database (.npz)")
+    parser.add_argument("--ckpt", type=Path, default=Path(__file__).resolve().parent.parent
+                        / "i3dslam" / "checkpoints" / "i3dloc_small.pt")  # fmt: skip
+    parser.add_argument("--config", type=Path, default=Path(__file__).resolve().parent.parent
+                        / "configs" / "localize" / "default.yaml")  # fmt: skip
+    parser.add_argument("--sequences", nargs="*", help="traversal names (default: eval split)")
+    parser.add_argument("--max-frames", type=int, default=None)
+    parser.add_argument("--oracle", action="store_true", help="perfect place recognition")
+    parser.add_argument("--out", type=Path, default=Path("runs/bench_localize"))
+    args = parser.parse_args()
+    if not args.oracle and args.db is None:
+        parser.error("--db is required (or --oracle)")
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    ctx = mp.get_context("spawn")  # a fresh process per traversal: its own peak RSS
+    for seq_dir in _sequences(args.data, args.sequences):
+        job = {"sequence": str(seq_dir), "data": str(args.data), "db": args.db, "ckpt": args.ckpt,
+               "config": args.config, "oracle": args.oracle, "max_frames": args.max_frames,
+               "out": str(args.out)}  # fmt: skip
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+            rows.append(pool.submit(run_one, job).result())
+        print(f"{seq_dir.name}: fused {_fmt(rows[-1]['fused_ape_m'])} m, VO "
+              f"{_fmt(rows[-1]['vo_ape_sim3_m'])} m", flush=True)  # fmt: skip
+    summary = summarize(rows)
+    title = "bench_localize" + (" (ORACLE retrieval: diagnostic)" if args.oracle else "")
+    text = markdown(rows, summary, f"{title}: {args.data}, load {os.getloadavg()[0]:.1f}")
+    print(text)
+    (args.out / "bench_localize.md").write_text(text)
+    payload = {"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows,
+               "summary": summary}  # fmt: skip
+    (args.out / "bench_localize.json").write_text(json.dumps(payload, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""Model commands: ``train``, ``map build``, ``recall``.
+
+``--ckpt`` defaults to the shipped checkpoint of ``--method`` (default i3dloc):
+``i3dslam/checkpoints/<method>_small.pt``, trained on the simulated campus ``small`` preset.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..errors import ConfigError
+from .common import RichProgress, app, console, handle_errors, progress_bar
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
+METHODS = ("i3dloc", "netvlad", "twobranch", "i3dnet")
+
+map_app = typer.Typer(no_args_is_help=True, help="Map database commands.")
+app.add_typer(map_app, name="map")
+
+
+def shipped_checkpoint(method: str) -> Path:
+    """``i3dslam/checkpoints/<method>_small.pt``; ``ConfigError`` if unknown or not shipped."""
+    if method not in METHODS:
+        raise ConfigError(f"unknown method '{method}' (choose {', '.join(METHODS)})")
+    path = CHECKPOINT_DIR / f"{method}_small.pt"
+    if not path.is_file():
+        shipped = sorted(p.stem.removesuffix("_small") for p in CHECKPOINT_DIR.glob("*_small.pt"))
+        raise ConfigError(f"no shipped checkpoint for method '{method}' (shipped: "
+                          f"{', '.join(shipped) or 'none'}); train one with 'i3dslam train' "
+                          "and pass --ckpt")  # fmt: skip
+    return path
+
+
+def _load_model(ckpt: Path | None, method: str | None, device: str):
+    """The model of ``ckpt`` (or of the shipped checkpoint of ``method``), checked to be
+    ``method`` when both are given. Returns ``(model, config, path)``."""
+    import torch
+
+    from ..models import load_checkpoint
+
+    torch.set_num_threads(1)  # batch inference: one thread is fastest on a busy 2-core host
+    path = ckpt if ckpt is not None else shipped_checkpoint(method or "i3dloc")
+    model, config, _ = load_checkpoint(path, device)
+    if method is not None and config.name != method:
+        raise ConfigError(f"{path}: is a '{config.name}' model, not '{method}'")
+    return model, config, path
+
+
+@app.command()
+@handle_errors
+def train(
+    data: Path = typer.Option(..., help="dataset folder (its train traversals are used)"),
+    config: str = typer.Option(..., help="train preset name (configs/train/) or a YAML path"),
+    out: Path = typer.Option(..., help="checkpoint to write (.pt); run files go next to it"),
+    device: str = typer.Option(None, help="cpu or cuda (default: the config's)"),
+    resume: bool = typer.Option(True, help="continue from <out>.state when it exists"),
+):
+    """Train a descriptor model (stage 1 transfer, stage 2 descriptors), resumably."""
+    from ..train import load_train_config
+    from ..train import train as train_model
+
+    cfg = load_train_config(config)
+    if device is not None:
+        cfg = cfg.model_copy(update={"device": device})
+    with progress_bar() as bar:
+        path = train_model(data, cfg, out, progress=RichProgress(bar), resume=resume)
+    console.print(f"checkpoint written to [bold]{path}[/bold]")
+
+
+@map_app.command("build")
+@handle_errors
+def map_build(
+    data: Path = typer.Option(..., help="dataset folder (its map is described)"),
+    out: Path = typer.Option(..., help="map database to write (.npz)"),
+    ckpt: Path = typer.Option(None, help="model checkpoint (default: the shipped one)"),
+    method: str = typer.Option(None, help=f"shipped model to use: {', '.join(METHODS)}"),
+    spacing: float = typer.Option(1.0, help="keyframe spacing along the mapping traversal (m)"),
+    device: str = typer.Option("cpu", help="cpu or cuda"),
+):
+    """Describe the map's range projections at keyframes; write a searchable database."""
+    from ..dataset import Dataset
+    from ..loc.map_build import build_map_database
+
+    dataset = Dataset.open(data)
+    model, config, path = _load_model(ckpt, method, device)
+    with progress_bar() as bar:
+        db = build_map_database(dataset, model, spacing, progress=RichProgress(bar),
+                                meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
+    db.save(out)
+    console.print(f"{len(db)} keyframes ({config.name}) written to [bold]{out}[/bold]")
+
+
+@app.command()
+@handle_errors
+def recall(
+    data: Path = typer.Option(..., help="dataset folder (its eval traversals are the queries)"),
+    out: Path = typer.Option(..., help="folder for recall.json and recall.md"),
+    ckpt: Path = typer.Option(None, help="model checkpoint (default: the shipped one)"),
+    method: str = typer.Option(None, help=f"shipped model to use: {', '.join(METHODS)}"),
+    query_spacing: float = typer.Option(1.0, help="one query per this much walking (m)"),
+    device: str = typer.Option("cpu", help="cpu or cuda"),
+):
+    """Place-recognition recall@1 / recall@1% of camera frames against the map database."""
+    from ..dataset import Dataset
+    from ..loc.map_build import build_map_database
+    from ..loc.recall_eval import evaluate_recall, recall_markdown
+
+    dataset = Dataset.open(data)
+    model, config, path = _load_model(ckpt, method, device)
+    with progress_bar() as bar:
+        progress = RichProgress(bar)
+        db = build_map_database(dataset, model, progress=progress,
+                                meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
+        result = evaluate_recall(dataset, model, out, query_spacing, progress, database=db,
+                                 method=method or config.name)  # fmt: skip
+    console.print(recall_markdown(result), highlight=False)
+    console.print(f"written to [bold]{out}[/bold]")

@@ -1,0 +1,135 @@
+"""Score a localization run folder against ground truth: ``evaluate_run(run_dir, gt_path)``.
+
+Conventions (see ``trajectory_metrics``): the fused trajectory ``fused.tum`` is already in the
+map frame, so its APE uses **no alignment at all**; the VO-only baseline ``vo.tum`` has no
+metric scale nor map frame, so it is scored with **Sim(3) alignment per VO segment**
+(length-weighted over segments, as ``evaluate_vo``). RPE is over ``delta_m`` metres.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from ..geometry import Trajectory, read_tum
+from .trajectory_metrics import ape, rpe
+
+logger = logging.getLogger(__name__)
+
+MAX_DIFF_SEC = 0.01  # timestamp association tolerance (evo's default for TUM files)
+
+
+def evaluate_run(run_dir: str | Path, gt_path: str | Path, delta_m: float = 10.0) -> dict:
+    """APE / RPE of ``run_dir``'s ``fused.tum`` (no alignment) and ``vo.tum`` (Sim(3) per
+    segment) against ``gt_path`` (TUM, one pose per frame); writes ``run_dir/eval.json``.
+
+    Keys: ``fused`` (``ape``, ``rpe``, ``n_poses``, ``localized_fraction``, ``note``),
+    ``fused_keyframes`` (the back end's final keyframe estimates, when present), ``vo``
+    (``ape_rmse_m``, ``rpe_percent``, ``tracked_fraction``, per ``segments``) and
+    ``ape_ratio_fused_to_vo``.
+    """
+    from ..vo.run import evaluate_vo
+
+    run_dir, gt_path = Path(run_dir), Path(gt_path)
+    if not run_dir.is_dir():
+        raise DataError(f"{run_dir}: run folder not found")
+    traj_gt = read_tum(gt_path)
+    result: dict = {"run_dir": str(run_dir), "gt": str(gt_path), "delta_m": delta_m,
+                    "alignment": {"fused": "none", "vo": "sim3 per segment"}}  # fmt: skip
+    result["fused"] = _score_map_frame(run_dir / "fused.tum", traj_gt, delta_m)
+    if (run_dir / "fused_keyframes.tum").is_file():
+        result["fused_keyframes"] = _score_map_frame(
+            run_dir / "fused_keyframes.tum", traj_gt, delta_m
+        )
+    vo = evaluate_vo(run_dir, gt_path, delta_m)
+    result["vo"] = {
+        "ape_rmse_m": vo["overall"]["ape_rmse_m"],
+        "rpe_percent": vo["overall"]["rpe_percent"],
+        "tracked_fraction": vo["overall"]["tracked_fraction"],
+        "n_segments": vo["overall"]["n_segments"],
+        "segments": vo["segments"],
+    }
+    fused_ape = (result["fused"]["ape"] or {}).get("rmse_m")
+    vo_ape = result["vo"]["ape_rmse_m"]
+    result["ape_ratio_fused_to_vo"] = (
+        fused_ape / vo_ape if fused_ape is not None and vo_ape else None
+    )
+    (run_dir / "eval.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _score_map_frame(path: Path, traj_gt: Trajectory, delta_m: float) -> dict:
+    """APE and RPE without alignment of a map-frame TUM file; missing / empty -> a note."""
+    from evo.core.geometry import GeometryException
+
+    row = {"path": str(path), "n_poses": 0, "localized_fraction": 0.0, "ape": None, "rpe": None,
+           "note": None}  # fmt: skip
+    if not path.is_file() or not path.read_text().strip():
+        row["note"] = "no localized poses" if path.is_file() else "file not found"
+        return row
+    traj = read_tum(path)
+    row["n_poses"] = len(traj)
+    row["localized_fraction"] = len(traj) / max(len(traj_gt), 1)
+    try:
+        row["ape"] = ape(traj_gt, traj, alignment="none", max_diff_sec=MAX_DIFF_SEC).as_dict()
+    except DataError as exc:
+        row["note"] = str(exc)
+        return row
+    if traj.path_length_m() < delta_m:
+        row["note"] = f"too short for RPE ({traj.path_length_m():.1f} m < {delta_m:g} m)"
+        return row
+    try:
+        result = rpe(traj_gt, traj, delta_m=delta_m, alignment="none", max_diff_sec=MAX_DIFF_SEC)
+        row["rpe"] = result.as_dict()
+    except (DataError, GeometryException) as exc:
+        row["note"] = f"RPE: {exc}"
+    return row
+
+
+def nearest_in_time(
+    t_ref_sec: np.ndarray, t_sec: np.ndarray, max_diff_sec: float = MAX_DIFF_SEC
+) -> np.ndarray:
+    """Index ``[N]`` of the nearest of ``t_ref_sec`` (increasing) for each of ``t_sec``;
+    -1 where none is within ``max_diff_sec``."""
+    t_ref_sec, t_sec = np.asarray(t_ref_sec, float), np.asarray(t_sec, float)
+    if not len(t_ref_sec):
+        return np.full(len(t_sec), -1)
+    j = np.clip(np.searchsorted(t_ref_sec, t_sec), 1, max(len(t_ref_sec) - 1, 1))
+    left, j = np.maximum(j - 1, 0), np.minimum(j, len(t_ref_sec) - 1)
+    idx = np.where(np.abs(t_sec - t_ref_sec[left]) <= np.abs(t_ref_sec[j] - t_sec), left, j)
+    return np.where(np.abs(t_ref_sec[idx] - t_sec) <= max_diff_sec, idx, -1)
+
+
+def position_errors_m(
+    traj_gt: Trajectory, traj_est: Trajectory, max_diff_sec: float = MAX_DIFF_SEC
+) -> np.ndarray:
+    """Position error ``[N]`` (m, no alignment) of each pose of ``traj_est`` against the
+    ground-truth pose nearest in time; NaN where none is within ``max_diff_sec``."""
+    idx = nearest_in_time(traj_gt.t_sec, traj_est.t_sec, max_diff_sec)
+    err = np.full(len(traj_est), np.nan)
+    ok = idx >= 0
+    err[ok] = np.linalg.norm(traj_est.positions_xyz[ok] - traj_gt.positions_xyz[idx[ok]], axis=1)
+    return err
+
+
+def sim3_aligned(traj_gt: Trajectory, traj_est: Trajectory) -> Trajectory | None:
+    """``traj_est`` (its poses that match the ground truth in time) Sim(3)-aligned to
+    ``traj_gt`` as ``evo_ape -as`` aligns it; None when it cannot be aligned."""
+    from evo.core import sync
+    from evo.core.geometry import GeometryException
+    from evo.core.sync import SyncException
+
+    try:
+        ref, est = sync.associate_trajectories(
+            traj_gt.to_evo(), traj_est.to_evo(), max_diff=MAX_DIFF_SEC
+        )
+        if ref.num_poses < 3:
+            return None
+        est.align(ref, correct_scale=True)
+    except (SyncException, GeometryException):
+        return None
+    return Trajectory(np.asarray(est.timestamps), np.asarray(est.poses_se3))

@@ -1,0 +1,211 @@
+"""Offline entry point of online localization: ``localize(sequence, db, model, config, out)``.
+
+Plays a sequence frame by frame through a ``Localizer`` (exactly as live: each frame sees
+only the past) and writes the run folder::
+
+    fused.tum              T_world_cam of every frame localized online (map frame, metres)
+    fused_keyframes.tum    the back end's final keyframe estimates (smoothed, for reference)
+    vo.tum, vo_keyframes.json   the VO-only baseline (``write_vo_results``)
+    priors.txt             the retrieval priors used (``t x y z sigma_m``, ``write_priors``)
+    timing.json            ms per stage per frame, mean / p95, real-time factor
+    localize_config.yaml   the resolved config
+    metrics.json           run statistics; with ground truth also ``evaluate_run``'s scores
+    eval.json, poses_gt.tum, trajectory_top.png, ape_colormap.png   (with ground truth)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import resource
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..backend import PriorSet, write_priors
+from ..config import save_config
+from ..dataset import Sequence
+from ..evaluation.plots import plot_ape_colormap, plot_trajectory_top
+from ..evaluation.run_eval import (
+    MAX_DIFF_SEC,
+    evaluate_run,
+    nearest_in_time,
+    position_errors_m,
+    sim3_aligned,
+)
+from ..geometry import Trajectory, write_tum
+from ..models.base import DescriptorModel
+from ..models.factory import resolve_device
+from ..progress import NoProgress, Progress
+from ..vo import write_vo_results
+from ..vo.config import adapt_to_width
+from .config import LocalizeConfig
+from .database import MapDatabase
+from .localizer import STAGES, Localizer, StepResult, get_localizer
+
+logger = logging.getLogger(__name__)
+
+FrameCallback = Callable[[StepResult, float | None], None]
+
+
+def localize(
+    sequence: Sequence,
+    db: MapDatabase,
+    model: DescriptorModel,
+    config: LocalizeConfig,
+    out_dir: Path,
+    progress: Progress | None = None,
+    gt: Trajectory | None = None,
+    on_frame: FrameCallback | None = None,
+    max_frames: int | None = None,
+) -> Path:
+    """Localize every frame of ``sequence`` (the first ``max_frames``) in the map ``db`` and
+    write the run folder ``out_dir`` (layout in the module docstring); returns it.
+
+    ``gt`` (``T_world_cam`` per frame, e.g. ``sequence.poses_gt``) enables the metrics and
+    plots and the running error passed to ``on_frame(step, position_error_m or None)``,
+    called after every frame. Timings exclude image decoding.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cam = sequence.meta.camera
+    config = config.model_copy(update={"vo": adapt_to_width(config.vo, cam.width)})
+    save_config(config, out_dir / "localize_config.yaml")
+    torch.set_num_threads(config.threads)
+    model = model.to(resolve_device(config.device)).eval()
+    localizer = get_localizer(config, model, db, cam.width, cam.height)
+    n = len(sequence) if max_frames is None else min(max_frames, len(sequence))
+    advance = (progress or NoProgress()).task(f"localize {sequence.name}", n)
+    gt_index = None if gt is None else nearest_in_time(gt.t_sec, sequence.poses_gt.t_sec[:n])
+    steps: list[StepResult] = []
+    cpu_ms = np.zeros(n)
+    for i in range(n):
+        image = sequence.load_image(i)
+        cpu_start = time.process_time()
+        step = localizer.step(image, float(sequence.poses_gt.t_sec[i]))
+        cpu_ms[i] = 1000.0 * (time.process_time() - cpu_start)
+        steps.append(step)
+        error_m = None
+        if step.localized and gt_index is not None and gt_index[i] >= 0:
+            p_gt = gt.T_world_cam[gt_index[i], :3, 3]
+            error_m = float(np.linalg.norm(step.T_world_cam[:3, 3] - p_gt))
+        if on_frame is not None:
+            on_frame(step, error_m)
+        advance(1)
+    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # before eval
+    fused, timing = _write_results(out_dir, localizer, steps, cpu_ms, cam.rate_hz)
+    metrics = _run_stats(sequence, steps, localizer, timing)
+    if gt is not None:
+        write_tum(out_dir / "poses_gt.tum", gt)
+        metrics["eval"] = evaluate_run(out_dir, out_dir / "poses_gt.tum")
+        _write_plots(out_dir, gt, fused, sequence.name)
+    metrics["peak_rss_mb"] = peak_rss_mb
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    logger.info("localize %s: %d/%d frames localized", sequence.name,
+                metrics["n_localized"], n)  # fmt: skip
+    return out_dir
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def _write_results(
+    out_dir: Path, localizer: Localizer, steps: list[StepResult], cpu_ms, rate_hz: float
+) -> tuple[Trajectory, dict]:
+    loc = [s for s in steps if s.localized]
+    fused = Trajectory(np.array([s.t_sec for s in loc]),
+                       np.array([s.T_world_cam for s in loc]).reshape(-1, 4, 4))  # fmt: skip
+    write_tum(out_dir / "fused.tum", fused)
+    keyframes, _ = localizer.backend.trajectory()
+    write_tum(out_dir / "fused_keyframes.tum", keyframes)
+    vo = localizer.vo
+    segments = {s: vo.trajectory(s) for s in range(vo.segment_id + 1)}
+    write_vo_results(out_dir, vo.keyframes, [s.vo for s in steps], segments)
+    used = [s for s in steps if s.retrieval is not None and s.retrieval.prior_xyz is not None]
+    priors = PriorSet(np.array([s.t_sec for s in used]),
+                      np.array([s.retrieval.prior_xyz for s in used]).reshape(-1, 3),
+                      np.array([s.retrieval.sigma_m for s in used]))  # fmt: skip
+    write_priors(out_dir / "priors.txt", priors)
+    timing = timing_summary(steps, rate_hz, cpu_ms)
+    (out_dir / "timing.json").write_text(json.dumps(timing, indent=1))
+    return fused, timing
+
+
+def timing_summary(
+    steps: list[StepResult], rate_hz: float, cpu_ms: np.ndarray | None = None
+) -> dict:
+    """Per stage mean / p95 / max wall-clock ms over all frames (``descriptor`` also over
+    the frames that ran it), the total per frame, and the real-time factor at ``rate_hz``
+    (sequence duration over processing time: > 1 is faster than real time). ``cpu_ms``
+    ``[N]``: process CPU time per frame (all threads), less disturbed by other jobs on a
+    shared machine; gives ``cpu_ms`` and ``realtime_factor_cpu``."""
+    ms = np.array([[s.timing_ms[k] for k in STAGES] for s in steps]).reshape(-1, len(STAGES))
+    total = ms.sum(axis=1)
+
+    def stats(values: np.ndarray) -> dict:
+        if not len(values):
+            return {"mean": None, "p95": None, "max": None, "n": 0}
+        return {"mean": float(values.mean()), "p95": float(np.percentile(values, 95)),
+                "max": float(values.max()), "n": int(len(values))}  # fmt: skip
+
+    ran = ms[:, STAGES.index("descriptor")] > 0
+    total_sec = float(total.sum()) / 1000.0
+    cpu_sec = float(np.sum(cpu_ms)) / 1000.0 if cpu_ms is not None else 0.0
+    return {
+        "rate_hz": rate_hz,
+        "n_frames": len(steps),
+        "stages": list(STAGES),
+        "per_stage_ms": {k: stats(ms[:, i]) for i, k in enumerate(STAGES)},
+        "descriptor_ms_when_run": stats(ms[ran, STAGES.index("descriptor")]),
+        "total_ms": stats(total),
+        "realtime_factor": (len(steps) / rate_hz) / total_sec if total_sec > 0 else None,
+        "cpu_ms": stats(np.asarray(cpu_ms if cpu_ms is not None else [], dtype=float)),
+        "realtime_factor_cpu": (len(steps) / rate_hz) / cpu_sec if cpu_sec > 0 else None,
+        "frames_columns": ["frame_index", *STAGES],
+        "frames": [[s.frame_index, *(round(s.timing_ms[k], 3) for k in STAGES)] for s in steps],
+    }
+
+
+def _run_stats(sequence: Sequence, steps: list[StepResult], loc: Localizer, timing: dict):
+    queries = [s.retrieval for s in steps if s.retrieval is not None]
+    n_loc = sum(s.localized for s in steps)
+    return {
+        "sequence": sequence.name,
+        "condition": sequence.meta.condition,
+        "resolution": [sequence.meta.camera.width, sequence.meta.camera.height],
+        "n_frames": len(steps),
+        "n_localized": n_loc,
+        "localized_fraction": n_loc / max(len(steps), 1),
+        "n_keyframes": len(loc.vo.keyframes),
+        "n_queries": {
+            "global": sum(q.mode == "global" for q in queries),
+            "gated": sum(q.mode == "gated" for q in queries),
+        },  # fmt: skip
+        "n_priors": sum(q.prior_xyz is not None for q in queries),
+        "backend": dataclasses.asdict(loc.backend.stats),
+        "scale_per_segment": loc.backend.alignment_scales(),
+        "mean_ms_per_frame": timing["total_ms"]["mean"],
+        "realtime_factor": timing["realtime_factor"],
+        "realtime_factor_cpu": timing["realtime_factor_cpu"],
+    }
+
+
+def _write_plots(out_dir: Path, gt: Trajectory, fused: Trajectory, name: str) -> None:
+    from ..evaluation.trajectory_metrics import split_by_segment
+    from ..vo.results import read_vo_trajectory
+
+    vo_aligned = []
+    if (out_dir / "vo.tum").read_text().strip():
+        traj_vo, segment_ids = read_vo_trajectory(out_dir)
+        for seg in split_by_segment(traj_vo, segment_ids).values():
+            aligned = sim3_aligned(gt, seg)
+            if aligned is not None:
+                vo_aligned.append(aligned)
+    plot_trajectory_top(out_dir / "trajectory_top.png", gt, fused, vo_aligned, title=name)
+    errors = position_errors_m(gt, fused, MAX_DIFF_SEC) if len(fused) else None
+    plot_ape_colormap(out_dir / "ape_colormap.png", gt, fused, errors,
+                      title=f"{name}: fused position error (no alignment)")  # fmt: skip

@@ -1,0 +1,1 @@
+"""Recipes: the stage functions called in a row (the demo, benchmark harnesses)."""

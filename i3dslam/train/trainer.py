@@ -1,0 +1,371 @@
+"""``train``: fit a descriptor model on a dataset's train traversals, resumably.
+
+    samples = load_training_samples(...)        # decode + rotate + project once, cached
+    stage 1 (models with a transfer): L_Transfer on paired (image, projection), D_beta steps
+    stage 2: NetVLAD k-means init, then L_Joint = L_Transfer + L_Domain + L_View on tuples,
+             hard negatives re-mined from all samples' descriptors every epoch
+    save_checkpoint(out_ckpt, ...)               # + loss curve PNG + resolved config
+
+After every ``checkpoint_every`` epochs the whole run state (weights, optimizers, random
+generators, loss history, epochs done) goes to ``<out_ckpt>.state``; ``train`` resumes from
+it when it exists and was made with the same config, and returns at once when that state
+says the run is complete.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..config import save_config
+from ..dataset import Dataset
+from ..errors import ConfigError
+from ..models import DescriptorModel, ModelConfig, get_model, save_checkpoint
+from ..models.losses import (
+    domain_loss,
+    gan_discriminator_loss,
+    joint_loss,
+    transfer_loss,
+    view_loss,
+)
+from ..progress import NoProgress, Progress
+from .config import AugmentConfig, StageConfig, TrainConfig
+from .history import epoch_means, plot_history
+from .netvlad_init import describe_all_samples, init_netvlad_clusters
+from .tuples import (
+    TrainingSamples,
+    TupleSampler,
+    cache_key,
+    hard_negative_candidates,
+    load_training_samples,
+)
+
+logger = logging.getLogger(__name__)
+
+STATE_FORMAT = "i3dslam-train-state"
+STAGES = ("transfer", "descriptor")
+
+
+def state_path(out_ckpt: Path) -> Path:
+    return out_ckpt.with_name(out_ckpt.name + ".state")
+
+
+def samples_cache_path(out_ckpt: Path, dataset: Dataset) -> Path:
+    """The training-sample cache: next to the checkpoint, one per dataset."""
+    return out_ckpt.parent / f"samples_{dataset.root.resolve().name}.npz"
+
+
+def fit_model_config(config: ModelConfig, n_conditions: int) -> ModelConfig:
+    """``config`` with the condition classifier sized to the dataset's train conditions."""
+    if config.transfer.n_conditions == n_conditions:
+        return config
+    transfer = config.transfer.model_copy(update={"n_conditions": n_conditions})
+    return ModelConfig.model_validate({**config.model_dump(), "transfer": transfer.model_dump()})
+
+
+@dataclass
+class RunState:
+    """Everything a resumed run needs besides the config and the data."""
+
+    epochs_done: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STAGES, 0))
+    history: list[dict] = field(default_factory=list)
+    train_seconds: float = 0.0
+
+
+class Trainer:
+    """Holds model, optimizers and random generators of one run; one method per epoch kind."""
+
+    def __init__(self, config: TrainConfig, samples: TrainingSamples, device: torch.device):
+        self.config, self.samples, self.device = config, samples, device
+        self.model_config = fit_model_config(config.model, len(samples.condition_names))
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.model: DescriptorModel = get_model(self.model_config, device)
+        self.model.train()
+        has_t = self.model.has_transfer
+        t, d = config.transfer_stage, config.descriptor_stage
+        gen = self.model.generator_parameters() if has_t else list(self.model.parameters())
+        self.optimizers = {
+            "descriptor": torch.optim.Adam(gen, lr=d.lr, weight_decay=d.weight_decay),
+        }
+        if has_t:
+            self.optimizers["transfer"] = torch.optim.Adam(
+                self.model.transfer.generator_parameters(), lr=t.lr, weight_decay=t.weight_decay
+            )
+            # One discriminator optimizer for both stages (stage 2 keeps L_GAN in L_Transfer).
+            self.optimizers["discriminator"] = torch.optim.Adam(
+                self.model.discriminator_parameters(), lr=t.lr_discriminator, betas=(0.5, 0.999)
+            )
+        tc, dc = config.tuples, config.data
+        self.sampler = TupleSampler(samples, dc.d_pos_m, dc.d_neg_m, tc.n_rot, tc.n_pos, tc.n_neg)
+
+    def set_learning_rates(self, stage: str, stage_cfg: StageConfig, epoch: int) -> None:
+        for group in self.optimizers[stage].param_groups:
+            group["lr"] = stage_cfg.lr_at(stage_cfg.lr, epoch)
+        if "discriminator" in self.optimizers and stage == "transfer":
+            for group in self.optimizers["discriminator"].param_groups:
+                group["lr"] = stage_cfg.lr_at(stage_cfg.lr_discriminator, epoch)
+
+    # ------------------------------------------------------------------ batches
+
+    def _images(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
+        x = self.samples.image_batch(sample.reshape(-1), rotation.reshape(-1))
+        if self.config.augment.enabled:
+            x = photometric_jitter(x, self.config.augment, self.rng)
+        return torch.from_numpy(x).to(self.device)
+
+    def _ranges(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
+        y = self.samples.range_batch(sample.reshape(-1), rotation.reshape(-1))
+        return torch.from_numpy(y).to(self.device)
+
+    def _labels(self, sample: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(self.samples.condition[sample]).to(self.device)
+
+    def _epoch_batches(self, pool: np.ndarray, stage: StageConfig) -> list[np.ndarray]:
+        n = stage.samples_per_epoch or len(pool)
+        order = np.concatenate([self.rng.permutation(pool) for _ in range(-(-n // len(pool)))])
+        order = order[:n]
+        return [order[i : i + stage.batch_size] for i in range(0, n, stage.batch_size)]
+
+    def _discriminator_step(self, y: torch.Tensor, y_hat: torch.Tensor) -> float:
+        opt = self.optimizers["discriminator"]
+        opt.zero_grad(set_to_none=True)
+        loss = gan_discriminator_loss(
+            self.model.discriminate(y), self.model.discriminate(y_hat.detach()),
+            self.config.loss.gan_kind,
+        )  # fmt: skip
+        loss.backward()
+        opt.step()
+        return float(loss.detach())
+
+    # ------------------------------------------------------------------ stage 1
+
+    def transfer_epoch(self, advance) -> list[dict[str, float]]:
+        """L_Transfer on paired images and projections at random rotations."""
+        cfg, opt, steps = self.config.loss, self.optimizers["transfer"], []
+        for batch in self._epoch_batches(np.arange(len(self.samples)), self.config.transfer_stage):
+            rot = self.rng.integers(0, self.samples.n_rotations, len(batch))
+            x, y = self._images(batch, rot), self._ranges(batch, rot)
+            out = self.model.transfer_forward(x, y)
+            terms = transfer_loss(out, x, y, self._labels(batch), cfg)
+            opt.zero_grad(set_to_none=True)
+            terms["total"].backward()
+            opt.step()
+            step = {k: float(v.detach()) for k, v in terms.items()}
+            if cfg.uses_gan:
+                step["discriminator"] = self._discriminator_step(y, out["range_pred"])
+            steps.append(step)
+            advance(len(batch))
+        return steps
+
+    # ------------------------------------------------------------------ stage 2
+
+    def mine_hard_negatives(self) -> None:
+        desc_image, desc_range = describe_all_samples(self.model, self.samples, self.device)
+        pool = self.config.tuples.hard_pool
+        self.sampler.set_hard_negatives(
+            hard_negative_candidates(self.sampler, desc_image, desc_range, pool)
+        )
+
+    def descriptor_epoch(self, advance) -> list[dict[str, float]]:
+        """L_Joint on tuples S = [S_a, {S_rot}, {S_pos}, {S_neg}] in both domains."""
+        cfg, opt, steps = self.config.loss, self.optimizers["descriptor"], []
+        stage = self.config.descriptor_stage
+        for anchors in self._epoch_batches(self.sampler.anchors, stage):
+            t = self.sampler.sample(anchors, self.rng)
+            B = len(anchors)
+            R, P, N = (p[0].shape[1] for p in (t.rotated, t.positives, t.negatives))
+            parts = (t.anchor, t.rotated, t.positives, t.negatives)
+            sample = np.concatenate([p[0].reshape(-1) for p in parts])
+            rotation = np.concatenate([p[1].reshape(-1) for p in parts])
+            x, y = self._images(sample, rotation), self._ranges(sample, rotation)
+            terms: dict[str, torch.Tensor] = {}
+            transfer_total = None
+            if self.model.has_transfer:
+                out = self.model.transfer_forward(x[:B], y[:B])
+                t_terms = transfer_loss(out, x[:B], y[:B], self._labels(anchors), cfg)
+                transfer_total = t_terms.pop("total")
+                terms.update(t_terms)
+                # describe_images(x) = head(y_hat): reuse the anchors' y_hat
+                desc_x = torch.cat([self.model.head(out["range_pred"]),
+                                    self.model.describe_images(x[B:])])  # fmt: skip
+            else:
+                desc_x = self.model.describe_images(x)
+            desc_y = self.model.describe_ranges(y)
+            xa, xr, xp, xn = _split(desc_x, B, R, P, N)
+            ya, yr, yp, yn = _split(desc_y, B, R, P, N)
+            terms["view"] = view_loss(xa, xr, xp, xn, cfg.margin_rot, cfg.margin_pos) + view_loss(
+                ya, yr, yp, yn, cfg.margin_rot, cfg.margin_pos
+            )
+            terms["domain"] = domain_loss(xa, ya, yp, yn, cfg.margin_domain_same,
+                                          cfg.margin_domain_pos)  # fmt: skip
+            total = joint_loss(transfer_total, terms["domain"], terms["view"], cfg)
+            opt.zero_grad(set_to_none=True)
+            total.backward()
+            opt.step()
+            step = {k: float(v.detach()) for k, v in terms.items()} | {
+                "total": float(total.detach())
+            }
+            if self.model.has_transfer and cfg.uses_gan:
+                step["discriminator"] = self._discriminator_step(y[:B], out["range_pred"])
+            steps.append(step)
+            advance(len(anchors))
+        return steps
+
+    # ------------------------------------------------------------------ state
+
+    def state_dict(self, run: RunState, config_json: str) -> dict:
+        return {
+            "format": STATE_FORMAT,
+            "config_json": config_json,
+            "model": self.model.state_dict(),
+            "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
+            "numpy_rng": json.dumps(self.rng.bit_generator.state),
+            "torch_rng": torch.get_rng_state(),
+            "epochs_done": dict(run.epochs_done),
+            "history": json.dumps(run.history),
+            "train_seconds": run.train_seconds,
+        }
+
+    def load_state_dict(self, state: dict) -> RunState:
+        self.model.load_state_dict(state["model"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state["optimizers"][k])
+        self.rng.bit_generator.state = json.loads(state["numpy_rng"])
+        torch.set_rng_state(state["torch_rng"])
+        return RunState(dict(state["epochs_done"]), json.loads(state["history"]),
+                        float(state["train_seconds"]))  # fmt: skip
+
+
+def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
+    """Jitter images ``[B, 3, H, W]`` float32 in [0, 1] (see ``AugmentConfig``)."""
+    B = len(x)
+    on = rng.uniform(size=B) < cfg.probability
+    lo, hi = np.log(cfg.brightness)
+    b = np.where(on, np.exp(rng.uniform(lo, hi, B)), 1.0)
+    gamma = np.where(on, rng.uniform(*cfg.gamma, B), 1.0)
+    gain = np.where(on[:, None], rng.uniform(1 - cfg.channel_gain, 1 + cfg.channel_gain, (B, 3)), 1)
+    c = np.where(on, rng.uniform(*cfg.contrast, B), 1.0)
+    sigma = np.where(on, rng.uniform(0, cfg.noise_sigma, B), 0.0)
+    mean = x.mean(axis=(1, 2, 3), keepdims=True)
+    x = np.clip(mean + c[:, None, None, None] * (x - mean), 0, 1) ** gamma[:, None, None, None]
+    x = x * (b[:, None] * gain)[:, :, None, None]
+    x = x + sigma[:, None, None, None] * rng.standard_normal(x.shape)
+    return np.clip(x, 0.0, 1.0).astype(np.float32)
+
+
+def _split(desc: torch.Tensor, B: int, R: int, P: int, N: int):
+    """``[B (1 + R + P + N) x D]`` -> anchor ``[B x D]``, ``[B x R|P|N x D]`` (None if empty)."""
+    D = desc.shape[1]
+    a, r, p, n = torch.split(desc, [B, B * R, B * P, B * N])
+    return (a, *(t.reshape(B, -1, D) if t.numel() else None for t in (r, p)), n.reshape(B, N, D))
+
+
+def _save_state(path: Path, state: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
+def _load_state(path: Path, config_json: str) -> dict | None:
+    if not path.is_file():
+        return None
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds on a bad file
+        raise ConfigError(f"{path}: unreadable training state ({type(exc).__name__}); "
+                          "delete it to start over") from None  # fmt: skip
+    if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+        raise ConfigError(f"{path}: not an i3dslam training state; delete it to start over")
+    if state["config_json"] != config_json:
+        raise ConfigError(f"{path}: made with a different training config or dataset; "
+                          "delete it or train without resuming")  # fmt: skip
+    return state
+
+
+def train(
+    dataset_dir: Path,
+    config: TrainConfig,
+    out_ckpt: Path,
+    progress: Progress | None = None,
+    resume: bool = True,
+) -> Path:
+    """Train ``config.model`` on the train traversals of ``dataset_dir``; write ``out_ckpt``.
+
+    Also writes, next to it: ``<out_ckpt>.state`` (resumable run state),
+    ``<stem>_config.yaml`` (the resolved config), ``<stem>_loss.png`` (loss curves) and
+    the training-sample cache ``samples_<dataset>.npz``. Returns ``out_ckpt``.
+    """
+    progress = progress or NoProgress()
+    out_ckpt = Path(out_ckpt)
+    torch.set_num_threads(config.threads)
+    from ..models.factory import resolve_device
+
+    device = resolve_device(config.device)
+    dataset = Dataset.open(dataset_dir)
+    if config.model.height != config.model.width:
+        raise ConfigError(
+            f"model inputs are square, got {config.model.height}x{config.model.width}"
+        )
+    samples_key = cache_key(dataset, config.data, config.model.height)
+    samples = load_training_samples(dataset, config.data, samples_cache_path(out_ckpt, dataset),
+                                    config.model.height, progress)  # fmt: skip
+    trainer = Trainer(config, samples, device)
+    # The state belongs to this config and these training samples (wherever the dataset lives).
+    identity = config.model_dump(mode="json", exclude={"device", "threads", "checkpoint_every"})
+    config_json = json.dumps([identity, samples_key], sort_keys=True)
+    state_file = state_path(out_ckpt)
+    state = _load_state(state_file, config_json) if resume else None
+    run = trainer.load_state_dict(state) if state is not None else RunState()
+    if state is not None:
+        logger.info("resuming from %s (epochs done: %s)", state_file, run.epochs_done)
+    save_config(config, out_ckpt.with_name(out_ckpt.stem + "_config.yaml"))
+
+    epochs = {"transfer": config.transfer_stage.epochs if trainer.model.has_transfer else 0,
+              "descriptor": config.descriptor_stage.epochs}  # fmt: skip
+    for stage in STAGES:
+        stage_cfg = config.transfer_stage if stage == "transfer" else config.descriptor_stage
+        for epoch in range(run.epochs_done[stage], epochs[stage]):
+            t0 = time.perf_counter()
+            trainer.set_learning_rates(stage, stage_cfg, epoch)
+            if stage == "transfer":
+                n = config.transfer_stage.samples_per_epoch or len(samples)
+                advance = progress.task(f"transfer epoch {epoch + 1}/{epochs[stage]}", n)
+                steps = trainer.transfer_epoch(advance)
+            else:
+                if epoch == 0:
+                    init_netvlad_clusters(trainer.model, samples, device, config.seed)
+                elif config.tuples.mining == "hard":
+                    trainer.mine_hard_negatives()
+                n = config.descriptor_stage.samples_per_epoch or len(trainer.sampler.anchors)
+                advance = progress.task(f"descriptor epoch {epoch + 1}/{epochs[stage]}", n)
+                steps = trainer.descriptor_epoch(advance)
+            run.train_seconds += time.perf_counter() - t0
+            run.history.append({"stage": stage, "epoch": epoch, "losses": epoch_means(steps)})
+            run.epochs_done[stage] = epoch + 1
+            logger.info("%s epoch %d: %s", stage, epoch + 1, run.history[-1]["losses"])
+            last = epoch + 1 == epochs[stage]
+            if last or (epoch + 1) % config.checkpoint_every == 0:
+                _save_state(state_file, trainer.state_dict(run, config_json))
+
+    plot_history(run.history, out_ckpt.with_name(out_ckpt.stem + "_loss.png"))
+    extra = {
+        "loss_config": config.loss.model_dump(mode="json"),
+        "condition_names": list(samples.condition_names),
+        "train_config_json": config.model_dump_json(),
+        "dataset": str(dataset.root),
+        "train_sequences": list(samples.sequence_names),
+        "n_samples": len(samples),
+        "epochs": dict(run.epochs_done),
+        "train_seconds": round(run.train_seconds, 1),
+        "history": run.history,
+    }
+    save_checkpoint(out_ckpt, trainer.model.eval(), trainer.model_config, extra)
+    logger.info("checkpoint written to %s (%.0f s of training)", out_ckpt, run.train_seconds)
+    return out_ckpt

@@ -1,0 +1,347 @@
+"""Training samples and tuples from the train traversals of a dataset, cached as one ``.npz``.
+
+A *sample* is a frame of a train traversal, taken about every ``sample_spacing_m`` of
+walking. For each sample and each yaw rotation ``r`` in {0, step, ..., 360 - step} the cache
+holds
+
+* the image input ``[3 x H x W]`` (uint8): the full-resolution frame rotated by a circular
+  column shift (``roll_equirect``) *before* it is squeezed to the network input, so that
+  the rotation costs no resolution (30 deg = 85.3 columns of a 1024-wide frame, rounded to
+  whole columns; 5.3 columns of a 64-wide input would not be);
+* the map range projection ``[1 x H x W]`` (float16, normalized by ``max_range_m``) at the
+  sample's ground-truth pose turned by the same yaw, made by a *roll*: the map is projected
+  once at ``f`` times the width (``f`` makes every rotation a whole number of fine columns),
+  rolled like the image, and each run of ``f`` fine columns is reduced to its nearest
+  return. That equals a projection from the pose turned about the camera's own vertical
+  axis (the rotation ``roll_equirect`` applies to the image), costs one projection instead
+  of one per rotation, and matches ``yaw_rotated`` for a level camera.
+
+plus its position, traversal, frame and condition label (index into the sorted condition
+names of the train traversals). Decoding the full-resolution frames is the expensive part;
+it is done once per dataset and settings, with a progress bar.
+
+A *tuple* ``S = [S_a, {S_rot}, {S_pos}, {S_neg}]`` (``TupleSampler``) picks, for an anchor
+sample at a random rotation, ``n_rot`` other rotations of it, ``n_pos`` positives (samples
+of *other* traversals, i.e. other conditions, within ``d_pos_m``) and ``n_neg`` negatives
+(samples farther than ``d_neg_m``), each at a random rotation; the same indices give the
+tuple in both domains (images and range projections).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..dataset import Dataset
+from ..errors import DataError
+from ..loc.inputs import image_input, range_input
+from ..loc.map_build import spaced_frame_indices
+from ..progress import NoProgress, Progress
+from ..projection import MapProjector, roll_equirect
+from .config import DataConfig
+
+logger = logging.getLogger(__name__)
+
+CACHE_VERSION = 1
+
+
+@dataclass
+class TrainingSamples:
+    """Cached inputs of ``S`` samples at ``R`` rotations (see the module docstring).
+
+    images ``[S, R, 3, H, W]`` uint8; ranges ``[S, R, 1, H, W]`` float16 in [0, 1];
+    positions_xyz ``[S, 3]``; sequence_index, frame_index, condition ``[S]`` int64;
+    sequence_names, condition_names: lists; rotations_deg ``[R]``.
+    """
+
+    images: np.ndarray
+    ranges: np.ndarray
+    positions_xyz: np.ndarray
+    sequence_index: np.ndarray
+    frame_index: np.ndarray
+    condition: np.ndarray
+    sequence_names: list[str]
+    condition_names: list[str]
+    rotations_deg: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.positions_xyz)
+
+    @property
+    def n_rotations(self) -> int:
+        return self.images.shape[1]
+
+    def image_batch(self, sample: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Images ``[*shape, 3, H, W]`` float32 in [0, 1] of index arrays of one shape."""
+        return self.images[sample, rotation].astype(np.float32) / 255.0
+
+    def range_batch(self, sample: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Normalized ranges ``[*shape, 1, H, W]`` float32 of index arrays of one shape."""
+        return self.ranges[sample, rotation].astype(np.float32)
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path: Path, key: str) -> Path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        names = json.dumps({"sequences": self.sequence_names, "conditions": self.condition_names})
+        np.savez(tmp, key=np.array(key), names=np.array(names), images=self.images,
+                 ranges=self.ranges, positions_xyz=self.positions_xyz,
+                 sequence_index=self.sequence_index, frame_index=self.frame_index,
+                 condition=self.condition, rotations_deg=self.rotations_deg)  # fmt: skip
+        tmp.replace(path)
+        return path
+
+    @staticmethod
+    def load(path: Path, key: str) -> TrainingSamples | None:
+        """The cache at ``path`` if it exists and was made with ``key``; else None."""
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                if str(f["key"]) != key:
+                    logger.info("%s: made with other settings, rebuilding", path)
+                    return None
+                names = json.loads(str(f["names"]))
+                return TrainingSamples(
+                    f["images"], f["ranges"], f["positions_xyz"], f["sequence_index"],
+                    f["frame_index"], f["condition"], names["sequences"], names["conditions"],
+                    f["rotations_deg"],
+                )  # fmt: skip
+        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+            logger.warning("%s: unreadable sample cache (%s), rebuilding", path, exc)
+            return None
+
+
+def cache_key(dataset: Dataset, config: DataConfig, size: int) -> str:
+    """What the cache depends on: the train traversals (names, conditions, poses), the map
+    and the data settings; not the folder's path, so a moved or linked dataset reuses it."""
+    h = hashlib.sha256()
+    for s in dataset.split("train"):
+        h.update(f"{s.name}|{s.meta.condition}|{len(s)}|".encode())
+        h.update(np.ascontiguousarray(s.poses_gt.T_world_cam).tobytes())
+    h.update(f"{len(dataset.map_points())}|{CACHE_VERSION}|{size}|".encode())
+    h.update(config.model_dump_json().encode())
+    return h.hexdigest()[:16]
+
+
+def fine_factor(width: int, n_rotations: int) -> int:
+    """Smallest ``f`` such that a turn of ``360 / n_rotations`` deg is whole columns of an
+    ``f * width`` wide equirect image."""
+    return n_rotations // math.gcd(width, n_rotations)
+
+
+def nearest_return_pool(range_m: np.ndarray, factor: int) -> np.ndarray:
+    """``[H, factor * W]`` ranges (0 = empty) -> ``[H, W]``: nearest return per run of
+    ``factor`` columns, i.e. the projection at width ``W`` (``pixel_index`` bins nest)."""
+    H, W_fine = range_m.shape
+    r = np.where(range_m > 0, range_m, np.inf).reshape(H, W_fine // factor, factor).min(axis=2)
+    return np.where(np.isfinite(r), r, 0.0).astype(np.float32)
+
+
+def sequence_key(seq, dataset: Dataset, config: DataConfig, size: int) -> str:
+    """What one traversal's part of the cache depends on."""
+    h = hashlib.sha256(f"{seq.name}|{len(seq)}|{len(dataset.map_points())}|".encode())
+    h.update(np.ascontiguousarray(seq.poses_gt.T_world_cam).tobytes())
+    h.update(f"{CACHE_VERSION}|{size}|{config.model_dump_json()}".encode())
+    return h.hexdigest()[:16]
+
+
+def sequence_samples(
+    seq, projector: MapProjector, config: DataConfig, size: int, advance
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frames ``[n]``, images ``[n, R, 3, H, W]`` uint8 and ranges ``[n, R, 1, H, W]``
+    float16 of one traversal's samples."""
+    rotations = np.radians(config.rotations_deg)
+    frames = spaced_frame_indices(seq.poses_gt.positions_xyz, config.sample_spacing_m)
+    images = np.zeros((len(frames), len(rotations), 3, size, size), np.uint8)
+    ranges = np.zeros((len(frames), len(rotations), 1, size, size), np.float16)
+    fine = fine_factor(size, len(rotations))
+    for i, frame in enumerate(frames):
+        rgb = seq.load_image(int(frame))  # decoding the full-resolution frame: the slow part
+        fine_m = projector.project(seq.poses_gt.T_world_cam[frame], config.max_range_m, size,
+                                   fine * size)  # fmt: skip
+        for r, yaw_rad in enumerate(rotations):
+            images[i, r] = np.round(image_input(roll_equirect(rgb, yaw_rad), size) * 255.0)
+            range_m = nearest_return_pool(roll_equirect(fine_m, yaw_rad), fine)
+            ranges[i, r] = range_input(range_m, config.max_range_m)
+        advance(1)
+    return frames, images, ranges
+
+
+def build_training_samples(
+    dataset: Dataset,
+    config: DataConfig,
+    size: int = 64,
+    progress: Progress | None = None,
+    parts_dir: Path | None = None,
+) -> TrainingSamples:
+    """Decode, rotate and project every sample of the train traversals (the slow part).
+
+    With ``parts_dir``, each traversal's samples are also kept there as they are made and
+    reused from there, so that an interrupted build (or one on a dataset whose traversals
+    are still being written) does not start over.
+    """
+    seqs = dataset.split("train")
+    if not seqs:
+        raise DataError(f"{dataset.root}: no train traversals in splits.yaml")
+    conditions = sorted({s.meta.condition for s in seqs})
+    projector = MapProjector(dataset.map_points())
+    n = sum(len(spaced_frame_indices(s.poses_gt.positions_xyz, config.sample_spacing_m))
+            for s in seqs)  # fmt: skip
+    advance = (progress or NoProgress()).task("training samples", n)
+    parts = []
+    for seq in seqs:
+        part = None
+        if parts_dir is not None:
+            part = parts_dir / f"{seq.name}_{sequence_key(seq, dataset, config, size)}.npz"
+        if part is not None and part.is_file():
+            with np.load(part) as f:
+                parts.append((f["frames"], f["images"], f["ranges"]))
+            advance(len(parts[-1][0]))
+            continue
+        parts.append(sequence_samples(seq, projector, config, size, advance))
+        if part is not None:
+            part.parent.mkdir(parents=True, exist_ok=True)
+            tmp = part.with_name(part.name + ".tmp.npz")
+            np.savez(tmp, frames=parts[-1][0], images=parts[-1][1], ranges=parts[-1][2])
+            tmp.replace(part)
+    seq_index = np.concatenate([np.full(len(p[0]), k, np.int64) for k, p in enumerate(parts)])
+    frame_index = np.concatenate([p[0] for p in parts]).astype(np.int64)
+    positions = np.stack([seqs[k].poses_gt.T_world_cam[f, :3, 3]
+                          for k, f in zip(seq_index, frame_index)])  # fmt: skip
+    condition = np.asarray([conditions.index(seqs[k].meta.condition) for k in seq_index], np.int64)
+    return TrainingSamples(
+        np.concatenate([p[1] for p in parts]), np.concatenate([p[2] for p in parts]),
+        positions, seq_index, frame_index, condition, [s.name for s in seqs], conditions,
+        np.asarray(config.rotations_deg),
+    )  # fmt: skip
+
+
+def load_training_samples(
+    dataset: Dataset,
+    config: DataConfig,
+    cache_path: Path,
+    size: int = 64,
+    progress: Progress | None = None,
+) -> TrainingSamples:
+    """The samples from ``cache_path`` if it fits ``dataset`` and ``config``, else build and
+    cache them there."""
+    key = cache_key(dataset, config, size)
+    samples = TrainingSamples.load(cache_path, key)
+    if samples is not None:
+        logger.info("training samples from cache %s", cache_path)
+        return samples
+    parts_dir = cache_path.with_name(cache_path.stem + "_parts")
+    samples = build_training_samples(dataset, config, size, progress, parts_dir)
+    samples.save(cache_path, key)
+    shutil.rmtree(parts_dir, ignore_errors=True)
+    logger.info("cached %d training samples at %s", len(samples), cache_path)
+    return samples
+
+
+# --------------------------------------------------------------------------- tuples
+
+
+@dataclass
+class TupleIndices:
+    """Sample and rotation indices of a batch of tuples: anchor ``[B]``, rotated ``[B, R]``,
+    positives ``[B, P]`` and negatives ``[B, N]``, each as ``(sample, rotation)`` arrays."""
+
+    anchor: tuple[np.ndarray, np.ndarray]
+    rotated: tuple[np.ndarray, np.ndarray]
+    positives: tuple[np.ndarray, np.ndarray]
+    negatives: tuple[np.ndarray, np.ndarray]
+
+
+class TupleSampler:
+    """Draws tuples from ``TrainingSamples``; anchors are the samples with enough of both."""
+
+    def __init__(
+        self,
+        samples: TrainingSamples,
+        d_pos_m: float,
+        d_neg_m: float,
+        n_rot: int = 1,
+        n_pos: int = 1,
+        n_neg: int = 2,
+    ) -> None:
+        self.samples = samples
+        self.n_rot, self.n_pos, self.n_neg = n_rot, n_pos, n_neg
+        xyz = samples.positions_xyz
+        tree = cKDTree(xyz)
+        near = tree.query_ball_point(xyz, d_pos_m)
+        not_far = tree.query_ball_point(xyz, d_neg_m)
+        seq = samples.sequence_index
+        self.positives = [np.asarray([j for j in js if seq[j] != seq[i]], np.int64)
+                          for i, js in enumerate(near)]  # fmt: skip
+        everyone = np.arange(len(samples))
+        self.negatives = [np.setdiff1d(everyone, js) for js in not_far]
+        ok = [i for i in range(len(samples))
+              if len(self.negatives[i]) and (n_pos == 0 or len(self.positives[i]))]  # fmt: skip
+        self.anchors = np.asarray(ok, np.int64)
+        if not len(self.anchors):
+            raise DataError(
+                f"no training tuples: no sample has a positive of another traversal within "
+                f"{d_pos_m} m and a negative beyond {d_neg_m} m (dataset too small?)"
+            )
+        self.hard_negatives: list[np.ndarray] | None = None
+
+    def set_hard_negatives(self, hard: list[np.ndarray] | None) -> None:
+        """Per sample, negatives ordered hardest first (from ``hard_negative_candidates``)."""
+        self.hard_negatives = hard
+
+    def sample(self, anchors: np.ndarray, rng: np.random.Generator) -> TupleIndices:
+        B, R = len(anchors), self.samples.n_rotations
+        rot_a = rng.integers(0, R, B)
+        # Other rotations of the anchor: distinct offsets from the anchor's rotation.
+        n_rot = min(self.n_rot, R - 1)
+        offsets = np.zeros((B, n_rot), np.int64)
+        for b in range(B if n_rot else 0):
+            offsets[b] = rng.choice(np.arange(1, R), n_rot, replace=False)
+        rot_r = (rot_a[:, None] + offsets) % R
+        pos = np.stack([rng.choice(self.positives[a], self.n_pos) for a in anchors]) \
+            if self.n_pos else np.zeros((B, 0), np.int64)  # fmt: skip
+        neg = np.stack([self._negatives(a, rng) for a in anchors])
+        return TupleIndices(
+            (anchors, rot_a),
+            (np.repeat(anchors[:, None], rot_r.shape[1], 1), rot_r),
+            (pos, rng.integers(0, R, pos.shape)),
+            (neg, rng.integers(0, R, neg.shape)),
+        )
+
+    def _negatives(self, a: int, rng: np.random.Generator) -> np.ndarray:
+        if self.hard_negatives is None:
+            return rng.choice(self.negatives[a], self.n_neg)
+        n_hard = (self.n_neg + 1) // 2  # the rest stay random: hard-only mining collapses
+        hard = rng.choice(self.hard_negatives[a], n_hard)
+        return np.concatenate([hard, rng.choice(self.negatives[a], self.n_neg - n_hard)])
+
+
+def hard_negative_candidates(
+    sampler: TupleSampler, desc_image: np.ndarray, desc_range: np.ndarray, pool: int
+) -> list[np.ndarray]:
+    """Per sample, its ``pool`` negatives whose range descriptors are nearest to the sample's
+    image descriptor (the confusions that cross-domain retrieval would make).
+
+    Args:
+        desc_image, desc_range: ``[S, D]`` descriptors of all samples (rotation 0).
+    """
+    sims = desc_image @ desc_range.T  # [S, S]
+    out = []
+    for i, negs in enumerate(sampler.negatives):
+        if not len(negs):
+            out.append(negs)
+            continue
+        k = min(pool, len(negs))
+        order = np.argpartition(-sims[i, negs], k - 1)[:k]
+        out.append(negs[order])
+    return out

@@ -1,0 +1,172 @@
+"""Online localization on the tiny simulated campus: the full loop with an oracle place
+recognizer (proves VO + retrieval + iSAM2 localize in the map frame), the run folder's files,
+and that frames are never given a pose they did not earn."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from i3dslam.backend import read_priors
+from i3dslam.config import load_config
+from i3dslam.dataset import Dataset
+from i3dslam.errors import DataError
+from i3dslam.evaluation.trajectory_metrics import ape
+from i3dslam.geometry import read_tum
+from i3dslam.loc.config import LocalizeConfig, RetrievalConfig
+from i3dslam.loc.database import MapDatabase, Retrieval
+from i3dslam.loc.inputs import image_input
+from i3dslam.loc.localize_run import localize
+from i3dslam.loc.localizer import STAGES, distinct_margin, get_localizer
+from i3dslam.loc.map_keyframes import map_keyframe_poses
+from i3dslam.models.base import DescriptorModel
+
+# The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it).
+SMALL_ROUTE = {"backend": {"min_priors_for_alignment": 4, "min_inliers_for_alignment": 3}}
+
+
+def place_code(position_xyz: np.ndarray, keys_xyz: np.ndarray, width_m: float = 2.0):
+    """Unit descriptor ``[K]`` of a position: Gaussian affinity to each map keyframe, so the
+    inner product of two codes peaks when the positions coincide."""
+    code = np.exp(-np.sum((keys_xyz - position_xyz) ** 2, axis=1) / (2.0 * width_m**2))
+    return (code / np.linalg.norm(code)).astype(np.float32)
+
+
+class OracleModel(DescriptorModel):
+    """Knows each frame's true position (by the hash of its network input): a perfect place
+    recognizer, to test everything downstream of the descriptor."""
+
+    def __init__(self, sequence, keys_xyz: np.ndarray):
+        super().__init__(64, 64, len(keys_xyz))
+        self.dummy = torch.nn.Parameter(torch.zeros(1))
+        self.keys_xyz = keys_xyz
+        self.position_of = {
+            _key(image_input(sequence.load_image(i))): sequence.poses_gt.positions_xyz[i]
+            for i in range(len(sequence))
+        }
+
+    def _describe_images(self, x: torch.Tensor) -> torch.Tensor:
+        codes = [place_code(self.position_of[_key(xi.numpy())], self.keys_xyz) for xi in x]
+        return torch.from_numpy(np.stack(codes))
+
+
+def _key(array: np.ndarray) -> str:
+    return hashlib.sha1(np.ascontiguousarray(array, dtype=np.float32).tobytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def campus(tiny_campus):
+    return Dataset.open(tiny_campus, load_map=False)
+
+
+@pytest.fixture(scope="module")
+def oracle_db(campus):
+    T_world_key = map_keyframe_poses(campus.lidar_poses, 1.0)
+    keys = T_world_key[:, :3, 3]
+    return MapDatabase(np.stack([place_code(k, keys) for k in keys]), T_world_key), keys
+
+
+@pytest.fixture(scope="module")
+def oracle_run(campus, oracle_db, tmp_path_factory):
+    db, keys = oracle_db
+    seq = campus.sequences["train_00_sunny_noon"]
+    steps, errors = [], []
+    config = LocalizeConfig.model_validate(SMALL_ROUTE)
+
+    def on_frame(step, error_m):
+        steps.append(step)
+        errors.append(error_m)
+
+    out_dir = tmp_path_factory.mktemp("oracle")
+    out = localize(seq, db, OracleModel(seq, keys), config, out_dir, gt=seq.poses_gt,
+                   on_frame=on_frame)  # fmt: skip
+    return seq, out, steps, errors
+
+
+def test_oracle_loop_localizes_in_the_map_frame(oracle_run):
+    seq, out, steps, errors = oracle_run
+    metrics = json.loads((out / "metrics.json").read_text())
+    fused_ape = metrics["eval"]["fused"]["ape"]
+    assert fused_ape["alignment"] == "none"
+    # No alignment at all, yet as good as VO with a free Sim(3) fit to the ground truth.
+    assert fused_ape["rmse_m"] < 1.0
+    assert fused_ape["rmse_m"] < 2.0 * metrics["eval"]["vo"]["ape_rmse_m"] + 0.3
+    assert metrics["localized_fraction"] >= 0.5
+    # The running error reported per frame is the fused pose's error.
+    assert np.sqrt(np.mean([e**2 for e in errors if e is not None])) == pytest.approx(
+        fused_ape["rmse_m"], rel=1e-3
+    )
+
+
+def test_no_pose_before_the_segment_is_aligned(oracle_run):
+    _, out, steps, _ = oracle_run
+    first = next(i for i, s in enumerate(steps) if s.localized)
+    retrievals = [s.retrieval for s in steps if s.retrieval is not None]
+    # Alignment needs 4 priors: the keyframes before it and their frames have no pose.
+    assert sum(s.retrieval is not None for s in steps[: first + 1]) >= 4
+    assert all(s.T_world_cam is None for s in steps[:first])
+    assert all(s.localized == (s.vo_status.value == "tracking") for s in steps[first:])
+    assert len(read_tum(out / "fused.tum")) == sum(s.localized for s in steps) <= len(steps)
+    # Global queries until the segment is aligned, gated ones after, radius within bounds.
+    assert retrievals[0].mode == "global" and retrievals[-1].mode == "gated"
+    cfg = RetrievalConfig()
+    for r in retrievals:
+        if r.mode == "gated":
+            assert cfg.gate_min_radius_m <= r.radius_m <= cfg.gate_max_radius_m
+
+
+def test_run_folder_files_parse(oracle_run):
+    seq, out, steps, _ = oracle_run
+    for name in ("fused.tum", "fused_keyframes.tum", "vo.tum", "priors.txt", "timing.json",
+                 "metrics.json", "eval.json", "localize_config.yaml", "trajectory_top.png",
+                 "ape_colormap.png"):  # fmt: skip
+        assert (out / name).is_file(), name
+    timing = json.loads((out / "timing.json").read_text())
+    assert set(timing["per_stage_ms"]) == set(STAGES)
+    assert timing["n_frames"] == len(timing["frames"]) == len(seq)
+    assert timing["realtime_factor"] > 0 and timing["rate_hz"] == seq.meta.camera.rate_hz
+    priors = read_priors(out / "priors.txt")
+    assert len(priors) == sum(s.retrieval is not None and s.retrieval.sigma_m is not None
+                              for s in steps)  # fmt: skip
+    config = load_config(out / "localize_config.yaml", LocalizeConfig)
+    assert config.vo.reference_width == seq.meta.camera.width  # resolved for the frames
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert 0 < metrics["peak_rss_mb"] < 100_000
+    fused = read_tum(out / "fused.tum")
+    assert metrics["eval"]["fused"]["ape"]["rmse_m"] == pytest.approx(
+        ape(seq.poses_gt, fused, "none").rmse_m
+    )
+
+
+def test_untrackable_sequence_gets_no_pose(campus, oracle_db, tmp_path):
+    db, keys = oracle_db
+    seq = campus.sequences["eval_00_night"]  # too dark for the tiny VO: never initializes
+    steps = []
+    model, config = OracleModel(seq, keys), LocalizeConfig()
+    out = localize(seq, db, model, config, tmp_path / "night", gt=seq.poses_gt,
+                   on_frame=lambda s, _: steps.append(s), max_frames=15)  # fmt: skip
+    assert len(steps) == 15 and not any(s.localized for s in steps)
+    assert (out / "fused.tum").read_text() == ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["localized_fraction"] == 0.0
+    assert metrics["eval"]["fused"]["ape"] is None and metrics["eval"]["fused"]["note"]
+
+
+def test_distinct_margin_skips_neighbouring_keyframes():
+    found = Retrieval(np.arange(4), np.array([[0, 0, 0], [1, 0, 0], [9, 0, 0], [20, 0, 0.0]]),
+                      np.array([0.2, 0.25, 0.6, 0.9]))  # fmt: skip
+    assert distinct_margin(found, 5.0) == pytest.approx(0.4)  # vs the keyframe 9 m away
+    assert distinct_margin(found, 50.0) == np.inf
+    assert distinct_margin(Retrieval(np.arange(1), np.zeros((1, 3)), np.zeros(1)), 5.0) == np.inf
+
+
+def test_database_of_another_model_is_refused(campus, oracle_db):
+    db, keys = oracle_db
+    seq = campus.sequences["train_00_sunny_noon"]
+    other = MapDatabase(np.eye(3, dtype=np.float32), np.tile(np.eye(4), (3, 1, 1)))
+    with pytest.raises(DataError, match="another model"):
+        get_localizer(LocalizeConfig(), OracleModel(seq, keys), other, 256, 128)
