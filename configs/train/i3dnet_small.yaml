@@ -6,9 +6,13 @@ model:
   netvlad: {clusters: 16}
 loss:
   transfer_terms: full
-  weight_domain: 2.0  # cross-domain retrieval is the goal; in-domain L_View is easy
+  # pix2pix-like balance: with weight_gan 1 the LSGAN term swamped the L1 range term
+  # (range L1 stuck at 0.10 vs 0.04 in 300-400 steps on 2 campus traversals)
+  weight_recon_range: 5.0
+  weight_gan: 0.02
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
-transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.001}
-descriptor_stage: {epochs: 12, batch_size: 8, lr: 0.001}
+transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
+descriptor_stage: {epochs: 8, batch_size: 8, lr: 0.0005}
+augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
 seed: 0
 threads: 1

@@ -22,8 +22,11 @@ def demo(
     ckpt: Path = typer.Option(None, help="descriptor checkpoint (default: the shipped one)"),
     sim_preset: str = typer.Option("demo", help="sim preset of the demo dataset"),
 ):
-    """Simulate the campus, build the map database with the shipped checkpoint, localize
-    the eval traversals and compare VO-only with fused APE."""
+    """Simulate, build the map database, localize, compare VO-only with fused APE.
+
+    The campus world of the shipped checkpoint, with two traversals under conditions it
+    never saw in training.
+    """
     from ..models.checkpoint import shipped_checkpoint
     from ..pipelines.demo import run_demo
 

@@ -12,16 +12,11 @@ import typer
 from rich.table import Table
 
 from ..config import CONFIG_DIR, load_config
-from ..errors import ConfigError, DataError
+from ..errors import DataError
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
 DEFAULT_LOCALIZE_CONFIG = CONFIG_DIR / "localize" / "default.yaml"
 DEFAULT_BACKEND_CONFIG = CONFIG_DIR / "backend" / "default.yaml"
-
-
-def default_checkpoint() -> Path:
-    """The shipped descriptor model, ``i3dslam/checkpoints/i3dloc_small.pt``."""
-    return Path(__file__).resolve().parent.parent / "checkpoints" / "i3dloc_small.pt"
 
 
 # --------------------------------------------------------------------------- localize
@@ -55,9 +50,9 @@ def localize(
     else:
         traj_gt = read_tum(Path(gt))
     if ckpt is None:
-        ckpt = default_checkpoint()
-        if not ckpt.is_file():
-            raise ConfigError(f"{ckpt}: the shipped checkpoint is missing; pass --ckpt PATH")
+        from ..models.checkpoint import shipped_checkpoint
+
+        ckpt = shipped_checkpoint("i3dloc")
     database = MapDatabase.load(db)
     model, _, _ = load_checkpoint(ckpt, loc_config.device)
     n = len(seq) if max_frames is None else min(max_frames, len(seq))

@@ -78,7 +78,7 @@ class AugmentConfig(StrictModel):
     """Photometric jitter of training images (so that unseen conditions, e.g. night, are
     less far from the training ones): ``x' = clip(b g_c mix(x, c)^gamma + noise)``."""
 
-    enabled: bool = True
+    enabled: bool = False
     probability: float = Field(0.8, ge=0, le=1, description="share of images jittered")
     brightness: tuple[float, float] = Field((0.05, 1.5), description="log-uniform range of b")
     gamma: tuple[float, float] = (0.6, 1.6)
