@@ -9,12 +9,8 @@ import torch
 from i3dslam.dataset import Dataset
 from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.inputs import image_input, range_input, to_batch
-from i3dslam.loc.map_build import (
-    build_map_database,
-    describe_sequence_images,
-    spaced_frame_indices,
-)
-from i3dslam.loc.map_keyframes import map_keyframe_poses
+from i3dslam.loc.map_build import build_map_database, describe_sequence_images
+from i3dslam.loc.map_keyframes import map_keyframe_poses, spaced_frame_indices
 from i3dslam.models import get_model, tiny_model_config
 from i3dslam.projection import range_projection
 

@@ -9,8 +9,7 @@ import torch
 
 from i3dslam.dataset import Dataset
 from i3dslam.loc.database import MapDatabase
-from i3dslam.loc.map_build import spaced_frame_indices
-from i3dslam.loc.map_keyframes import map_keyframe_poses
+from i3dslam.loc.map_keyframes import map_keyframe_poses, spaced_frame_indices
 from i3dslam.loc.recall_eval import evaluate_recall
 from i3dslam.models import get_model, tiny_model_config
 

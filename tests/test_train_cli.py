@@ -9,7 +9,7 @@ import yaml
 from typer.testing import CliRunner
 
 from i3dslam.cli import app
-from i3dslam.cli import models as cli_models
+from i3dslam.config import CONFIG_DIR
 
 runner = CliRunner(env={"COLUMNS": "200"})
 
@@ -17,8 +17,7 @@ runner = CliRunner(env={"COLUMNS": "200"})
 @pytest.fixture(scope="module")
 def ckpt(tiny_campus, tmp_path_factory):
     out = tmp_path_factory.mktemp("cli")
-    config = yaml.safe_load((cli_models.CHECKPOINT_DIR.parent.parent / "configs/train/tiny.yaml")
-                            .read_text())  # fmt: skip
+    config = yaml.safe_load((CONFIG_DIR / "train" / "tiny.yaml").read_text())
     config["transfer_stage"]["epochs"] = 1
     config["descriptor_stage"]["epochs"] = 1
     (out / "tiny1.yaml").write_text(yaml.safe_dump(config))
@@ -59,7 +58,9 @@ def test_clear_errors(tiny_campus, ckpt, tmp_path, monkeypatch):
                                   "--method", "netvlad", "--out", out)  # fmt: skip
     assert "no train preset 'nope'" in run("train", "--data", str(tiny_campus), "--config",
                                            "nope", "--out", out + ".pt")  # fmt: skip
-    monkeypatch.setattr(cli_models, "CHECKPOINT_DIR", tmp_path)  # nothing shipped there
+    from i3dslam.models import checkpoint
+
+    monkeypatch.setattr(checkpoint, "CHECKPOINT_DIR", tmp_path)  # nothing shipped there
     assert "no shipped checkpoint for method 'i3dnet'" in run(
         "recall", "--data", str(tiny_campus), "--method", "i3dnet", "--out", out
     )

@@ -9,12 +9,17 @@ backend:
   # campus_small with oracle retrieval: online APE 0.76 -> 0.40 m at keyframes; 20 %
   # gross-outlier priors: 2.1 -> 1.3 m).
   scale_drift_sigma: 0.03
+  # Learned retrievals (shipped i3dloc_small) are right ~50-80 % of the time and a few
+  # metres off when right: narrower sigmas than the back end's 1-25 m default keep correct
+  # priors strong enough to hold the trajectory (demo winter traversal: fused APE 25.9 m
+  # with the defaults -> 10.4 m with these and the wider gate below).
+  retrieval_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0}
 retrieval:
   top_k: 10                    # candidates per query
   every_n_keyframes: 1         # query the map at every Nth keyframe
   gate_k_sigma: 3.0            # gated query radius: k x sqrt(largest eigenvalue of the
-  gate_min_radius_m: 5.0       #   predicted position covariance), clipped to [min, max]
-  gate_max_radius_m: 40.0
+  gate_min_radius_m: 25.0      #   predicted position covariance), clipped to [min, max]
+  gate_max_radius_m: 500.0
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
   max_descriptor_distance: 2.0 # best distance above this: no prior (2 keeps all)

@@ -7,6 +7,6 @@ model:
   netvlad: {clusters: 16}
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
 descriptor_stage: {epochs: 30, batch_size: 8, lr: 0.0005}
-augment: {enabled: true}  # as i3dloc_small
+augment: {enabled: false}  # jitter lowered NetVLAD recall 28.7% -> 13.5% on campus_small
 seed: 0
 threads: 1

@@ -35,8 +35,8 @@ def demo(
         summary = run_demo(out, ckpt, seed=seed, sim_preset=sim_preset,
                            progress=RichProgress(bar))  # fmt: skip
     table = Table(title=f"i3dslam demo ({summary['model']}, {out})")
-    for col in ("traversal", "condition", "frames", "localized", "VO-only APE (Sim3)",
-                "fused APE (no alignment)", "real time (wall / CPU)"):  # fmt: skip
+    for col in ("traversal", "condition", "frames", "localized", "VO APE (Sim3)",
+                "fused APE", "real time"):  # fmt: skip
         table.add_column(col)
     for row in summary["traversals"]:
         table.add_row(
@@ -47,4 +47,6 @@ def demo(
             f"{_fmt(row['realtime_factor_cpu'], '{:.1f}x')}",
         )  # fmt: skip
     console.print(table)
+    console.print("VO APE: Sim(3)-aligned; fused APE: no alignment (map frame); "
+                  "real time: wall / CPU-time factor at the camera rate")  # fmt: skip
     console.print(f"runs, plots and metrics in [bold]{out}[/bold]; preview: {summary['preview']}")

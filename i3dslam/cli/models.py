@@ -13,24 +13,12 @@ import typer
 from ..errors import ConfigError
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
-CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-METHODS = ("i3dloc", "netvlad", "twobranch", "i3dnet")
+# The same names as i3dslam.models.checkpoint.SHIPPED_METHODS (not imported: keeps torch
+# out of CLI start-up).
+SHIPPED_METHODS = ("i3dloc", "netvlad", "twobranch", "i3dnet")
 
 map_app = typer.Typer(no_args_is_help=True, help="Map database commands.")
 app.add_typer(map_app, name="map")
-
-
-def shipped_checkpoint(method: str) -> Path:
-    """``i3dslam/checkpoints/<method>_small.pt``; ``ConfigError`` if unknown or not shipped."""
-    if method not in METHODS:
-        raise ConfigError(f"unknown method '{method}' (choose {', '.join(METHODS)})")
-    path = CHECKPOINT_DIR / f"{method}_small.pt"
-    if not path.is_file():
-        shipped = sorted(p.stem.removesuffix("_small") for p in CHECKPOINT_DIR.glob("*_small.pt"))
-        raise ConfigError(f"no shipped checkpoint for method '{method}' (shipped: "
-                          f"{', '.join(shipped) or 'none'}); train one with 'i3dslam train' "
-                          "and pass --ckpt")  # fmt: skip
-    return path
 
 
 def _load_model(ckpt: Path | None, method: str | None, device: str):
@@ -39,6 +27,7 @@ def _load_model(ckpt: Path | None, method: str | None, device: str):
     import torch
 
     from ..models import load_checkpoint
+    from ..models.checkpoint import shipped_checkpoint
 
     torch.set_num_threads(1)  # batch inference: one thread is fastest on a busy 2-core host
     path = ckpt if ckpt is not None else shipped_checkpoint(method or "i3dloc")
@@ -75,7 +64,7 @@ def map_build(
     data: Path = typer.Option(..., help="dataset folder (its map is described)"),
     out: Path = typer.Option(..., help="map database to write (.npz)"),
     ckpt: Path = typer.Option(None, help="model checkpoint (default: the shipped one)"),
-    method: str = typer.Option(None, help=f"shipped model to use: {', '.join(METHODS)}"),
+    method: str = typer.Option(None, help=f"shipped model to use: {', '.join(SHIPPED_METHODS)}"),
     spacing: float = typer.Option(1.0, help="keyframe spacing along the mapping traversal (m)"),
     device: str = typer.Option("cpu", help="cpu or cuda"),
 ):
@@ -98,7 +87,7 @@ def recall(
     data: Path = typer.Option(..., help="dataset folder (its eval traversals are the queries)"),
     out: Path = typer.Option(..., help="folder for recall.json and recall.md"),
     ckpt: Path = typer.Option(None, help="model checkpoint (default: the shipped one)"),
-    method: str = typer.Option(None, help=f"shipped model to use: {', '.join(METHODS)}"),
+    method: str = typer.Option(None, help=f"shipped model to use: {', '.join(SHIPPED_METHODS)}"),
     query_spacing: float = typer.Option(1.0, help="one query per this much walking (m)"),
     device: str = typer.Option("cpu", help="cpu or cuda"),
 ):

@@ -27,21 +27,6 @@ from .map_keyframes import map_keyframe_poses
 logger = logging.getLogger(__name__)
 
 
-def spaced_frame_indices(positions_xyz: np.ndarray, spacing_m: float) -> np.ndarray:
-    """Indices ``[K]`` of frames about every ``spacing_m`` of travelled distance (first
-    frame always included) along positions ``[N, 3]`` (world, m)."""
-    if len(positions_xyz) == 0:
-        return np.zeros(0, dtype=np.int64)
-    step = np.linalg.norm(np.diff(positions_xyz, axis=0), axis=1)
-    travelled = np.concatenate([[0.0], np.cumsum(step)])
-    keep, last = [0], 0.0
-    for i in range(1, len(travelled)):
-        if travelled[i] - last >= spacing_m - 1e-9:
-            keep.append(i)
-            last = travelled[i]
-    return np.asarray(keep, dtype=np.int64)
-
-
 def _describe_in_batches(
     make_input: Callable[[int], np.ndarray],
     n: int,

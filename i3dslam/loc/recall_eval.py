@@ -20,7 +20,8 @@ from ..dataset import Dataset
 from ..models.base import DescriptorModel
 from ..progress import NoProgress, Progress
 from .database import MapDatabase
-from .map_build import build_map_database, describe_sequence_images, spaced_frame_indices
+from .map_build import build_map_database, describe_sequence_images
+from .map_keyframes import spaced_frame_indices
 from .recall import SUCCESS_RADIUS_M, recall
 
 logger = logging.getLogger(__name__)

@@ -43,7 +43,7 @@ from scipy.spatial import cKDTree
 from ..dataset import Dataset
 from ..errors import DataError
 from ..loc.inputs import image_input, range_input
-from ..loc.map_build import spaced_frame_indices
+from ..loc.map_keyframes import spaced_frame_indices
 from ..progress import NoProgress, Progress
 from ..projection import MapProjector, roll_equirect
 from .config import DataConfig
