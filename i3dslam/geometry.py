@@ -199,8 +199,11 @@ def write_tum(path: str | Path, traj: Trajectory) -> Path:
     return path
 
 
-def _numeric_rows(path: Path, n_fields: int, kind: str) -> tuple[np.ndarray, list[int]]:
-    """Parse a whitespace-separated numeric file; errors name the file and the line."""
+def read_numeric_rows(
+    path: Path, n_fields: int, kind: str, what: str = "poses"
+) -> tuple[np.ndarray, list[int]]:
+    """Parse a whitespace-separated numeric file (``#`` comments, blank lines allowed) into
+    ``[N, n_fields]`` float64 plus each row's line number; errors name the file and line."""
     if not path.is_file():
         raise DataError(f"{path}: {kind} file not found")
     rows, line_numbers = [], []
@@ -227,7 +230,7 @@ def _numeric_rows(path: Path, n_fields: int, kind: str) -> tuple[np.ndarray, lis
         rows.append(values)
         line_numbers.append(line_no)
     if not rows:
-        raise DataError(f"{path}: {kind} file has no poses")
+        raise DataError(f"{path}: {kind} file has no {what}")
     return np.asarray(rows, dtype=np.float64), line_numbers
 
 
@@ -243,7 +246,7 @@ def _check_increasing(path: Path, t_sec: np.ndarray, line_numbers: list[int]) ->
 def read_tum(path: str | Path) -> Trajectory:
     """Read a TUM trajectory, validating every line (errors name file and line number)."""
     path = Path(path)
-    rows, line_numbers = _numeric_rows(path, 8, "TUM trajectory")
+    rows, line_numbers = read_numeric_rows(path, 8, "TUM trajectory")
     quat_norm = np.linalg.norm(rows[:, 4:8], axis=1)
     bad = np.flatnonzero(np.abs(quat_norm - 1.0) > 1e-2)
     if len(bad):
@@ -270,7 +273,7 @@ def write_kitti(path: str | Path, T_world_cam: np.ndarray) -> Path:
 def read_kitti(path: str | Path) -> np.ndarray:
     """Read KITTI poses -> ``[N, 4, 4]``; rotations must be orthonormal (checked per line)."""
     path = Path(path)
-    rows, line_numbers = _numeric_rows(path, 12, "KITTI pose")
+    rows, line_numbers = read_numeric_rows(path, 12, "KITTI pose")
     T = np.tile(np.eye(4), (len(rows), 1, 1))
     T[:, :3, :4] = rows.reshape(-1, 3, 4)
     err = np.abs(np.einsum("nij,nkj->nik", T[:, :3, :3], T[:, :3, :3]) - np.eye(3)).max(axis=(1, 2))

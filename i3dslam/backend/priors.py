@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
+from ..geometry import read_numeric_rows
 from .config import RetrievalSigmaConfig
 
 
@@ -38,34 +39,11 @@ class PriorSet:
 def read_priors(path: str | Path) -> PriorSet:
     """Read a priors file (format in the module docstring); raises ``DataError`` naming the line."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: priors file not found")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text priors file") from None
-    rows = []
-    for line_no, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped or stripped.startswith("#"):
-            continue
-        fields = stripped.replace(",", " ").split()
-        if len(fields) != 5:
-            raise DataError(
-                f"{path}:{line_no}: expected 5 numbers 't x y z sigma_m', found {len(fields)}"
-            )
-        try:
-            values = [float(f) for f in fields]
-        except ValueError:
-            raise DataError(f"{path}:{line_no}: non-numeric value in prior line") from None
-        if not np.all(np.isfinite(values)):
-            raise DataError(f"{path}:{line_no}: non-finite value in prior line")
-        if values[4] <= 0.0:
-            raise DataError(f"{path}:{line_no}: sigma_m must be positive, got {values[4]}")
-        rows.append(values)
-    if not rows:
-        raise DataError(f"{path}: priors file has no priors")
-    data = np.asarray(rows)
+    data, line_numbers = read_numeric_rows(path, 5, "priors (t x y z sigma_m)", what="priors")
+    bad = np.flatnonzero(data[:, 4] <= 0.0)
+    if len(bad):
+        raise DataError(f"{path}:{line_numbers[bad[0]]}: sigma_m must be positive, "
+                        f"got {data[bad[0], 4]}")  # fmt: skip
     return PriorSet(data[:, 0], data[:, 1:4], data[:, 4])
 
 

@@ -143,21 +143,17 @@ def fuse(
 def read_segment_ids(path: Path, n_poses: int) -> np.ndarray:
     """Segment ids ``[n_poses]`` from a text file: one integer per odometry pose, in order
     (blank lines and ``#`` comments ignored); errors name the file and line."""
+    from ..geometry import read_numeric_rows
+
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: segments file not found")
-    ids = []
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
-        text = line.strip()
-        if not text or text.startswith("#"):
-            continue
-        try:
-            ids.append(int(text))
-        except ValueError:
-            raise DataError(f"{path}:{line_no}: expected one integer segment id") from None
+    rows, line_numbers = read_numeric_rows(path, 1, "segments", what="segment ids")
+    ids = rows[:, 0]
+    bad = np.flatnonzero(ids != np.round(ids))
+    if len(bad):
+        raise DataError(f"{path}:{line_numbers[bad[0]]}: expected one integer segment id")
     if len(ids) != n_poses:
         raise DataError(f"{path}: {len(ids)} segment ids for {n_poses} odometry poses")
-    return np.asarray(ids, dtype=int)
+    return ids.astype(int)
 
 
 # --------------------------------------------------------------------------- eval
