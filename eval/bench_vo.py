@@ -59,6 +59,7 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
         "rpe_percent_10m": o["rpe_percent"],
         "rpe_length_m": o["rpe_length_m"],
         "fps": stats["fps"],
+        "fps_cpu": stats["fps_cpu"],
         "fps_cpu_with_io": stats["fps_cpu_with_io"],
         "load_average_1min": stats["load_average_1min"],
         "resolution": stats["resolution"],
@@ -72,13 +73,14 @@ def _f(value, fmt: str) -> str:
 
 def markdown(rows: list[dict], complete: bool) -> str:
     head = ("| sequence | condition | frames | tracked | segments | APE Sim(3) (m) | "
-            "RPE (% / 10 m) | fps (wall) | fps (CPU) | load 1 min |")  # fmt: skip
-    lines = [head, "|" + "---|" * 10]
+            "RPE (% / 10 m) | fps (wall) | fps (CPU) | fps (CPU, I/O) | load 1 min |")  # fmt: skip
+    lines = [head, "|" + "---|" * 11]
     for r in rows:
         lines.append(
             f"| {r['sequence']} | {r['condition']} | {r['frames']} | "
             f"{r['tracked_fraction']:.0%} | {r['segments']} | {_f(r['ape_sim3_m'], '.3f')} | "
-            f"{_f(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | {r['fps_cpu_with_io']:.1f} | "
+            f"{_f(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | {r['fps_cpu']:.1f} | "
+            f"{r['fps_cpu_with_io']:.1f} | "
             f"{r['load_average_1min'][0]:.1f}-{r['load_average_1min'][1]:.1f} |"
         )
     notes = [
@@ -86,7 +88,8 @@ def markdown(rows: list[dict], complete: bool) -> str:
         "APE: RMSE after Sim(3) alignment of each segment (monocular scale); overall values "
         "are weighted by the ground-truth length of the segments. RPE: evo, translation, "
         "consecutive 10 m pairs. fps (wall): tracking only, on a shared 2-core machine at the "
-        "load shown; fps (CPU): frames per CPU second of the process, decoding included.",
+        "load shown; fps (CPU): tracking frames per CPU second of the process; with I/O: "
+        "image decoding included.",
     ]
     if not complete:
         notes.append("Partial dataset: only the traversals finished when the benchmark ran.")
@@ -113,7 +116,7 @@ def main() -> None:
         rows.append(row)
         print(f"{seq.name}: tracked {row['tracked_fraction']:.0%}, {row['segments']} segments, "
               f"APE {_f(row['ape_sim3_m'], '.3f')} m, RPE {_f(row['rpe_percent_10m'], '.2f')} %, "
-              f"{row['fps']:.1f} fps", flush=True)  # fmt: skip
+              f"{row['fps']:.1f} fps, {row['fps_cpu']:.1f} per CPU s", flush=True)  # fmt: skip
     day = [r for r in rows if r["condition"] in DAY and r["rpe_percent_10m"] is not None]
     summary = {
         "dataset": str(args.data),
@@ -122,6 +125,7 @@ def main() -> None:
         "cpu_count": os.cpu_count(),
         "day_rpe_percent_max": max((r["rpe_percent_10m"] for r in day), default=None),
         "fps_min": min((r["fps"] for r in rows), default=None),
+        "fps_cpu_min": min((r["fps_cpu"] for r in rows), default=None),
         "target": {"day_rpe_percent": 2.0, "fps": 20.0},
         "rows": rows,
     }

@@ -47,7 +47,8 @@ keyframes:
   min_parallax_deg: 0.3     # low: a high bar biases depths low -> scale drift
   triangulate_with: 2
 refine:                   # local bundle adjustment, on keyframes only
-  window: 10
+  window: 20              # ~20 m of keyframes: scale drifts about half as fast as with 10
   n_fixed: 2
+  covisible: 20           # older keyframes observing window points join the BA, held fixed
   iterations: 4
   min_point_observations: 2

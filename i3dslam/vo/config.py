@@ -91,8 +91,12 @@ class KeyframeConfig(StrictModel):
 class RefineConfig(StrictModel):
     """Local bundle adjustment over a sliding window of keyframes."""
 
-    window: int = Field(10, ge=3, description="keyframes in the local BA (incl. fixed ones)")
+    # 20 keyframes (~20 m) measured: RPE 3.3 % on sunny_noon vs 6.8 % with 10.
+    window: int = Field(20, ge=3, description="keyframes in the local BA (incl. fixed ones)")
     n_fixed: int = Field(2, ge=1, description="oldest window keyframes held fixed (gauge)")
+    covisible: int = Field(
+        20, ge=0, description="older keyframes whose observations of window points join, fixed"
+    )
     iterations: int = Field(4, ge=1)
     min_point_observations: int = Field(2, ge=2)
 

@@ -36,6 +36,7 @@ class KeyframeInserter:
         self.min_parallax_rad = np.radians(keyframes.min_parallax_deg)
         self.window = refine.window
         self.n_fixed = refine.n_fixed
+        self.covisible = refine.covisible
         self.iterations = refine.iterations
         self.min_obs = refine.min_point_observations
         self.max_error_rad, self.huber_rad = max_error_rad, huber_rad
@@ -86,18 +87,33 @@ class KeyframeInserter:
         return len(ids)
 
     def refine(self, local_map: LocalMap, keyframes: list[Keyframe]) -> None:
-        """Bundle-adjust the last ``window`` keyframes (the oldest ``n_fixed`` held still),
-        write back poses and points, drop outlier observations, update the reports."""
+        """Bundle-adjust the last ``window`` keyframes (the oldest ``n_fixed`` held still)
+        with their points, write back poses and points, drop outlier observations, update
+        the reports. Older keyframes (up to ``covisible`` of them) that observe the window's
+        points join as fixed cameras: their observations keep the points, and with them the
+        scale, tied to the structure the window inherited."""
         window = local_map.window(self.window)
+        K = len(window)
+        older = local_map.keyframes[-K - self.covisible : -K] if self.covisible else []
         cams, pids, bearings, kps = local_map.observations(window)
-        uniq, point_index, counts = np.unique(pids, return_inverse=True, return_counts=True)
+        if older:
+            o_cams, o_pids, o_bearings, o_kps = local_map.observations(older)
+            seen = np.isin(o_pids, pids)
+            used, o_cams = np.unique(o_cams[seen], return_inverse=True)
+            older = [older[i] for i in used]
+            cams = np.r_[cams, K + o_cams]
+            pids = np.r_[pids, o_pids[seen]]
+            bearings = np.concatenate([bearings, o_bearings[seen]])
+            kps = np.r_[kps, o_kps[seen]]
+        _, point_index, counts = np.unique(pids, return_inverse=True, return_counts=True)
         use = counts[point_index] >= self.min_obs
         uniq, point_index = np.unique(pids[use], return_inverse=True)
         cams, bearings, kps = cams[use], bearings[use], kps[use]
-        K = len(window)
-        fixed = np.arange(K) < (self.n_fixed if K > self.n_fixed else 1)
+        cameras = window + older
+        fixed = np.arange(len(cameras)) < (self.n_fixed if K > self.n_fixed else 1)
+        fixed[K:] = True
         result = bundle_adjust(
-            np.stack([kf.T_cam_vo for kf in window]),
+            np.stack([kf.T_cam_vo for kf in cameras]),
             local_map.positions_vo[uniq],
             cams,
             point_index,
@@ -113,10 +129,12 @@ class KeyframeInserter:
             T[:, :3, 3] *= scale
             X = X * scale
         local_map.positions_vo[uniq] = X
-        for k, kf in enumerate(window):
-            kf.T_cam_vo = T[k]
+        for k, kf in enumerate(cameras):
             bad = kps[(cams == k) & ~result.inlier]
             kf.point_ids[bad] = -1
+            if k >= K:
+                continue
+            kf.T_cam_vo = T[k]
             report = keyframes[kf.kf_id]
             report.T_vo_cam = invert_pose(T[k])
             if k > 0 and not fixed[k]:

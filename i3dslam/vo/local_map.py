@@ -13,6 +13,8 @@ import numpy as np
 
 from .features import Features
 
+_DETACH_REACH = 48  # >= window + covisible keyframes of the default refinement
+
 
 @dataclass
 class MapKeyframe:
@@ -64,12 +66,13 @@ class LocalMap:
             setattr(self, name, new)
 
     def remove_points(self, ids: np.ndarray) -> None:
-        """Mark points dead and detach them from every keyframe."""
+        """Mark points dead and detach them from the keyframes that may still see them (the
+        bundle-adjustment reach; older ones only ever read live points)."""
         if len(ids) == 0:
             return
         self.alive[ids] = False
         dead = ~self.alive[: self.n_points]
-        for kf in self.keyframes[-16:]:
+        for kf in self.keyframes[-_DETACH_REACH:]:
             attached = kf.point_ids >= 0
             kf.point_ids[attached & dead[np.maximum(kf.point_ids, 0)]] = -1
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
+from scipy import sparse
 
 _MIN_DEPTH = 1e-6
 
@@ -168,39 +170,46 @@ def bundle_adjust(
         cost = float(np.sum(w * np.minimum(np.linalg.norm(r, axis=1), 10.0) ** 2))
         return r, J_p, p_cam, R, valid, w, cost
 
-    pair = obs_point * K + obs_cam
+    # Camera-point blocks only for free cameras: fixed ones enter through Hpp alone.
+    free_obs = ~fixed[obs_cam]
+    pairs, obs_pair = np.unique(obs_point[free_obs] * K + obs_cam[free_obs], return_inverse=True)
+    q_point, q_cam = pairs // K, pairs % K
+    # Sparsity pattern of Hcp [6K, 3P]: block q at camera q_cam, point q_point.
+    hcp_rows = np.repeat(6 * q_cam[:, None] + np.arange(6), 3, axis=1).reshape(-1)
+    hcp_cols = np.tile(3 * q_point[:, None] + np.arange(3), (1, 6)).reshape(-1)
 
     def normal_equations(r, J_p, p_cam, R, w):
-        Jc = pose_jacobian(p_cam, J_p)  # [O, 2, 6]
+        Jc = pose_jacobian(p_cam[free_obs], J_p[free_obs])  # [O', 2, 6]
         Jx = J_p @ R  # [O, 2, 3]
-        JcT_w = Jc.transpose(0, 2, 1) * w[:, None, None]
+        JcT_w = Jc.transpose(0, 2, 1) * w[free_obs, None, None]
         JxT_w = Jx.transpose(0, 2, 1) * w[:, None, None]
-        Hcc = _segment_sum(obs_cam, JcT_w @ Jc, K)
+        Hcc = _segment_sum(obs_cam[free_obs], JcT_w @ Jc, K)
         Hpp = _segment_sum(obs_point, JxT_w @ Jx, P)
-        Hcp = _segment_sum(pair, JcT_w @ Jx, P * K).reshape(P, K, 6, 3)
-        gc = _segment_sum(obs_cam, (JcT_w @ r[:, :, None])[:, :, 0], K)
+        Hcp = _segment_sum(obs_pair, JcT_w @ Jx[free_obs], len(pairs))  # [Q, 6, 3]
+        gc = _segment_sum(obs_cam[free_obs], (JcT_w @ r[free_obs, :, None])[:, :, 0], K)
         gp = _segment_sum(obs_point, (JxT_w @ r[:, :, None])[:, :, 0], P)
         return Hcc, Hpp, Hcp, gc, gp
 
     def solve(Hcc, Hpp, Hcp, gc, gp, lam):
         Hpp_d = Hpp + (lam * np.einsum("pii->pi", Hpp) + 1e-9)[:, :, None] * np.eye(3)
         Hpp_inv = np.linalg.inv(Hpp_d)
-        Y = Hcp @ Hpp_inv[:, None]  # [P, K, 6, 3]
-        S = np.zeros((K, 6, K, 6))
-        S[np.arange(K), :, np.arange(K), :] = Hcc
-        S = S.reshape(6 * K, 6 * K)
-        Yf = Y.transpose(1, 2, 0, 3).reshape(6 * K, 3 * P)
-        # einsum, not BLAS: threaded GEMMs stall badly on a busy 2-core machine
-        S -= np.einsum("ip,jp->ij", Yf, Hcp.transpose(1, 2, 0, 3).reshape(6 * K, 3 * P))
-        rhs = -(gc.reshape(-1) - np.einsum("ip,p->i", Yf, gp.reshape(-1)))
+        # Sparse Schur complement on the cameras (single-threaded scipy.sparse: threaded
+        # dense BLAS stalls badly on a busy 2-core machine).
+        shape = (6 * K, 3 * P)
+        B = sparse.csr_matrix((Hcp.reshape(-1), (hcp_rows, hcp_cols)), shape=shape)
+        Y_blocks = np.einsum("qij,qjk->qik", Hcp, Hpp_inv[q_point])  # Hcp Hpp^-1
+        Y = sparse.csr_matrix((Y_blocks.reshape(-1), (hcp_rows, hcp_cols)), shape=shape)
+        S = -(Y @ B.T).toarray()
+        S[np.arange(6 * K)[:, None], (6 * (np.arange(6 * K) // 6))[:, None] + np.arange(6)] += (
+            Hcc.reshape(6 * K, 6)
+        )
+        rhs = -(gc.reshape(-1) - Y @ gp.reshape(-1))
         Sf = S[np.ix_(free, free)]
         Sf = Sf + np.diag(lam * np.diag(Sf) + 1e-9)
         dc = np.zeros(6 * K)
-        dc[free] = np.linalg.solve(Sf, rhs[free])
-        dc = dc.reshape(K, 6)
-        Hpc_dc = np.einsum("pkia,ki->pa", Hcp, dc)
-        dp = -(Hpp_inv @ (gp + Hpc_dc)[:, :, None])[:, :, 0]
-        return dc, dp, S
+        dc[free] = _solve_spd(Sf, rhs[free])
+        dp = -(Hpp_inv @ (gp.reshape(-1) + B.T @ dc).reshape(P, 3, 1))[:, :, 0]
+        return dc.reshape(K, 6), dp, S
 
     state = linearize(T, X, inlier)
     for it in range(iterations):
@@ -223,8 +232,17 @@ def bundle_adjust(
     sigma2 = _residual_variance(r[inlier])
     cov = np.zeros((6 * K, 6 * K))
     Sf = S[np.ix_(free, free)] + 1e-12 * np.eye(int(free.sum()))
-    cov[np.ix_(free, free)] = sigma2 * np.linalg.pinv(Sf, rcond=1e-12, hermitian=True)
+    cov[np.ix_(free, free)] = sigma2 * _solve_spd(Sf, np.eye(len(Sf)))
     return BAResult(T, X, inlier, cov)
+
+
+def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``A^-1 b`` for a symmetric positive (semi-)definite ``A`` ``[n, n]``: Cholesky (far
+    cheaper here than LU or an eigendecomposition), least squares if it fails."""
+    try:
+        return scipy.linalg.cho_solve(scipy.linalg.cho_factor(A), b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(A, b, rcond=1e-12)[0]
 
 
 def _segment_sum(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Offline entry points of the VO stage: ``run_vo`` (a sequence -> a run folder) and
 ``evaluate_vo`` (a run folder + ground truth -> APE / RPE per segment and overall).
 On a shared machine ``fps`` (wall clock) depends on the load, reported next to it;
-``fps_cpu_with_io`` counts this process's CPU seconds instead.
+``fps_cpu`` (tracking) and ``fps_cpu_with_io`` count this process's CPU seconds instead.
 
 A run folder holds ``vo.tum`` (every tracked frame, ``T_vo_cam``, segments one after the
 other), ``vo_keyframes.json`` (keyframes, relative motions and covariances, segments, lost
@@ -49,14 +49,15 @@ def run_vo(
     vo = get_visual_odometry(resolved, cam.width, cam.height)
     n = len(sequence) if max_frames is None else min(max_frames, len(sequence))
     advance = progress.task(f"VO {sequence.name}", n)
-    frames, track_sec = [], 0.0
+    frames, track_sec, track_cpu_sec = [], 0.0, 0.0
     start, cpu_start = time.perf_counter(), time.process_time()
     load = os.getloadavg()[0]
     for i in range(n):
         image = sequence.load_image(i)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         frames.append(vo.track(image, float(sequence.poses_gt.t_sec[i])))
         track_sec += time.perf_counter() - t0
+        track_cpu_sec += time.process_time() - c0
         advance(1)
     wall_sec, cpu_sec = time.perf_counter() - start, time.process_time() - cpu_start
     segments = {s: vo.trajectory(s) for s in range(vo.segment_id + 1)}
@@ -74,6 +75,7 @@ def run_vo(
         "segments": sum(len(t) > 0 for t in segments.values()),
         "fps": n / max(track_sec, 1e-9),
         "fps_with_io": n / max(wall_sec, 1e-9),
+        "fps_cpu": n / max(track_cpu_sec, 1e-9),  # tracking only, per CPU second
         "fps_cpu_with_io": n / max(cpu_sec, 1e-9),  # CPU seconds: what an idle machine gives
         "load_average_1min": [load, os.getloadavg()[0]],  # at start and end
     }

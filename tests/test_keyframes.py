@@ -1,0 +1,67 @@
+"""Keyframe insertion's window bundle adjustment: older keyframes that observe the window's
+points join as fixed cameras and tie the window to the structure (and scale) they saw."""
+
+import numpy as np
+import pytest
+
+from i3dslam.geometry import invert_pose, make_pose, transform_points
+from i3dslam.vo.config import KeyframeConfig, RefineConfig
+from i3dslam.vo.features import Features
+from i3dslam.vo.keyframes import KeyframeInserter
+from i3dslam.vo.local_map import LocalMap, MapKeyframe
+from i3dslam.vo.results import Keyframe
+
+
+def toy_map(n_kf=8, n_points=400, seed=0):
+    """A map whose keyframes (1 m apart along x) all observe every point exactly."""
+    rng = np.random.default_rng(seed)
+    points = rng.uniform([-20, -20, -3], [28, 20, 8], (n_points, 3))
+    T_cam_vo = [invert_pose(make_pose(np.eye(3), [float(k), 0.0, 0.0])) for k in range(n_kf)]
+    local_map, reports = LocalMap(), []
+    ids = local_map.add_points(points, np.zeros((n_points, 32), np.uint8))
+    for k, T in enumerate(T_cam_vo):
+        p_cam = transform_points(T, points)
+        bearings = p_cam / np.linalg.norm(p_cam, axis=1, keepdims=True)
+        features = Features(np.zeros((n_points, 2)), bearings, np.zeros((n_points, 32), np.uint8))
+        local_map.add_keyframe(MapKeyframe(k, 10 * k, float(k), T.copy(), features, ids.copy()))
+        reports.append(Keyframe(k, 10 * k, float(k), 0, invert_pose(T), n_points, k == 0))
+    return local_map, reports, np.array(T_cam_vo), points
+
+
+def inserter(window, n_fixed, covisible):
+    refine = RefineConfig(window=window, n_fixed=n_fixed, covisible=covisible, iterations=8)
+    return KeyframeInserter(KeyframeConfig(), refine, np.radians(1.0), np.radians(0.5))
+
+
+@pytest.mark.parametrize("covisible", [0, 5])
+def test_window_ba_recovers_perturbed_keyframes_and_keeps_older_ones_fixed(covisible):
+    local_map, reports, T_true, points = toy_map()
+    rng = np.random.default_rng(1)
+    for kf in local_map.keyframes[-2:]:  # the free part of a window of 4 with 2 fixed
+        kf.T_cam_vo[:3, 3] += rng.normal(0, 0.05, 3)
+    local_map.positions_vo[: len(points)] += rng.normal(0, 0.05, points.shape)
+    inserter(window=4, n_fixed=2, covisible=covisible).refine(local_map, reports)
+    T = np.array([kf.T_cam_vo for kf in local_map.keyframes])
+    assert np.abs(T - T_true).max() < 1e-5
+    assert np.abs(local_map.positions_vo[: len(points)] - points).max() < 1e-3
+    assert reports[-1].T_prev_cur is not None and reports[-1].cov_prev_cur.shape == (6, 6)
+
+
+def test_older_observers_hold_the_scale_that_the_window_alone_cannot():
+    """With one fixed window keyframe the window's scale is free; the older keyframes'
+    observations of the same points pin it to theirs."""
+    local_map, reports, T_true, points = toy_map()
+    for kf in local_map.keyframes[-3:]:  # the free window keyframes 5 % off in scale
+        kf.T_cam_vo[:3, 3] *= 0.95
+    inserter(window=4, n_fixed=1, covisible=4).refine(local_map, reports)
+    T = np.array([kf.T_cam_vo for kf in local_map.keyframes])
+    assert np.abs(T - T_true).max() < 1e-4
+
+
+def test_outlier_observations_of_older_keyframes_are_detached():
+    local_map, reports, _, points = toy_map()
+    old = local_map.keyframes[1]
+    b = old.features.bearings
+    b[:5] = -b[:5]  # five observations pointing the wrong way
+    inserter(window=4, n_fixed=2, covisible=4).refine(local_map, reports)
+    assert (old.point_ids[:5] == -1).all() and (old.point_ids[5:] >= 0).all()
