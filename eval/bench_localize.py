@@ -117,6 +117,7 @@ def run_one(args: dict) -> dict:
         "vo_ape_sim3_m": e["vo"]["ape_rmse_m"],
         "vo_tracked_fraction": e["vo"]["tracked_fraction"],
         "fused_ape_m": (e["fused"]["ape"] or {}).get("rmse_m"),
+        "fused_online_ape_m": (e.get("fused_online", {}).get("ape") or {}).get("rmse_m"),
         "ape_ratio": e["ape_ratio_fused_to_vo"],
         "localized_fraction": m["localized_fraction"],
         "realtime_factor_10hz": (m["n_frames"] / RATE_HZ) / max(processing_sec, 1e-9),
@@ -134,16 +135,18 @@ def _fmt(v, digits=2) -> str:
 
 def markdown(rows: list[dict], summary: dict, title: str) -> str:
     lines = [f"## {title}", "",
-             "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | ratio | "
+             "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | online APE (m) | "
+             "ratio | "
              "localized | RT factor @10 Hz | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
         ms = r["mean_ms"]
         stages = "/".join(_fmt(ms[k]["mean"], 1) for k in ("vo", "descriptor", "retrieval",
                                                              "backend"))  # fmt: skip
         lines.append(
             f"| {r['sequence']} | {r['condition']} | {_fmt(r['vo_ape_sim3_m'])} | "
-            f"{_fmt(r['fused_ape_m'])} | {_fmt(r['ape_ratio'], 3)} | "
+            f"{_fmt(r['fused_ape_m'])} | {_fmt(r['fused_online_ape_m'])} | "
+            f"{_fmt(r['ape_ratio'], 3)} | "
             f"{r['localized_fraction']:.0%} | {_fmt(r['realtime_factor_10hz'], 1)} | {stages} | "
             f"{r['peak_rss_mb']:.0f} |"
         )

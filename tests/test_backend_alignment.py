@@ -62,9 +62,67 @@ def test_center_factor_jacobian_and_conversions():
     values = gtsam.Values()
     values.insert(0, S)
     J = factor.linearize(values).jacobian()[0][:, :7]
-    numeric = np.zeros((3, 7))
+    np.testing.assert_allclose(J, _numeric_jacobian(F.center_of, S), atol=1e-5)
+
+
+def _numeric_jacobian(f, S: gtsam.Similarity3, eps: float = 1e-6) -> np.ndarray:
+    """Forward differences of ``f(S)`` under the right perturbation ``S.retract(xi)``."""
+    columns = []
     for k in range(7):
         xi = np.zeros(7)
-        xi[k] = 1e-6
-        numeric[:, k] = (F.center_of(S.retract(xi)) - F.center_of(S)) / 1e-6
+        xi[k] = eps
+        columns.append((f(S.retract(xi)) - f(S)) / eps)
+    return np.stack(columns, axis=1)
+
+
+def _straight_walk(n: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A straight, level walk in a camera-like VO frame (``-y`` up, ``z`` forward) and its
+    map positions: 0.5 m per VO unit, heading 40 deg, 1.6 m above the ground."""
+    p_vo = np.outer(np.arange(n, dtype=float), [0.0, 0.0, 2.0])  # along the optical axis
+    R_world_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    R_yaw = Rotation.from_euler("z", 40.0, degrees=True).as_matrix()
+    p_world = 0.5 * p_vo @ (R_yaw @ R_world_cam).T + [10.0, 5.0, 1.6]
+    return p_vo, p_world, R_yaw @ R_world_cam
+
+
+def test_gravity_aware_alignment_of_a_straight_path():
+    p_vo, p_world, R_true = _straight_walk()
+    kwargs = dict(threshold_m=2.0, iterations=100, min_inliers=5, min_spread_ratio=0.03)
+    # Without the up direction a straight line leaves a rotation free: refused.
+    assert ransac_umeyama(p_vo, p_world, np.ones(20), **kwargs) is None
+    alignment = ransac_umeyama(p_vo, p_world, np.ones(20), up_vo=np.array([0.0, -1.0, 0.0]),
+                               min_extent_m=10.0, **kwargs)  # fmt: skip
+    assert alignment is not None and alignment.n_inliers == 20
+    np.testing.assert_allclose(alignment.R_world_vo, R_true, atol=1e-9)
+    assert alignment.scale == pytest.approx(0.5)
+    # Too short a stretch of priors for a trustworthy heading: deferred.
+    assert ransac_umeyama(p_vo[:6], p_world[:6], np.ones(6), up_vo=np.array([0.0, -1.0, 0.0]),
+                          min_extent_m=10.0, **kwargs) is None  # fmt: skip
+
+
+def test_a_hub_retrieval_is_one_vote():
+    """The same map keyframe returned again and again while the camera moves is one place:
+    it must not outvote a smaller set of distinct, consistent priors."""
+    p_vo, p_world, _ = _straight_walk(12)
+    p_world = p_world.copy()
+    p_world[4:] = [40.0, -30.0, 1.6]  # 8 queries: one hub; 4 distinct right ones
+    alignment = ransac_umeyama(
+        p_vo, p_world, np.ones(12), threshold_m=2.0, iterations=100, min_inliers=3,
+        min_spread_ratio=0.03, up_vo=np.array([0.0, -1.0, 0.0]), min_extent_m=3.0,
+    )  # fmt: skip
+    assert alignment is not None
+    np.testing.assert_array_equal(alignment.inlier_mask, np.arange(12) < 4)
+    assert alignment.scale == pytest.approx(0.5)
+
+
+def test_up_direction_factor_jacobian():
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=7).as_matrix()
+    S = F.sim3_from_pose(T, 1.3)
+    up_cam = np.array([0.0, -1.0, 0.0])
+    factor = F.up_direction_factor(0, up_cam, gtsam.noiseModel.Unit.Create(2))
+    values = gtsam.Values()
+    values.insert(0, S)
+    J = factor.linearize(values).jacobian()[0][:, :7]
+    numeric = _numeric_jacobian(lambda S_: (S_.rotation().matrix() @ up_cam)[:2], S)
     np.testing.assert_allclose(J, numeric, atol=1e-5)

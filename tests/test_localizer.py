@@ -25,8 +25,10 @@ from i3dslam.loc.localizer import STAGES, distinct_margin, get_localizer
 from i3dslam.loc.map_keyframes import map_keyframe_poses
 from i3dslam.models.base import DescriptorModel
 
-# The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it).
-SMALL_ROUTE = {"backend": {"min_priors_for_alignment": 4, "min_inliers_for_alignment": 3}}
+# The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it)
+# spanning 3 m (the default 10 m would take all of it).
+SMALL_ROUTE = {"backend": {"min_priors_for_alignment": 4, "min_inliers_for_alignment": 3,
+                           "min_alignment_extent_m": 3.0}}  # fmt: skip
 
 
 def place_code(position_xyz: np.ndarray, keys_xyz: np.ndarray, width_m: float = 2.0):
@@ -96,10 +98,15 @@ def test_oracle_loop_localizes_in_the_map_frame(oracle_run):
     assert fused_ape["rmse_m"] < 1.0
     assert fused_ape["rmse_m"] < 2.0 * metrics["eval"]["vo"]["ape_rmse_m"] + 0.3
     assert metrics["localized_fraction"] >= 0.5
-    # The running error reported per frame is the fused pose's error.
+    # The running error reported per frame is the online pose's error.
+    online_ape = metrics["eval"]["fused_online"]["ape"]
     assert np.sqrt(np.mean([e**2 for e in errors if e is not None])) == pytest.approx(
-        fused_ape["rmse_m"], rel=1e-3
+        online_ape["rmse_m"], rel=1e-3
     )
+    # Smoothing after the last update re-anchors frames at final keyframe estimates: it
+    # covers every online pose and the frames before the alignment, about as accurately.
+    assert metrics["eval"]["fused"]["n_poses"] > online_ape["n_poses"]
+    assert fused_ape["rmse_m"] <= 1.5 * online_ape["rmse_m"]
 
 
 def test_no_pose_before_the_segment_is_aligned(oracle_run):
@@ -110,7 +117,8 @@ def test_no_pose_before_the_segment_is_aligned(oracle_run):
     assert sum(s.retrieval is not None for s in steps[: first + 1]) >= 4
     assert all(s.T_world_cam is None for s in steps[:first])
     assert all(s.localized == (s.vo_status.value == "tracking") for s in steps[first:])
-    assert len(read_tum(out / "fused.tum")) == sum(s.localized for s in steps) <= len(steps)
+    assert len(read_tum(out / "fused_online.tum")) == sum(s.localized for s in steps)
+    assert sum(s.localized for s in steps) <= len(read_tum(out / "fused.tum")) <= len(steps)
     # Global queries until the segment is aligned, gated ones after, radius within bounds.
     assert retrievals[0].mode == "global" and retrievals[-1].mode == "gated"
     cfg = RetrievalConfig()
@@ -121,9 +129,9 @@ def test_no_pose_before_the_segment_is_aligned(oracle_run):
 
 def test_run_folder_files_parse(oracle_run):
     seq, out, steps, _ = oracle_run
-    for name in ("fused.tum", "fused_keyframes.tum", "vo.tum", "priors.txt", "timing.json",
-                 "metrics.json", "eval.json", "localize_config.yaml", "trajectory_top.png",
-                 "ape_colormap.png"):  # fmt: skip
+    for name in ("fused.tum", "fused_online.tum", "fused_keyframes.tum", "vo.tum", "priors.txt",
+                 "timing.json", "metrics.json", "eval.json", "localize_config.yaml",
+                 "trajectory_top.png", "ape_colormap.png"):  # fmt: skip
         assert (out / name).is_file(), name
     timing = json.loads((out / "timing.json").read_text())
     assert set(timing["per_stage_ms"]) == set(STAGES)

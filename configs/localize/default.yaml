@@ -13,7 +13,7 @@ backend:
   # metres off when right: narrower sigmas than the back end's 1-25 m default keep correct
   # priors strong enough to hold the trajectory (demo winter traversal: fused APE 25.9 m
   # with the defaults -> 10.4 m with these and the wider gate below).
-  retrieval_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0}
+  retrieval_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}
 retrieval:
   top_k: 10                    # candidates per query
   every_n_keyframes: 1         # query the map at every Nth keyframe
@@ -22,6 +22,9 @@ retrieval:
   gate_max_radius_m: 500.0
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
-  max_descriptor_distance: 2.0 # best distance above this: no prior (2 keeps all)
+  # Best distance above this: no prior. Calibrated on *training* traversals (campus_small
+  # dusk, rain; shipped i3dloc_small): top-1 is right (< 10 m) in >= 97 % of queries below
+  # 0.9, wrong ones sit at ~1.0 (eval/retrieval_confidence.py). 2 would keep all.
+  max_descriptor_distance: 0.9
 device: cpu
 threads: 1                     # torch threads: batch-1 inference does not gain from more

@@ -43,6 +43,9 @@ def get_backend(config: BackendConfig, metric_scale: bool = False) -> FusionBack
             config.anchor_sigma_log_scale,
         ),
         smoother_lag_keyframes=config.smoother_lag_keyframes,
+        up_axis_cam=config.up_axis_cam,
+        tilt_sigma_deg=config.tilt_sigma_deg,
+        min_alignment_extent_m=config.min_alignment_extent_m,
     )
 
 

@@ -1,9 +1,20 @@
 """Robust alignment of VO positions to map-frame position priors: RANSAC over Umeyama.
 
 ``umeyama(p_vo, p_world, with_scale)`` solves ``p_world ~= s R p_vo + t`` in closed form;
-``ransac_umeyama`` draws minimal 3-point samples, scores inliers by distance in the map
-frame (threshold per prior: ``threshold_m + 2 sigma_m``), refits on the largest consensus and
-refuses degenerate geometry (collinear VO positions leave a rotation about the line free).
+``ransac_umeyama`` draws minimal samples, scores inliers by distance in the map frame
+(threshold per prior: ``threshold_m + sigma_m``), refits on the largest consensus and
+refuses degenerate geometry. Support is counted in *distinct places*: a retrieval that keeps
+returning the same map keyframe while the camera moves (a "hub" descriptor) is one vote,
+not many.
+
+Two variants:
+
+* **Gravity-aware (4-DoF + scale)**, when the VO frame's up direction ``up_vo`` is known
+  (a camera carried roughly level: its mean "up" axis): the VO frame is first levelled
+  (``up_vo`` -> map ``+z``), then only a yaw, a translation and a scale are fitted. Two
+  points suffice and a straight path is enough; the inliers must only span ``min_extent_m``.
+* **Full Sim(3)**, without ``up_vo``: 3-point samples, and collinear VO positions are refused
+  (they leave the rotation about the line free: the fit may flip the path upside down).
 """
 
 from __future__ import annotations
@@ -56,6 +67,28 @@ def umeyama(
     return R, mu_world - s * R @ mu_vo, s
 
 
+def umeyama_yaw(
+    p_vo: np.ndarray,
+    p_world: np.ndarray,
+    with_scale: bool = True,
+    weights: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """``umeyama`` restricted to rotations about ``z`` (both frames already z-up)."""
+    R, t, s = _umeyama_yaw_batch(p_vo[None], p_world[None], with_scale, weights)
+    return R[0], t[0], float(s[0])
+
+
+def leveling_rotation(up_vo: np.ndarray) -> np.ndarray:
+    """The smallest rotation ``[3, 3]`` taking the unit vector ``up_vo`` to ``+z``."""
+    u = np.asarray(up_vo, dtype=np.float64) / np.linalg.norm(up_vo)
+    z = np.array([0.0, 0.0, 1.0])
+    axis, c = np.cross(u, z), float(u @ z)
+    if np.linalg.norm(axis) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
 def spread_ratio(p: np.ndarray) -> float:
     """Second over first singular value of centred points ``[N, 3]``: 0 for a straight line."""
     if len(p) < 3:
@@ -79,6 +112,42 @@ def _umeyama_batch(a_vo: np.ndarray, b_world: np.ndarray, with_scale: bool):
     return R, t, s
 
 
+def _umeyama_yaw_batch(a_vo, b_world, with_scale: bool, weights=None):
+    """Yaw-only Umeyama over ``K`` samples ``[K, m, 3]`` (optional weights ``[m]``)."""
+    w = np.ones(a_vo.shape[1]) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    mu_a, mu_b = np.einsum("n,kni->ki", w, a_vo), np.einsum("n,kni->ki", w, b_world)
+    a, b = a_vo - mu_a[:, None], b_world - mu_b[:, None]
+    # maximize sum w b . R_z(theta) a over theta: closed form from the xy cross terms
+    sxx = np.einsum("n,kn,kn->k", w, a[..., 0], b[..., 0]) + np.einsum(
+        "n,kn,kn->k", w, a[..., 1], b[..., 1]
+    )
+    sxy = np.einsum("n,kn,kn->k", w, a[..., 0], b[..., 1]) - np.einsum(
+        "n,kn,kn->k", w, a[..., 1], b[..., 0]
+    )
+    theta = np.arctan2(sxy, sxx)
+    c, sn = np.cos(theta), np.sin(theta)
+    R = np.zeros((len(a), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -sn, sn, c, 1.0
+    var_a = np.einsum("n,kni,kni->k", w, a, a)
+    if with_scale:
+        s = np.einsum("n,kni,kni->k", w, b, np.einsum("kij,knj->kni", R, a))
+        s = s / np.maximum(var_a, 1e-300)
+    else:
+        s = np.ones(len(a))
+    t = mu_b - s[:, None] * np.einsum("kij,kj->ki", R, mu_a)
+    return R, t, s
+
+
+def _place_onehot(p_world: np.ndarray, distinct_m: float) -> np.ndarray:
+    """``[N, P]`` int one-hot of each prior's place: priors within ``distinct_m`` of an
+    earlier prior share its place (greedy, in order)."""
+    near = np.linalg.norm(p_world[:, None] - p_world[None], axis=2) <= distinct_m
+    first = np.argmax(near, axis=1)  # earliest prior within reach
+    _, place = np.unique(first, return_inverse=True)
+    return np.eye(place.max() + 1, dtype=np.int32)[place]
+
+
 def ransac_umeyama(
     p_vo: np.ndarray,
     p_world: np.ndarray,
@@ -89,22 +158,41 @@ def ransac_umeyama(
     min_inliers: int,
     min_spread_ratio: float,
     with_scale: bool = True,
+    up_vo: np.ndarray | None = None,
+    min_extent_m: float = 10.0,
+    distinct_place_m: float = 1.0,
     seed: int = 0,
 ) -> Sim3Alignment | None:
     """RANSAC Sim(3) (or SE(3)) fit of VO positions ``[N, 3]`` to priors ``[N, 3]``.
 
-    Returns None when no consensus of ``min_inliers`` priors with non-collinear VO positions
-    (``spread_ratio >= min_spread_ratio``) exists.
+    With ``up_vo`` ``[3]`` (the VO frame's up direction) the fit is gravity-aware: yaw,
+    translation and scale only; the inlier priors must span ``min_extent_m`` metres. Without,
+    a full rotation is fitted and the inlier VO positions must not be collinear
+    (``spread_ratio >= min_spread_ratio``). Returns None when no such consensus of
+    ``min_inliers`` distinct places (priors ``distinct_place_m`` apart) exists.
     """
     n = len(p_vo)
-    if n < max(3, min_inliers) or spread_ratio(p_vo) < min_spread_ratio:
+    if up_vo is not None:
+        R_level = leveling_rotation(up_vo)
+        p_vo = p_vo @ R_level.T
+        fit, fit_batch, sample = umeyama_yaw, _umeyama_yaw_batch, 2
+    else:
+        fit, fit_batch, sample = umeyama, _umeyama_batch, 3
+    if n < max(sample, min_inliers):
+        return None
+    if up_vo is None and spread_ratio(p_vo) < min_spread_ratio:
         return None
     rng = np.random.default_rng(seed)
-    limit_m = threshold_m + 2.0 * np.asarray(sigma_m, dtype=np.float64)
-    idx = np.stack([rng.choice(n, 3, replace=False) for _ in range(iterations)])
-    R, t, s = _umeyama_batch(p_vo[idx], p_world[idx], with_scale)
+    limit_m = threshold_m + np.asarray(sigma_m, dtype=np.float64)
+    places = _place_onehot(p_world, distinct_place_m)
+
+    def support(inliers: np.ndarray) -> np.ndarray:  # [..., N] bool -> distinct places
+        return ((inliers.astype(np.int32) @ places) > 0).sum(axis=-1)
+
+    idx = np.stack([rng.choice(n, sample, replace=False) for _ in range(iterations)])
+    R, t, s = fit_batch(p_vo[idx], p_world[idx], with_scale)
     p_pred = s[:, None, None] * np.einsum("kij,nj->kni", R, p_vo) + t[:, None]
-    counts = (np.linalg.norm(p_pred - p_world, axis=2) < limit_m).sum(axis=1)
+    counts = support(np.linalg.norm(p_pred - p_world, axis=2) < limit_m)
     counts[~(s > 0)] = 0
     best = int(np.argmax(counts))
     if counts[best] < min_inliers:
@@ -113,11 +201,17 @@ def ransac_umeyama(
     mask = np.linalg.norm(s * p_vo @ R.T + t - p_world, axis=1) < limit_m
     for _ in range(3):  # refit on the consensus, re-score
         weights = 1.0 / np.asarray(sigma_m, dtype=np.float64)[mask] ** 2
-        R, t, s = umeyama(p_vo[mask], p_world[mask], with_scale, weights)
+        R, t, s = fit(p_vo[mask], p_world[mask], with_scale, weights)
         mask = np.linalg.norm(s * p_vo @ R.T + t - p_world, axis=1) < limit_m
-        if mask.sum() < min_inliers:
+        if support(mask) < min_inliers:
             return None
-    if spread_ratio(p_vo[mask]) < min_spread_ratio:
+    if up_vo is not None:
+        extent_m = s * float(np.ptp(p_vo[mask][:, :2], axis=0).max(initial=0.0))
+        if extent_m < min_extent_m:
+            logger.debug("alignment deferred: inliers span %.1f m only", extent_m)
+            return None
+        R = R @ R_level
+    elif spread_ratio(p_vo[mask]) < min_spread_ratio:
         logger.debug("alignment deferred: inlier VO positions are nearly collinear")
         return None
     return Sim3Alignment(R, t, s, mask)

@@ -61,5 +61,16 @@ class BackendConfig(StrictModel):
     anchor_sigma_rot_rad: float = Field(0.5, gt=0, description="weak gauge prior of a segment")
     anchor_sigma_trans_m: float = Field(10.0, gt=0)
     anchor_sigma_log_scale: float = Field(0.5, gt=0)
+    up_axis_cam: tuple[float, float, float] | None = Field(
+        (0.0, -1.0, 0.0),
+        description="the odometry body's up axis when carried level (COLMAP camera: -y); "
+        "null: no gravity assumption (full Sim(3) alignment, needs a non-straight path)",
+    )
+    tilt_sigma_deg: float | None = Field(
+        10.0, gt=0, description="weak prior keeping up_axis_cam near map +z (null: none)"
+    )
+    min_alignment_extent_m: float = Field(
+        10.0, gt=0, description="gravity-aware alignment: inlier priors must span this far"
+    )
     match_tolerance_sec: float = Field(0.05, ge=0, description="prior-to-odometry time match")
     retrieval_sigma: RetrievalSigmaConfig = RetrievalSigmaConfig()

@@ -78,6 +78,25 @@ def position_prior_factor(
     return gtsam.CustomFactor(noise, [key], error)
 
 
+def up_direction_factor(
+    key: int, up_cam: np.ndarray, noise: gtsam.noiseModel.Base
+) -> gtsam.CustomFactor:
+    """Unary factor: the camera's up axis ``up_cam`` ``[3]`` (camera frame) points along map
+    ``+z``; error = horizontal part of ``R_world_cam @ up_cam`` (2-d, ~ tilt in radians)."""
+    u = np.asarray(up_cam, dtype=np.float64) / np.linalg.norm(up_cam)
+    skew_u = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        R = values.atSimilarity3(this.keys()[0]).rotation().matrix()
+        if H is not None:
+            J = np.zeros((2, SIM3_DIM))
+            J[:, :3] = (-R @ skew_u)[:2]  # d(R Exp(w) u)/dw = -R [u]x
+            H[0] = J
+        return (R @ u)[:2]
+
+    return gtsam.CustomFactor(noise, [key], error)
+
+
 def between_noise(cov_prev_cur: np.ndarray, log_scale_sigma: float) -> gtsam.noiseModel.Base:
     """VO covariance ``[6, 6]`` (Pose3 tangent, VO units) + log-scale walk -> a 7-d model."""
     cov = np.zeros((SIM3_DIM, SIM3_DIM))

@@ -11,8 +11,12 @@ Design
 * **Alignment**: a segment enters the graph only once RANSAC-Umeyama over its buffered
   priors vs its VO positions finds a non-degenerate consensus; that Sim(3) initializes all
   its keyframes from the first inlier prior on, and a weak Sim(3) prior on that keyframe
-  fixes the gauge. Keyframes before it, and all keyframes of unaligned segments, are
-  reported as not localized. Segments after tracking loss join the map through their priors.
+  fixes the gauge. A camera carried roughly level (``up_axis_cam``: its up axis in the camera
+  frame) makes the alignment gravity-aware (yaw + translation + scale: a straight path
+  suffices and the path cannot come out upside down), and each keyframe gets a weak tilt
+  factor (``tilt_sigma_deg``) keeping that axis near map ``+z``. Keyframes before it, and
+  all keyframes of unaligned segments, are reported as not localized. Segments after
+  tracking loss join the map through their priors.
 * **Priors**: unary centre factors (a GPSFactor for Sim(3), ``CustomFactor``) with a Cauchy or
   Huber kernel. Each prior on an aligned segment is gated by its Mahalanobis distance to the
   current estimate, with the marginal covariance of that one variable (computed only when a
@@ -73,6 +77,9 @@ class FusionBackend:
         metric_scale_sigma: float = 1e-4,
         anchor_sigmas: tuple[float, float, float] = (0.5, 10.0, 0.5),
         smoother_lag_keyframes: int = 300,
+        up_axis_cam: tuple[float, float, float] | None = (0.0, -1.0, 0.0),
+        tilt_sigma_deg: float | None = 10.0,
+        min_alignment_extent_m: float = 10.0,
     ) -> None:
         self.robust_kernel, self.kernel_param = robust_kernel, kernel_param
         self.gate_chi2, self.gate_inflation_m = gate_chi2, gate_inflation_m
@@ -87,6 +94,12 @@ class FusionBackend:
         self.log_scale_sigma = metric_scale_sigma if metric_scale else scale_drift_sigma
         self.anchor_sigmas = anchor_sigmas
         self.lag = smoother_lag_keyframes
+        self.up_axis_cam = None if up_axis_cam is None else np.asarray(up_axis_cam, float)
+        self._tilt_noise = None
+        if self.up_axis_cam is not None and tilt_sigma_deg is not None:
+            sigma = np.sin(np.radians(tilt_sigma_deg))
+            self._tilt_noise = gtsam.noiseModel.Isotropic.Sigma(2, sigma)
+        self.min_alignment_extent_m = min_alignment_extent_m
         self._isam_settings = (
             relinearize_threshold,
             relinearize_skip,
@@ -266,6 +279,11 @@ class FusionBackend:
         self._new_values.insert(X(kf.kf_id), self._initial_guess(prev.kf_id).compose(measured))
         noise = F.between_noise(kf.cov_prev_cur, self.log_scale_sigma)
         self._push(gtsam.BetweenFactorSimilarity3(X(prev.kf_id), X(kf.kf_id), measured, noise))
+        self._mark_in_graph(kf)
+
+    def _mark_in_graph(self, kf: KeyframeRecord) -> None:
+        if self._tilt_noise is not None:
+            self._push(F.up_direction_factor(X(kf.kf_id), self.up_axis_cam, self._tilt_noise))
         kf.in_graph = True
         self._active.append(kf.kf_id)
 
@@ -287,10 +305,14 @@ class FusionBackend:
         p_vo = np.stack([self._keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
         p_world = np.stack([p[1] for p in segment.buffered])
         sigma_m = np.array([p[2] for p in segment.buffered])
+        up_vo = None
+        if self.up_axis_cam is not None:  # mean up axis of the cameras, in the VO frame
+            up_vo = sum(self._keyframes[k].T_vo_cam[:3, :3] @ self.up_axis_cam for k in kf_ids)
         alignment = ransac_umeyama(
             p_vo, p_world, sigma_m, threshold_m=self.ransac_threshold_m,
             iterations=self.ransac_iterations, min_inliers=self.min_inliers,
             min_spread_ratio=self.min_spread_ratio, with_scale=not self.metric_scale,
+            up_vo=up_vo, min_extent_m=self.min_alignment_extent_m,
         )  # fmt: skip
         if alignment is None:
             return
@@ -311,8 +333,7 @@ class FusionBackend:
                 S0 = F.sim3_from_pose(T_world_cam, alignment.scale)
                 self._new_values.insert(X(kf_id), S0)
                 self._push(gtsam.PriorFactorSimilarity3(X(kf_id), S0, self._anchor_noise(S0)))
-                kf.in_graph = True
-                self._active.append(kf_id)
+                self._mark_in_graph(kf)
             else:
                 self._add_odometry(self._keyframes[segment.kf_ids[start + i - 1]], kf)
         for (kf_id, p_world_i, sigma_i), inlier in zip(segment.buffered, alignment.inlier_mask):
@@ -388,7 +409,11 @@ class FusionBackend:
 
     def estimate(self) -> dict[int, np.ndarray]:
         """``kf_id -> T_world_cam`` ``[4, 4]`` of every localized keyframe (costs O(N))."""
-        return {k: F.pose_from_sim3(S) for k, S in self._all_values().items()}
+        return {k: T for k, (T, _) in self.estimate_with_scale().items()}
+
+    def estimate_with_scale(self) -> dict[int, tuple[np.ndarray, float]]:
+        """``kf_id -> (T_world_cam [4, 4], metres per VO unit)`` of every localized keyframe."""
+        return {k: (F.pose_from_sim3(S), S.scale()) for k, S in self._all_values().items()}
 
     def trajectory(self) -> tuple[Trajectory, np.ndarray]:
         """Localized keyframes as a map-frame ``Trajectory`` (time order) and the bool mask

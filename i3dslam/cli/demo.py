@@ -36,17 +36,19 @@ def demo(
                            progress=RichProgress(bar))  # fmt: skip
     table = Table(title=f"i3dslam demo ({summary['model']}, {out})")
     for col in ("traversal", "condition", "frames", "localized", "VO APE (Sim3)",
-                "fused APE", "real time"):  # fmt: skip
+                "fused APE", "online APE", "real time"):  # fmt: skip
         table.add_column(col)
     for row in summary["traversals"]:
         table.add_row(
             row["traversal"], row["condition"], str(row["frames"]),
             _fmt(row["localized_fraction"], "{:.0%}"),
             _fmt(row["vo_ape_sim3_m"], "{:.2f} m"), _fmt(row["fused_ape_m"], "{:.2f} m"),
+            _fmt(row["fused_online_ape_m"], "{:.2f} m"),
             f"{_fmt(row['realtime_factor'], '{:.1f}x')} / "
             f"{_fmt(row['realtime_factor_cpu'], '{:.1f}x')}",
         )  # fmt: skip
     console.print(table)
-    console.print("VO APE: Sim(3)-aligned; fused APE: no alignment (map frame); "
+    console.print("VO APE: Sim(3)-aligned; fused APE: no alignment (map frame), final "
+                  "smoothed estimate; online: each frame's pose when it was output; "
                   "real time: wall / CPU-time factor at the camera rate")  # fmt: skip
     console.print(f"runs, plots and metrics in [bold]{out}[/bold]; preview: {summary['preview']}")

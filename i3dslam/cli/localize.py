@@ -182,7 +182,8 @@ def _print_eval_table(result: dict) -> None:
     for col in ("trajectory", "alignment", "poses", "APE rmse (m)", "APE mean (m)",
                 "APE max (m)", f"RPE ({result['delta_m']:g} m, %)", "note"):  # fmt: skip
         table.add_column(col)
-    for key, label in (("fused", "fused (online)"), ("fused_keyframes", "fused keyframes")):
+    for key, label in (("fused", "fused (smoothed)"), ("fused_online", "fused (online)"),
+                       ("fused_keyframes", "fused keyframes")):  # fmt: skip
         row = result.get(key)
         if row is None:
             continue

@@ -28,7 +28,8 @@ def evaluate_run(run_dir: str | Path, gt_path: str | Path, delta_m: float = 10.0
     segment) against ``gt_path`` (TUM, one pose per frame); writes ``run_dir/eval.json``.
 
     Keys: ``fused`` (``ape``, ``rpe``, ``n_poses``, ``localized_fraction``, ``note``),
-    ``fused_keyframes`` (the back end's final keyframe estimates, when present), ``vo``
+    ``fused_online`` (each frame's causal online pose) and ``fused_keyframes`` (the back
+    end's final keyframe estimates), when present, ``vo``
     (``ape_rmse_m``, ``rpe_percent``, ``tracked_fraction``, per ``segments``) and
     ``ape_ratio_fused_to_vo``.
     """
@@ -41,10 +42,9 @@ def evaluate_run(run_dir: str | Path, gt_path: str | Path, delta_m: float = 10.0
     result: dict = {"run_dir": str(run_dir), "gt": str(gt_path), "delta_m": delta_m,
                     "alignment": {"fused": "none", "vo": "sim3 per segment"}}  # fmt: skip
     result["fused"] = _score_map_frame(run_dir / "fused.tum", traj_gt, delta_m)
-    if (run_dir / "fused_keyframes.tum").is_file():
-        result["fused_keyframes"] = _score_map_frame(
-            run_dir / "fused_keyframes.tum", traj_gt, delta_m
-        )
+    for key in ("fused_online", "fused_keyframes"):
+        if (run_dir / f"{key}.tum").is_file():
+            result[key] = _score_map_frame(run_dir / f"{key}.tum", traj_gt, delta_m)
     vo = evaluate_vo(run_dir, gt_path, delta_m)
     result["vo"] = {
         "ape_rmse_m": vo["overall"]["ape_rmse_m"],

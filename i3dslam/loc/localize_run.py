@@ -3,8 +3,10 @@
 Plays a sequence frame by frame through a ``Localizer`` (exactly as live: each frame sees
 only the past) and writes the run folder::
 
-    fused.tum              T_world_cam of every frame localized online (map frame, metres)
-    fused_keyframes.tum    the back end's final keyframe estimates (smoothed, for reference)
+    fused.tum              T_world_cam of every localized frame after the last back-end update
+                           (smoothed: ``Localizer.smoothed_trajectory``; map frame, metres)
+    fused_online.tum       each frame's pose as it was output online (causal)
+    fused_keyframes.tum    the back end's final keyframe estimates
     vo.tum, vo_keyframes.json   the VO-only baseline (``write_vo_results``)
     priors.txt             the retrieval priors used (``t x y z sigma_m``, ``write_priors``)
     timing.json            ms per stage per frame, mean / p95, real-time factor
@@ -117,8 +119,10 @@ def _write_results(
     out_dir: Path, localizer: Localizer, steps: list[StepResult], cpu_ms, rate_hz: float
 ) -> tuple[Trajectory, dict]:
     loc = [s for s in steps if s.localized]
-    fused = Trajectory(np.array([s.t_sec for s in loc]),
-                       np.array([s.T_world_cam for s in loc]).reshape(-1, 4, 4))  # fmt: skip
+    online = Trajectory(np.array([s.t_sec for s in loc]),
+                        np.array([s.T_world_cam for s in loc]).reshape(-1, 4, 4))  # fmt: skip
+    write_tum(out_dir / "fused_online.tum", online)
+    fused = localizer.smoothed_trajectory(steps)
     write_tum(out_dir / "fused.tum", fused)
     keyframes, _ = localizer.backend.trajectory()
     write_tum(out_dir / "fused_keyframes.tum", keyframes)

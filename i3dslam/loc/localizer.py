@@ -17,6 +17,11 @@ A non-keyframe is localized from its reference keyframe (the segment's latest ke
 localized): ``T_world_cam = T_world_kf * T_kf_cam`` with VO's relative motion ``T_kf_cam``
 scaled to metres by the segment's local scale. Frames of a segment that is not aligned yet,
 and LOST or initializing frames, get no pose: none is invented.
+
+Two trajectories come out: the **online** one (each frame's pose when it was processed, what a
+robot acting on it had) and the **smoothed** one (``smoothed_trajectory``: every frame
+re-anchored at the end to its reference keyframe's final estimate, with that keyframe's
+estimated scale), as a SLAM system reports after its last optimization.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ import torch
 
 from ..backend import FusionBackend, RetrievalSigmaConfig, get_backend, sigma_from_retrieval
 from ..errors import DataError
-from ..geometry import invert_pose
+from ..geometry import Trajectory, invert_pose
 from ..models.base import DescriptorModel
 from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visual_odometry
 from .config import LocalizeConfig, RetrievalConfig
@@ -68,6 +73,8 @@ class StepResult:
     one, why tracking was lost). ``retrieval`` is set when the map was queried.
     ``T_world_cam`` ``[4, 4]`` (metric, map frame) is None when the frame is not localized.
     ``timing_ms``: milliseconds per stage (``STAGES``: vo, descriptor, retrieval, backend).
+    ``ref_kf_id`` / ``T_ref_cam`` ``[4, 4]`` (VO units): the tracked frame's reference keyframe
+    and its motion from it (identity for a keyframe), for ``smoothed_trajectory``.
     """
 
     frame_index: int
@@ -76,6 +83,8 @@ class StepResult:
     retrieval: RetrievalInfo | None = None
     T_world_cam: np.ndarray | None = None
     timing_ms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
+    ref_kf_id: int | None = None
+    T_ref_cam: np.ndarray | None = None
 
     @property
     def vo_status(self) -> TrackingStatus:
@@ -137,13 +146,33 @@ class Localizer:
             self._add_keyframes_up_to(kf, image_rgb, result)  # retrieval, factors, iSAM2
         if self._ref is None or self._ref.segment_id != frame.segment_id:
             return result
+        result.ref_kf_id = self._ref.kf_id
         if kf is not None:
+            result.T_ref_cam = np.eye(4)
             result.T_world_cam = self._T_world_ref
-        elif self._T_world_ref is not None:  # compose with VO's motion since the keyframe
-            T_ref_cam = invert_pose(self._ref.T_vo_cam) @ frame.T_vo_cam
+            return result
+        result.T_ref_cam = invert_pose(self._ref.T_vo_cam) @ frame.T_vo_cam
+        if self._T_world_ref is not None:  # compose with VO's motion since the keyframe
+            T_ref_cam = result.T_ref_cam.copy()
             T_ref_cam[:3, 3] *= self._scale_ref
             result.T_world_cam = self._T_world_ref @ T_ref_cam
         return result
+
+    def smoothed_trajectory(self, steps: list[StepResult]) -> Trajectory:
+        """Every frame of ``steps`` whose reference keyframe the back end has localized, at
+        that keyframe's *final* estimate composed with the frame's VO motion from it (scaled
+        by the keyframe's estimated metres per VO unit); map frame, time order."""
+        final = self.backend.estimate_with_scale()
+        t_sec, poses = [], []
+        for s in steps:
+            if s.ref_kf_id is None or s.ref_kf_id not in final:
+                continue
+            T_world_kf, scale = final[s.ref_kf_id]
+            T_ref_cam = s.T_ref_cam.copy()
+            T_ref_cam[:3, 3] *= scale
+            t_sec.append(s.t_sec)
+            poses.append(T_world_kf @ T_ref_cam)
+        return Trajectory(np.array(t_sec), np.array(poses).reshape(-1, 4, 4))
 
     # ------------------------------------------------------------------ keyframes
 

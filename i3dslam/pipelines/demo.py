@@ -78,6 +78,7 @@ def _summary_row(name: str, condition: str, metrics: dict) -> dict:
         "localized_fraction": metrics.get("localized_fraction"),
         "vo_ape_sim3_m": _get(ev, "vo", "ape_rmse_m"),
         "fused_ape_m": _get(ev, "fused", "ape", "rmse_m"),
+        "fused_online_ape_m": _get(ev, "fused_online", "ape", "rmse_m"),
         "realtime_factor": metrics.get("realtime_factor"),
         "realtime_factor_cpu": metrics.get("realtime_factor_cpu"),
     }
