@@ -29,6 +29,11 @@ class TransferConfig(StrictModel):
     recon_uses_condition: bool = Field(
         True, description="q_phi2 sees z_C besides the features of the range prediction"
     )
+    input_norm: Literal["none", "local_contrast"] = Field(
+        "none",
+        description="fixed normalization of p_theta1's input (local_contrast: "
+        "luminance over its local std, removing brightness, gain and colour casts)",
+    )
 
 
 class SphericalConfig(StrictModel):

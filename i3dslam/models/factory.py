@@ -34,7 +34,7 @@ def get_model(
         t = config.transfer
         transfer = CrossDomainTransfer(
             t.channels, t.code_channels, t.decoder_channels, t.disc_channels,
-            t.n_conditions, t.recon_uses_condition,
+            t.n_conditions, t.recon_uses_condition, t.input_norm,
         )  # fmt: skip
         if config.name == "i3dloc":
             s = config.spherical

@@ -30,6 +30,39 @@ class EquirectConv2d(nn.Module):
         return self.conv(x)
 
 
+class LocalContrastNorm(nn.Module):
+    """Luminance, minus its local mean, over its local standard deviation (Gaussian windows
+    of ``sigma_px``, circular across the seam, replicated at the poles).
+
+    A fixed (not learned) input normalization that removes what conditions change most:
+    global brightness and gain (night, exposure), colour casts (dusk, autumn) and slow
+    illumination gradients, keeping edges and texture. ``[B x 3 x H x W]`` RGB in [0, 1]
+    -> ``[B x 1 x H x W]``, roughly in [-3, 3]; ``eps`` limits the gain in flat regions.
+    """
+
+    LUMA = (0.299, 0.587, 0.114)
+
+    def __init__(self, sigma_px: float = 4.0, eps: float = 0.01):
+        super().__init__()
+        radius = max(1, int(round(3.0 * sigma_px)))
+        taps = torch.exp(-0.5 * (torch.arange(-radius, radius + 1.0) / sigma_px) ** 2)
+        self.radius, self.eps = radius, eps
+        self.register_buffer("taps", (taps / taps.sum()).reshape(1, 1, 1, -1), persistent=False)
+        self.register_buffer("luma", torch.tensor(self.LUMA).reshape(1, 3, 1, 1), persistent=False)
+
+    def blur(self, g: torch.Tensor) -> torch.Tensor:
+        """Separable Gaussian blur of ``[B x 1 x H x W]``."""
+        r = self.radius
+        g = F.conv2d(F.pad(g, (r, r, 0, 0), mode="circular"), self.taps.to(g.dtype))
+        g = F.pad(g.transpose(2, 3), (r, r, 0, 0), mode="replicate")
+        return F.conv2d(g, self.taps.to(g.dtype)).transpose(2, 3)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        g = (x * self.luma.to(x.dtype)).sum(dim=1, keepdim=True)
+        d = g - self.blur(g)
+        return d / (torch.sqrt(self.blur(d * d)) + self.eps)
+
+
 def conv_block(
     in_channels: int, out_channels: int, stride: int = 1, norm: bool = True
 ) -> nn.Module:

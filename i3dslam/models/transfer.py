@@ -19,7 +19,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .layers import EquirectConv2d, conv_block, up_block
+from .layers import EquirectConv2d, LocalContrastNorm, conv_block, up_block
 
 
 class Encoder(nn.Module):
@@ -79,11 +79,15 @@ class CrossDomainTransfer(nn.Module):
         disc_channels: tuple[int, int] = (16, 32),
         n_conditions: int = 4,
         recon_uses_condition: bool = True,
+        input_norm: str = "none",
     ):
         super().__init__()
         self.code_channels = code_channels
         self.recon_uses_condition = recon_uses_condition
-        self.image_encoder = Encoder(3, channels, 2 * code_channels)  # p_theta1
+        # "local_contrast": p_theta1 sees normalized luminance only (LocalContrastNorm)
+        self.input_norm = LocalContrastNorm() if input_norm == "local_contrast" else None
+        in_channels = 3 if self.input_norm is None else 1
+        self.image_encoder = Encoder(in_channels, channels, 2 * code_channels)  # p_theta1
         self.range_decoder = Decoder(code_channels, decoder_channels, 1)  # q_phi1
         self.lidar_encoder = Encoder(1, channels, code_channels)  # p_theta2
         recon_in = code_channels * (2 if recon_uses_condition else 1)
@@ -93,7 +97,7 @@ class CrossDomainTransfer(nn.Module):
 
     def encode_image(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``[B x 3 x H x W]`` -> ``(z_G, z_C)``, each ``[B x C_z x H/4 x W/4]``."""
-        z = self.image_encoder(x)
+        z = self.image_encoder(x if self.input_norm is None else self.input_norm(x))
         return z[:, : self.code_channels], z[:, self.code_channels :]
 
     def predict_range(self, z_geometry: torch.Tensor) -> torch.Tensor:
