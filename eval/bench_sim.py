@@ -2,7 +2,8 @@
 
 Times the whole path a user runs — world build, trajectory, rendering in ``--workers``
 processes, PNG encoding and writing — plus the LiDAR mapping traversal separately, and
-writes the numbers as JSON.
+writes the numbers as JSON. Besides wall time it reports CPU time per frame (this process
+and its render workers): on a shared machine that is the figure to compare.
 
     .venv/bin/python eval/bench_sim.py --out runs/bench_sim
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -20,6 +22,13 @@ from i3dslam.dataset import CameraMeta, DatasetWriter, SequenceMeta
 from i3dslam.progress import NoProgress
 from i3dslam.sim.simulate import build_map, render_traversal
 from i3dslam.sim.worlds import build_world
+
+
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and of its reaped children (render workers)."""
+    own, children = (resource.getrusage(who) for who in (resource.RUSAGE_SELF,
+                                                         resource.RUSAGE_CHILDREN))  # fmt: skip
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def main() -> None:
@@ -56,15 +65,17 @@ def main() -> None:
                                               height=config.camera.height,
                                               rate_hz=config.camera.rate_hz))  # fmt: skip
         seq = writer.sequence("bench", meta, config.png_compression)
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), cpu_seconds()
         traj = render_traversal(world, args.condition, 0, False, config, args.seed, seq,
                                 NoProgress())  # fmt: skip
         seq.finish(traj)
-        render_s = time.perf_counter() - t0
+        render_s, render_cpu_s = time.perf_counter() - t0, cpu_seconds() - cpu0
         result["frames"] = len(traj)
         result["traversal_length_m"] = traj.path_length_m()
         result["traversal_s"] = render_s
         result["ms_per_frame"] = 1000.0 * render_s / len(traj)
+        result["traversal_cpu_s"] = render_cpu_s
+        result["cpu_ms_per_frame"] = 1000.0 * render_cpu_s / len(traj)
         result["total_s"] = result["world_build_s"] + render_s
         result["target_s"] = 300.0
     args.out.mkdir(parents=True, exist_ok=True)

@@ -163,3 +163,16 @@ def test_atlas_sampling_tiles_and_is_vectorized():
     b = atlas.sample(ids, u + 2.0, v - 3.0, level)  # one tile is the period
     assert a.shape == (n, 4) and a.dtype == np.float32
     np.testing.assert_array_equal(a, b)
+
+
+def test_threads_change_only_speed():
+    mesh = _street()
+    T = make_pose(R_world_cam_from_yaw_pitch_roll(0.7, 0.05, 0.0), [-6.0, 2.0, 1.6])
+    for name in ("sunny_noon", "night"):
+        cond = get_condition(name)
+        lamps = np.array([[0.0, 4.0, 5.0], [-8.0, 0.0, 5.0]])
+        images = [
+            EquirectRenderer(mesh, cond, 512, 256, 3, lamps, threads=threads).render(T, 2)
+            for threads in (0, 1)
+        ]
+        assert images[0].tobytes() == images[1].tobytes()

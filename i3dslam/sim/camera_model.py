@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 
 from .conditions import Condition
 
@@ -41,35 +42,42 @@ class CameraModel:
         wb = self._wb * (1.0 + 0.02 * np.sin(f[1:]))
         return (exposure * wb).astype(np.float32)
 
-    def expose(
-        self, planes: list[np.ndarray], frame_index: int, height: int, width: int
-    ) -> np.ndarray:
-        """Linear radiance planes (r, g, b) ``[H * W]`` float32 (modified in place) ->
-        ``[H, W, 3]`` uint8 RGB."""
+    def expose(self, planes: np.ndarray, frame_index: int, height: int, width: int) -> np.ndarray:
+        """Linear radiance ``[3, H * W]`` float32 (r, g, b planes) -> ``[H, W, 3]`` uint8 RGB."""
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, frame_index]))
-        gains = self.gains(frame_index) * (1.0 / _LUT_MAX)
+        gains = self.gains(frame_index) * np.float32(1.0 / _LUT_MAX)
         start = int(rng.integers(0, 4096))
-        out = []
-        for k, (plane, gain) in enumerate(zip(planes, gains, strict=False)):
-            plane *= gain
-            np.maximum(plane, 0.0, out=plane)
-            idx = cv2.sqrt(plane.reshape(-1, 1)).reshape(-1)  # the LUT is indexed by sqrt
-            idx *= _LUT_SIZE - 1
-            np.minimum(idx, _LUT_SIZE - 1, out=idx)
-            idx = idx.astype(np.int32)
-            if self._noise is None:
-                out.append(np.take(self._lut_u8, idx))
-                continue
-            n = idx.size
-            value = np.take(self._lut_f, idx)
-            value += self._noise[start + k * n : start + (k + 1) * n]
-            out.append(np.clip(value, 0.0, 255.0, out=value).astype(np.uint8))
-        image = cv2.merge([o.reshape(height, width) for o in out])
+        noise = self._noise if self._noise is not None else np.zeros(0, np.float32)
+        image = np.empty((height, width, 3), np.uint8)
+        _tone_map(planes, gains, self._lut_f, self._lut_u8, noise, start, image.reshape(-1, 3))
         if self.condition.particles == "rain":
             _draw_rain(image, rng)
         elif self.condition.particles == "snow":
             _draw_snow(image, rng)
         return image
+
+
+@njit(cache=True, nogil=True)
+def _tone_map(planes, gains, lut_f, lut_u8, noise, start, out):
+    """``out[j, k]`` = tone curve of ``planes[k, j] * gains[k]`` (+ noise, if any).
+
+    The LUT is indexed by the square root of the sensor value; the noise of channel ``k``
+    at pixel ``j`` is ``noise[start + k * n + j]``; values are truncated to uint8.
+    """
+    n = planes.shape[1]
+    top = np.float32(_LUT_SIZE - 1)
+    idx = np.empty(n, np.int32)
+    for k in range(3):
+        gain, plane, base = gains[k], planes[k], start + k * n
+        for j in range(n):  # branch-free: vectorized
+            idx[j] = np.int32(min(np.sqrt(max(plane[j] * gain, np.float32(0.0))) * top, top))
+        if noise.size == 0:
+            for j in range(n):
+                out[j, k] = lut_u8[idx[j]]
+        else:
+            for j in range(n):
+                value = lut_f[idx[j]] + noise[base + j]
+                out[j, k] = np.uint8(min(max(value, np.float32(0.0)), np.float32(255.0)))
 
 
 def _draw_rain(image: np.ndarray, rng: np.random.Generator) -> None:

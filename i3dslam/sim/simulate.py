@@ -139,6 +139,8 @@ def render_traversal(
     )
     advance = progress.task(f"render {writer.root.name}", len(traj))
     workers = min(config.workers, len(traj))
+    # One thread per frame when processes share the cores: same bytes, less contention.
+    renderer_kwargs["threads"] = 1 if workers > 1 else 0
     if workers <= 1:
         _init_worker(renderer_kwargs, writer, traj.T_world_cam)
         for i in range(len(traj)):

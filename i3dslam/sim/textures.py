@@ -17,6 +17,7 @@ import logging
 from collections.abc import Callable
 
 import numpy as np
+from numba import njit
 
 logger = logging.getLogger(__name__)
 
@@ -318,6 +319,30 @@ def mip_pyramid(tile: np.ndarray) -> list[np.ndarray]:
 TEXEL_SCALE = 3.0 / 255.0  # uint8 texel -> albedo multiplier (channels 0-2)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def texel_index(offsets_flat, texture_id, u, v, level):
+    """Index into ``TextureAtlas.texels_u32`` of the nearest texel of one lookup.
+
+    ``u``, ``v`` float64 tile coordinates, ``level`` float32 mip level (rounded, clipped).
+    Compiled, so that the renderer's per-pixel kernel can inline it.
+    """
+    lvl = min(max(level + np.float32(0.5), np.float32(0.0)), np.float32(N_LEVELS - 1))
+    lv = np.int32(lvl)
+    size = np.int32(TEXTURE_SIZE >> lv)
+    size_f = np.float64(np.float32(size))
+    x = np.int32(np.floor(u * size_f)) & (size - 1)
+    y = np.int32(np.floor(v * size_f)) & (size - 1)
+    return offsets_flat[texture_id * N_LEVELS + lv] + y * size + x
+
+
+@njit(cache=True, nogil=True)
+def _texel_indices(offsets_flat, texture_ids, u, v, level):
+    idx = np.empty(texture_ids.size, np.int32)
+    for i in range(texture_ids.size):
+        idx[i] = texel_index(offsets_flat, texture_ids[i], u[i], v[i], level[i])
+    return idx
+
+
 class TextureAtlas:
     """All textures with their mip pyramids, flattened into one gatherable array.
 
@@ -338,9 +363,9 @@ class TextureAtlas:
                 start += len(blocks[-1])
         self.texels = np.ascontiguousarray(np.concatenate(blocks).astype(np.uint8))
         self.offsets = offsets
-        self._texels_u32 = self.texels.view(np.uint32).ravel()
-        self._offsets_flat = offsets.ravel().astype(np.int32)
-        self._level_size = (TEXTURE_SIZE >> np.arange(N_LEVELS)).astype(np.int32)
+        # Flat views for the compiled gathers (``texel_index``): one uint32 per texel.
+        self.texels_u32 = self.texels.view(np.uint32).ravel()
+        self.offsets_flat = offsets.ravel().astype(np.int32)
         self._channel_scale = np.array([TEXEL_SCALE] * 3 + [1.0 / 255.0], np.float32)
         logger.debug("texture atlas: %d textures, %d texels", len(names), len(self.texels))
 
@@ -352,19 +377,15 @@ class TextureAtlas:
     ) -> np.ndarray:
         """Nearest-texel lookups -> ``[N, 4]`` uint8 texels (scale with ``TEXEL_SCALE``).
 
-        ``texture_ids`` ``[N]`` int; ``u``, ``v`` ``[N]`` float32 in tile units (any real
+        ``texture_ids`` ``[N]`` int; ``u``, ``v`` ``[N]`` float in tile units (any real
         value, the pattern repeats with period 1; ``v`` runs down the tile's rows);
         ``level`` ``[N]`` mip level = log2 of the footprint in base texels (rounded and
         clipped to the pyramid).
         """
-        lvl = np.clip(level + 0.5, 0, N_LEVELS - 1).astype(np.int32)
-        size = np.take(self._level_size, lvl)
-        size_f = size.astype(np.float32)
-        x = np.floor(u * size_f).astype(np.int32) & (size - 1)
-        y = np.floor(v * size_f).astype(np.int32) & (size - 1)
-        idx = np.take(self._offsets_flat, texture_ids.astype(np.int32) * N_LEVELS + lvl)
-        idx += y * size + x
-        return np.take(self._texels_u32, idx).view(np.uint8).reshape(-1, 4)
+        ids = np.asarray(texture_ids, np.int32)
+        u, v = np.asarray(u, np.float64), np.asarray(v, np.float64)
+        idx = _texel_indices(self.offsets_flat, ids, u, v, np.asarray(level, np.float32))
+        return np.take(self.texels_u32, idx).view(np.uint8).reshape(-1, 4)
 
     def sample(
         self, texture_ids: np.ndarray, u: np.ndarray, v: np.ndarray, level: np.ndarray
