@@ -26,9 +26,9 @@ from i3dslam.loc.map_keyframes import map_keyframe_poses
 from i3dslam.models.base import DescriptorModel
 
 # The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it)
-# spanning 3 m (the default 10 m would take all of it).
+# whatever their spread (pinning the scale to the default 10 % would take most of it).
 SMALL_ROUTE = {"backend": {"min_priors_for_alignment": 4, "min_inliers_for_alignment": 3,
-                           "min_alignment_extent_m": 3.0}}  # fmt: skip
+                           "max_alignment_rel_std": 10.0}}  # fmt: skip
 
 
 def place_code(position_xyz: np.ndarray, keys_xyz: np.ndarray, width_m: float = 2.0):

@@ -45,7 +45,7 @@ def get_backend(config: BackendConfig, metric_scale: bool = False) -> FusionBack
         smoother_lag_keyframes=config.smoother_lag_keyframes,
         up_axis_cam=config.up_axis_cam,
         tilt_sigma_deg=config.tilt_sigma_deg,
-        min_alignment_extent_m=config.min_alignment_extent_m,
+        max_alignment_rel_std=config.max_alignment_rel_std,
     )
 
 

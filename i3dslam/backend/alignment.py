@@ -3,7 +3,11 @@
 ``umeyama(p_vo, p_world, with_scale)`` solves ``p_world ~= s R p_vo + t`` in closed form;
 ``ransac_umeyama`` draws minimal samples, scores inliers by distance in the map frame
 (threshold per prior: ``threshold_m + sigma_m``), refits on the largest consensus and
-refuses degenerate geometry. Support is counted in *distinct places*: a retrieval that keeps
+refuses degenerate geometry: an alignment is accepted only once its predicted relative
+scale (and heading) uncertainty, ``sigma / (spread * sqrt(places))`` with the inliers' median
+prior sigma and their RMS horizontal spread, is at most ``max_rel_std`` -- a short stretch
+of metre-accurate priors would otherwise fix the scale badly and the whole segment with it.
+Support is counted in *distinct places*: a retrieval that keeps
 returning the same map keyframe while the camera moves (a "hub" descriptor) is one vote,
 not many.
 
@@ -12,7 +16,7 @@ Two variants:
 * **Gravity-aware (4-DoF + scale)**, when the VO frame's up direction ``up_vo`` is known
   (a camera carried roughly level: its mean "up" axis): the VO frame is first levelled
   (``up_vo`` -> map ``+z``), then only a yaw, a translation and a scale are fitted. Two
-  points suffice and a straight path is enough; the inliers must only span ``min_extent_m``.
+  points suffice and a straight path is enough.
 * **Full Sim(3)**, without ``up_vo``: 3-point samples, and collinear VO positions are refused
   (they leave the rotation about the line free: the fit may flip the path upside down).
 """
@@ -159,17 +163,17 @@ def ransac_umeyama(
     min_spread_ratio: float,
     with_scale: bool = True,
     up_vo: np.ndarray | None = None,
-    min_extent_m: float = 10.0,
+    max_rel_std: float = 0.1,
     distinct_place_m: float = 1.0,
     seed: int = 0,
 ) -> Sim3Alignment | None:
     """RANSAC Sim(3) (or SE(3)) fit of VO positions ``[N, 3]`` to priors ``[N, 3]``.
 
     With ``up_vo`` ``[3]`` (the VO frame's up direction) the fit is gravity-aware: yaw,
-    translation and scale only; the inlier priors must span ``min_extent_m`` metres. Without,
-    a full rotation is fitted and the inlier VO positions must not be collinear
-    (``spread_ratio >= min_spread_ratio``). Returns None when no such consensus of
-    ``min_inliers`` distinct places (priors ``distinct_place_m`` apart) exists.
+    translation and scale only. Without, a full rotation is fitted and the inlier VO
+    positions must not be collinear (``spread_ratio >= min_spread_ratio``). Returns None when
+    no consensus of ``min_inliers`` distinct places (priors ``distinct_place_m`` apart)
+    exists or when it does not yet pin the scale to ``max_rel_std`` (see module docstring).
     """
     n = len(p_vo)
     if up_vo is not None:
@@ -205,13 +209,16 @@ def ransac_umeyama(
         mask = np.linalg.norm(s * p_vo @ R.T + t - p_world, axis=1) < limit_m
         if support(mask) < min_inliers:
             return None
-    if up_vo is not None:
-        extent_m = s * float(np.ptp(p_vo[mask][:, :2], axis=0).max(initial=0.0))
-        if extent_m < min_extent_m:
-            logger.debug("alignment deferred: inliers span %.1f m only", extent_m)
-            return None
-        R = R @ R_level
-    elif spread_ratio(p_vo[mask]) < min_spread_ratio:
+    if up_vo is None and spread_ratio(p_vo[mask]) < min_spread_ratio:
         logger.debug("alignment deferred: inlier VO positions are nearly collinear")
         return None
+    xy = p_world[mask][:, :2]
+    spread_m = float(np.sqrt(np.mean(np.sum((xy - xy.mean(axis=0)) ** 2, axis=1))))
+    sigma = float(np.median(np.asarray(sigma_m, dtype=np.float64)[mask]))
+    rel_std = sigma / max(spread_m * np.sqrt(support(mask)), 1e-9)
+    if rel_std > max_rel_std:
+        logger.debug("alignment deferred: scale uncertain to %.0f %%", 100 * rel_std)
+        return None
+    if up_vo is not None:
+        R = R @ R_level
     return Sim3Alignment(R, t, s, mask)

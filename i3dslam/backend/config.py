@@ -69,8 +69,11 @@ class BackendConfig(StrictModel):
     tilt_sigma_deg: float | None = Field(
         10.0, gt=0, description="weak prior keeping up_axis_cam near map +z (null: none)"
     )
-    min_alignment_extent_m: float = Field(
-        10.0, gt=0, description="gravity-aware alignment: inlier priors must span this far"
+    max_alignment_rel_std: float = Field(
+        0.1,
+        gt=0,
+        description="align a segment once its scale is pinned this well: prior "
+        "sigma / (RMS spread of the inlier priors x sqrt(distinct places))",
     )
     match_tolerance_sec: float = Field(0.05, ge=0, description="prior-to-odometry time match")
     retrieval_sigma: RetrievalSigmaConfig = RetrievalSigmaConfig()

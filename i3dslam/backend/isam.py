@@ -79,7 +79,7 @@ class FusionBackend:
         smoother_lag_keyframes: int = 300,
         up_axis_cam: tuple[float, float, float] | None = (0.0, -1.0, 0.0),
         tilt_sigma_deg: float | None = 10.0,
-        min_alignment_extent_m: float = 10.0,
+        max_alignment_rel_std: float = 0.1,
     ) -> None:
         self.robust_kernel, self.kernel_param = robust_kernel, kernel_param
         self.gate_chi2, self.gate_inflation_m = gate_chi2, gate_inflation_m
@@ -99,7 +99,7 @@ class FusionBackend:
         if self.up_axis_cam is not None and tilt_sigma_deg is not None:
             sigma = np.sin(np.radians(tilt_sigma_deg))
             self._tilt_noise = gtsam.noiseModel.Isotropic.Sigma(2, sigma)
-        self.min_alignment_extent_m = min_alignment_extent_m
+        self.max_alignment_rel_std = max_alignment_rel_std
         self._isam_settings = (
             relinearize_threshold,
             relinearize_skip,
@@ -312,7 +312,7 @@ class FusionBackend:
             p_vo, p_world, sigma_m, threshold_m=self.ransac_threshold_m,
             iterations=self.ransac_iterations, min_inliers=self.min_inliers,
             min_spread_ratio=self.min_spread_ratio, with_scale=not self.metric_scale,
-            up_vo=up_vo, min_extent_m=self.min_alignment_extent_m,
+            up_vo=up_vo, max_rel_std=self.max_alignment_rel_std,
         )  # fmt: skip
         if alignment is None:
             return
