@@ -65,3 +65,21 @@ def test_outlier_observations_of_older_keyframes_are_detached():
     b[:5] = -b[:5]  # five observations pointing the wrong way
     inserter(window=4, n_fixed=2, covisible=4).refine(local_map, reports)
     assert (old.point_ids[:5] == -1).all() and (old.point_ids[5:] >= 0).all()
+
+
+def test_two_view_points_stay_out_of_the_ba_and_observation_counts_follow():
+    """Points seen by only two keyframes are left as triangulated (min_point_observations
+    3); detached outlier observations lower the points' observation counts."""
+    local_map, reports, T_true, points = toy_map()
+    local_map.n_obs[: len(points)] = len(local_map.keyframes)
+    young = np.arange(20)
+    for kf in local_map.keyframes[:-2]:
+        kf.point_ids[young] = -1
+    local_map.n_obs[young] = 2
+    local_map.positions_vo[young] += 0.1
+    before = local_map.positions_vo[young].copy()
+    local_map.keyframes[-3].features.bearings[30:35] *= -1  # five outlier observations
+    inserter(window=4, n_fixed=2, covisible=4).refine(local_map, reports)
+    assert np.array_equal(local_map.positions_vo[young], before)
+    assert (local_map.n_obs[30:35] == len(local_map.keyframes) - 1).all()
+    assert (local_map.n_obs[35 : len(points)] == len(local_map.keyframes)).all()

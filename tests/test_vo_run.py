@@ -15,6 +15,7 @@ from i3dslam.dataset import Sequence
 from i3dslam.geometry import make_pose
 from i3dslam.vo import TrackingStatus, VOConfig, evaluate_vo, get_visual_odometry, run_vo
 from i3dslam.vo.config import adapt_to_width
+from i3dslam.vo.run import _frame_loader
 
 BLANK = (18, 19, 20)
 
@@ -51,6 +52,17 @@ def test_adapt_to_width_scales_pixel_thresholds_and_is_idempotent():
     big = adapt_to_width(config, 2048)
     assert big.features.image_scale == 0.25 and big.tracking == config.tracking
     assert adapt_to_width(VOConfig(reference_width=None), 256) == VOConfig(reference_width=None)
+
+
+def test_frames_decode_straight_to_the_working_size_when_it_divides_the_frame(day):
+    w, h = day.meta.camera.width, day.meta.camera.height
+    grey = _frame_loader(day, (w // 2, h // 2))(3)
+    rgb = day.load_image(3)
+    own = cv2.resize(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), (w // 2, h // 2), cv2.INTER_AREA)
+    assert grey.shape == (h // 2, w // 2) and grey.dtype == np.uint8
+    assert np.abs(grey.astype(int) - own).max() <= 2
+    assert _frame_loader(day, (w, h))(3).shape == rgb.shape  # full size: RGB as stored
+    assert _frame_loader(day, (w // 3, h // 3))(3).shape == rgb.shape
 
 
 def test_tiny_day_sequence_is_tracked_with_bounded_error(day, day_run):

@@ -40,6 +40,8 @@ tracking:
   min_inlier_ratio: 0.3         # pose inliers / guided matches, at least
   max_rotation_jump_deg: 20.0   # refined pose vs constant-velocity prediction
   max_translation_jump: 5.0     # ... in typical per-frame steps of the segment
+  young_point_weight: 0.0       # points seen by < mature_observations keyframes: depths
+  mature_observations: 3        # biased low (two-view), they would shrink the scale
 keyframes:
   track_ratio: 0.5
   min_interval: 3
@@ -51,4 +53,4 @@ refine:                   # local bundle adjustment, on keyframes only
   n_fixed: 2
   covisible: 20           # older keyframes observing window points join the BA, held fixed
   iterations: 4
-  min_point_observations: 2
+  min_point_observations: 3   # two-view points wait for a third keyframe (see tracking)

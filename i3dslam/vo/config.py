@@ -66,6 +66,13 @@ class TrackConfig(StrictModel):
     max_translation_jump: float = Field(
         5.0, gt=0, description="largest translation away from the prediction, in typical steps"
     )
+    # Points seen by only the two keyframes that triangulated them have depths biased
+    # towards the camera (measured against ground truth: median 0.92 of the true depth, 0.70
+    # at 1-2 degrees of parallax); poses that lean on them shrink the scale.
+    young_point_weight: float = Field(
+        0.0, ge=0, le=1, description="pose weight of points seen by < mature_observations KFs"
+    )
+    mature_observations: int = Field(3, ge=2, description="keyframes seeing a mature point")
 
 
 class QualityConfig(StrictModel):
@@ -98,7 +105,12 @@ class RefineConfig(StrictModel):
         20, ge=0, description="older keyframes whose observations of window points join, fixed"
     )
     iterations: int = Field(4, ge=1)
-    min_point_observations: int = Field(2, ge=2)
+    # 3: two-view points (depths biased low) stay out until a third keyframe sees them;
+    # with 2 they pull the new keyframe towards its own short tracked step. Measured with
+    # young_point_weight 0: RPE overcast 3.04 -> 1.36 %, sunny_morning 3.90 -> 1.20 %.
+    min_point_observations: int = Field(
+        3, ge=2, description="keyframes observing a point for it to join the BA (first BA: 2)"
+    )
 
     @model_validator(mode="after")
     def _fixed_fits(self) -> RefineConfig:

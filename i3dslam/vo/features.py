@@ -97,9 +97,10 @@ class OrbExtractor:
         self.mask = np.pad(mask, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), constant_values=False)
         self.mask = self.mask.astype(np.uint8) * 255
 
-    def extract(self, image_rgb: np.ndarray) -> Features:
-        """``[H, W, 3]`` uint8 RGB -> ``Features`` (possibly empty, e.g. for a black frame)."""
-        grey = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2GRAY)
+    def extract(self, image: np.ndarray) -> Features:
+        """``[H, W, 3]`` uint8 RGB, or ``[h, w]`` uint8 grey (any size, e.g. already at the
+        working size) -> ``Features`` (possibly empty, e.g. for a black frame)."""
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         if grey.shape != (self.work_h, self.work_w):
             grey = cv2.resize(grey, (self.work_w, self.work_h), interpolation=cv2.INTER_AREA)
         contrast, sharpness = self._quality(grey)

@@ -45,6 +45,7 @@ class KeyframeInserter:
         """``kf`` was just appended to ``local_map``: add points, refine, cull."""
         tracked = kf.point_ids >= 0
         local_map.descriptors[kf.point_ids[tracked]] = kf.features.descriptors[tracked]
+        local_map.n_obs[kf.point_ids[tracked]] += 1
         n_new = sum(
             self._triangulate(local_map, kf, prev)
             for prev in local_map.keyframes[-1 - self.triangulate_with : -1][::-1]
@@ -106,7 +107,7 @@ class KeyframeInserter:
             bearings = np.concatenate([bearings, o_bearings[seen]])
             kps = np.r_[kps, o_kps[seen]]
         _, point_index, counts = np.unique(pids, return_inverse=True, return_counts=True)
-        use = counts[point_index] >= self.min_obs
+        use = counts[point_index] >= (self.min_obs if K > 2 else 2)
         uniq, point_index = np.unique(pids[use], return_inverse=True)
         cams, bearings, kps = cams[use], bearings[use], kps[use]
         cameras = window + older
@@ -131,6 +132,7 @@ class KeyframeInserter:
         local_map.positions_vo[uniq] = X
         for k, kf in enumerate(cameras):
             bad = kps[(cams == k) & ~result.inlier]
+            np.subtract.at(local_map.n_obs, kf.point_ids[bad], 1)
             kf.point_ids[bad] = -1
             if k >= K:
                 continue

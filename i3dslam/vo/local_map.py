@@ -38,13 +38,17 @@ class LocalMap:
         self.descriptors = np.zeros((capacity, 32), np.uint8)
         self.n_visible = np.zeros(capacity, np.int32)  # predicted inside a tracked frame
         self.n_found = np.zeros(capacity, np.int32)  # ... and matched there
+        self.n_obs = np.zeros(capacity, np.int32)  # keyframes observing it
         self.alive = np.zeros(capacity, bool)
         self.n_points = 0
 
     # ------------------------------------------------------------------ points
 
-    def add_points(self, positions_vo: np.ndarray, descriptors: np.ndarray) -> np.ndarray:
-        """Append points ``[N, 3]`` with descriptors ``[N, 32]``; returns their ids ``[N]``."""
+    def add_points(
+        self, positions_vo: np.ndarray, descriptors: np.ndarray, n_obs: int = 2
+    ) -> np.ndarray:
+        """Append points ``[N, 3]`` with descriptors ``[N, 32]``, each seen by ``n_obs``
+        keyframes; returns their ids ``[N]``."""
         n = len(positions_vo)
         while self.n_points + n > len(self.alive):
             self._grow()
@@ -53,13 +57,14 @@ class LocalMap:
         self.descriptors[ids] = descriptors
         self.n_visible[ids] = 1
         self.n_found[ids] = 1
+        self.n_obs[ids] = n_obs
         self.alive[ids] = True
         self.n_points += n
         return ids
 
     def _grow(self) -> None:
         cap = 2 * len(self.alive)
-        for name in ("positions_vo", "descriptors", "n_visible", "n_found", "alive"):
+        for name in ("positions_vo", "descriptors", "n_visible", "n_found", "n_obs", "alive"):
             old = getattr(self, name)
             new = np.zeros((cap, *old.shape[1:]), old.dtype)
             new[: len(old)] = old

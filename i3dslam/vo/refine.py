@@ -86,7 +86,7 @@ def orthonormalize(R: np.ndarray) -> np.ndarray:
 
 def pose_jacobian(p_cam: np.ndarray, J_p: np.ndarray) -> np.ndarray:
     """``d r / d xi`` ``[N, 2, 6]`` from ``d r / d p_cam`` ``[N, 2, 3]``."""
-    return np.concatenate([J_p, -J_p @ _skew(p_cam)], axis=2)
+    return np.concatenate([J_p, np.cross(p_cam[:, None, :], J_p)], axis=2)  # -J_p [p]x
 
 
 def refine_pose(
@@ -96,31 +96,35 @@ def refine_pose(
     max_error_rad: float,
     huber_rad: float,
     iterations: int = 8,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Robust pose-only refinement (map points fixed), with outlier rejection between rounds.
 
-    ``points_vo`` ``[N, 3]`` and their observed bearings ``[N, 3]``. Returns the refined
-    ``T_cam_vo`` and the inlier mask ``[N]`` (angular error below ``max_error_rad``).
+    ``points_vo`` ``[N, 3]`` and their observed bearings ``[N, 3]``, optional per-point
+    ``weights`` ``[N]`` (>= 0; zero-weight points do not move the pose but are still
+    classified). Returns the refined ``T_cam_vo`` and the inlier mask ``[N]`` (angular error
+    below ``max_error_rad``).
     """
     bases = tangent_bases(bearings)
     inlier = np.ones(len(points_vo), bool)
+    weights = np.ones(len(points_vo)) if weights is None else weights
     T = T_cam_vo.copy()
     for it in range(iterations):
         p_cam = points_vo @ T[:3, :3].T + T[:3, 3]
         r, J_p, valid = residuals(p_cam, bearings, bases)
         if it in (iterations // 2, iterations - 1) or it == 2:
             inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
-        use = inlier & valid
+        use = inlier & valid & (weights > 0)
         if use.sum() < 6:
             break
         J = pose_jacobian(p_cam[use], J_p[use]).reshape(-1, 6)
-        w = np.repeat(huber_weights(r[use], huber_rad), 2)
+        w = np.repeat(huber_weights(r[use], huber_rad) * weights[use], 2)
         Jw = J.T * w
         H = Jw @ J + 1e-9 * np.eye(6)
         g = Jw @ r[use].reshape(-1)
         xi = -np.linalg.solve(H, g)
         T = retract(T, xi, exact=False)
-        if np.linalg.norm(xi) < 1e-10:
+        if it >= 2 and float(xi @ xi) < 1e-16:  # converged (after the first inlier check)
             break
     T[:3, :3] = orthonormalize(T[:3, :3])
     p_cam = points_vo @ T[:3, :3].T + T[:3, 3]
@@ -153,13 +157,34 @@ def bundle_adjust(
 ) -> BAResult:
     """Levenberg-Marquardt over poses ``[K, 4, 4]`` (``fixed`` ``[K]`` bool held still) and
     points ``[P, 3]``; observation ``o`` sees point ``obs_point[o]`` from camera
-    ``obs_cam[o]`` along the unit bearing ``obs_bearing[o]`` ``[O, 3]``."""
+    ``obs_cam[o]`` along the unit bearing ``obs_bearing[o]`` ``[O, 3]``.
+
+    The covariance is that of the last linearization (one step before the returned state,
+    which moves it by a fraction of a percent) rather than of one more linearization."""
     K, P = len(T_cam_vo), len(points_vo)
+    order = np.argsort(obs_cam, kind="stable")  # contiguous per camera: per-camera products
+    obs_cam, obs_point, obs_bearing = obs_cam[order], obs_point[order], obs_bearing[order]
     bases = tangent_bases(obs_bearing)
     T, X = T_cam_vo.copy(), points_vo.copy()
     inlier = np.ones(len(obs_cam), bool)
     lam = 1e-4
-    free = np.repeat(~fixed, 6)
+    # Only free cameras are unknowns: fixed ones enter through Hpp alone.
+    free_cams = np.flatnonzero(~fixed)
+    F = len(free_cams)
+    cam_to_free = np.full(K, -1)
+    cam_to_free[free_cams] = np.arange(F)
+    free_obs = ~fixed[obs_cam]
+    f_cam = cam_to_free[obs_cam[free_obs]]
+    f_bounds = np.searchsorted(f_cam, np.arange(F + 1))
+    pairs, obs_pair = np.unique(obs_point[free_obs] * F + f_cam, return_inverse=True)
+    q_point, q_cam = pairs // F, pairs % F
+    # CSR patterns of Hcp [6F, 3P] (block q at camera q_cam, point q_point) and its transpose.
+    rows = np.repeat(6 * q_cam[:, None] + np.arange(6), 3, axis=1).reshape(-1)
+    cols = np.tile(3 * q_point[:, None] + np.arange(3), (1, 6)).reshape(-1)
+    shape = (6 * F, 3 * P)
+    hcp = _csr_pattern(rows, cols, shape)
+    hcp_t = _csr_pattern(cols, rows, shape[::-1])
+    diag = (np.arange(6 * F)[:, None], (6 * (np.arange(6 * F) // 6))[:, None] + np.arange(6))
 
     def linearize(T, X, inlier):
         R, t = T[obs_cam, :3, :3], T[obs_cam, :3, 3]
@@ -170,70 +195,77 @@ def bundle_adjust(
         cost = float(np.sum(w * np.minimum(np.linalg.norm(r, axis=1), 10.0) ** 2))
         return r, J_p, p_cam, R, valid, w, cost
 
-    # Camera-point blocks only for free cameras: fixed ones enter through Hpp alone.
-    free_obs = ~fixed[obs_cam]
-    pairs, obs_pair = np.unique(obs_point[free_obs] * K + obs_cam[free_obs], return_inverse=True)
-    q_point, q_cam = pairs // K, pairs % K
-    # Sparsity pattern of Hcp [6K, 3P]: block q at camera q_cam, point q_point.
-    hcp_rows = np.repeat(6 * q_cam[:, None] + np.arange(6), 3, axis=1).reshape(-1)
-    hcp_cols = np.tile(3 * q_point[:, None] + np.arange(3), (1, 6)).reshape(-1)
-
     def normal_equations(r, J_p, p_cam, R, w):
         Jc = pose_jacobian(p_cam[free_obs], J_p[free_obs])  # [O', 2, 6]
         Jx = J_p @ R  # [O, 2, 3]
         JcT_w = Jc.transpose(0, 2, 1) * w[free_obs, None, None]
         JxT_w = Jx.transpose(0, 2, 1) * w[:, None, None]
-        Hcc = _segment_sum(obs_cam[free_obs], JcT_w @ Jc, K)
+        Hcc, gc = np.zeros((F, 6, 6)), np.zeros((F, 6))
+        rc = r[free_obs]
+        for f in range(F):  # small single-threaded GEMMs, cheaper than [O', 6, 6] blocks
+            a, b = f_bounds[f], f_bounds[f + 1]
+            JtW = JcT_w[a:b].transpose(1, 0, 2).reshape(6, -1)
+            Hcc[f] = JtW @ Jc[a:b].reshape(-1, 6)
+            gc[f] = JtW @ rc[a:b].reshape(-1)
         Hpp = _segment_sum(obs_point, JxT_w @ Jx, P)
         Hcp = _segment_sum(obs_pair, JcT_w @ Jx[free_obs], len(pairs))  # [Q, 6, 3]
-        gc = _segment_sum(obs_cam[free_obs], (JcT_w @ r[free_obs, :, None])[:, :, 0], K)
         gp = _segment_sum(obs_point, (JxT_w @ r[:, :, None])[:, :, 0], P)
         return Hcc, Hpp, Hcp, gc, gp
 
     def solve(Hcc, Hpp, Hcp, gc, gp, lam):
         Hpp_d = Hpp + (lam * np.einsum("pii->pi", Hpp) + 1e-9)[:, :, None] * np.eye(3)
         Hpp_inv = np.linalg.inv(Hpp_d)
-        # Sparse Schur complement on the cameras (single-threaded scipy.sparse: threaded
-        # dense BLAS stalls badly on a busy 2-core machine).
-        shape = (6 * K, 3 * P)
-        B = sparse.csr_matrix((Hcp.reshape(-1), (hcp_rows, hcp_cols)), shape=shape)
-        Y_blocks = np.einsum("qij,qjk->qik", Hcp, Hpp_inv[q_point])  # Hcp Hpp^-1
-        Y = sparse.csr_matrix((Y_blocks.reshape(-1), (hcp_rows, hcp_cols)), shape=shape)
-        S = -(Y @ B.T).toarray()
-        S[np.arange(6 * K)[:, None], (6 * (np.arange(6 * K) // 6))[:, None] + np.arange(6)] += (
-            Hcc.reshape(6 * K, 6)
-        )
+        # Sparse Schur complement on the free cameras (single-threaded scipy.sparse:
+        # threaded dense BLAS stalls badly on a busy 2-core machine).
+        Y = _csr_from(hcp, (Hcp @ Hpp_inv[q_point]).reshape(-1), shape)  # Hcp Hpp^-1
+        Bt = _csr_from(hcp_t, Hcp.reshape(-1), shape[::-1])
+        S = -(Y @ Bt).toarray()
+        S[diag] += Hcc.reshape(6 * F, 6)
         rhs = -(gc.reshape(-1) - Y @ gp.reshape(-1))
-        Sf = S[np.ix_(free, free)]
-        Sf = Sf + np.diag(lam * np.diag(Sf) + 1e-9)
-        dc = np.zeros(6 * K)
-        dc[free] = _solve_spd(Sf, rhs[free])
-        dp = -(Hpp_inv @ (gp.reshape(-1) + B.T @ dc).reshape(P, 3, 1))[:, :, 0]
-        return dc.reshape(K, 6), dp, S
+        dc = _solve_spd(S + np.diag(lam * np.diag(S) + 1e-9), rhs)
+        dp = -np.einsum("pij,pj->pi", Hpp_inv, gp + (Bt @ dc).reshape(P, 3))
+        return dc.reshape(F, 6), dp, S
 
-    state = linearize(T, X, inlier)
+    state, S = linearize(T, X, inlier), None
     for it in range(iterations):
         r, J_p, p_cam, R, valid, w, cost = state
         if it == iterations // 2:  # drop outliers once, then converge without them
             inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
             state = linearize(T, X, inlier)
             r, J_p, p_cam, R, valid, w, cost = state
-        dc, dp, _ = solve(*normal_equations(r, J_p, p_cam, R, w), lam)
-        T_new = np.stack([retract(T[k], dc[k]) if not fixed[k] else T[k] for k in range(K)])
+        dc, dp, S = solve(*normal_equations(r, J_p, p_cam, R, w), lam)
+        T_new = T.copy()
+        for f, k in enumerate(free_cams):
+            T_new[k] = retract(T[k], dc[f], exact=False)
         X_new = X + dp
         new_state = linearize(T_new, X_new, inlier)
         if new_state[-1] < cost:
             T, X, state, lam = T_new, X_new, new_state, max(lam / 10, 1e-7)
         else:
             lam *= 10
+    for k in free_cams:
+        T[k, :3, :3] = orthonormalize(T[k, :3, :3])
     r, J_p, p_cam, R, valid, w, _ = state
     inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
-    _, _, S = solve(*normal_equations(r, J_p, p_cam, R, w), 0.0)
     sigma2 = _residual_variance(r[inlier])
     cov = np.zeros((6 * K, 6 * K))
-    Sf = S[np.ix_(free, free)] + 1e-12 * np.eye(int(free.sum()))
-    cov[np.ix_(free, free)] = sigma2 * _solve_spd(Sf, np.eye(len(Sf)))
-    return BAResult(T, X, inlier, cov)
+    free = np.repeat(~fixed, 6)
+    cov[np.ix_(free, free)] = sigma2 * _solve_spd(S + 1e-12 * np.eye(6 * F), np.eye(6 * F))
+    inlier_in = np.empty_like(inlier)
+    inlier_in[order] = inlier
+    return BAResult(T, X, inlier_in, cov)
+
+
+def _csr_pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
+    """CSR structure ``(indices, indptr, order)`` of distinct entries ``(rows, cols)``;
+    ``values[order]`` are the CSR data of values given in the order of the entries."""
+    m = sparse.csr_matrix((np.arange(1.0, len(rows) + 1), (rows, cols)), shape=shape)
+    return m.indices, m.indptr, m.data.astype(np.int64) - 1
+
+
+def _csr_from(pattern, values: np.ndarray, shape: tuple[int, int]) -> sparse.csr_matrix:
+    indices, indptr, order = pattern
+    return sparse.csr_matrix((values[order], indices, indptr), shape=shape)
 
 
 def _solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -15,7 +15,11 @@ import json
 import logging
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
+
+import cv2
+import numpy as np
 
 from ..config import save_config
 from ..dataset import Sequence
@@ -48,12 +52,13 @@ def run_vo(
     save_config(resolved, out_dir / "vo_config.yaml")
     vo = get_visual_odometry(resolved, cam.width, cam.height)
     n = len(sequence) if max_frames is None else min(max_frames, len(sequence))
+    load = _frame_loader(sequence, (vo.extractor.work_w, vo.extractor.work_h))
     advance = progress.task(f"VO {sequence.name}", n)
     frames, track_sec, track_cpu_sec = [], 0.0, 0.0
     start, cpu_start = time.perf_counter(), time.process_time()
-    load = os.getloadavg()[0]
+    load_avg = os.getloadavg()[0]
     for i in range(n):
-        image = sequence.load_image(i)
+        image = load(i)
         t0, c0 = time.perf_counter(), time.process_time()
         frames.append(vo.track(image, float(sequence.poses_gt.t_sec[i])))
         track_sec += time.perf_counter() - t0
@@ -77,12 +82,34 @@ def run_vo(
         "fps_with_io": n / max(wall_sec, 1e-9),
         "fps_cpu": n / max(track_cpu_sec, 1e-9),  # tracking only, per CPU second
         "fps_cpu_with_io": n / max(cpu_sec, 1e-9),  # CPU seconds: what an idle machine gives
-        "load_average_1min": [load, os.getloadavg()[0]],  # at start and end
+        "load_average_1min": [load_avg, os.getloadavg()[0]],  # at start and end
     }
     (out_dir / "vo_stats.json").write_text(json.dumps(stats, indent=1))
     log.info("VO %s: %d/%d frames tracked in %d segments, %.1f fps", sequence.name,
              stats["tracked_frames"], n, stats["segments"], stats["fps"])  # fmt: skip
     return out_dir
+
+
+_REDUCED_GREY = {2: cv2.IMREAD_REDUCED_GRAYSCALE_2, 4: cv2.IMREAD_REDUCED_GRAYSCALE_4}
+
+
+def _frame_loader(sequence: Sequence, work_size: tuple[int, int]) -> Callable[[int], np.ndarray]:
+    """Frame ``i`` -> the image the VO tracks. Where the extractor works at 1/2 or 1/4 of the
+    frame size, frames are decoded straight to grey at that size (``[h, w]`` uint8): no
+    colour conversion nor resize of the full frame (PNG inflation itself costs the same)."""
+    cam = sequence.meta.camera
+    factor = cam.width // work_size[0]
+    flag = _REDUCED_GREY.get(factor)
+    if flag is None or (cam.width, cam.height) != (factor * work_size[0], factor * work_size[1]):
+        return sequence.load_image
+
+    def load(index: int) -> np.ndarray:
+        grey = cv2.imread(str(sequence.image_path(index)), flag)
+        if grey is None or grey.shape != (work_size[1], work_size[0]):
+            return sequence.load_image(index)  # raises the dataset's DataError
+        return grey
+
+    return load
 
 
 def evaluate_vo(run_dir: Path, gt_path: Path, delta_m: float = 10.0) -> dict:

@@ -68,7 +68,8 @@ class VisualOdometry:
         self._steps: list[float] = []  # translation per frame of the current segment
 
     def track(self, image_rgb: np.ndarray, t_sec: float) -> FrameResult:
-        """Process one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
+        """Process one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec`` (or its ``[h, w]``
+        uint8 grey version, e.g. decoded at the extractor's working size)."""
         self._frame_index += 1
         features = self.extractor.extract(image_rgb)
         if features.contrast < self.quality.min_contrast:
@@ -213,6 +214,10 @@ class VisualOdometry:
         if len(i_map) < self.tracking.min_inliers:
             return None
         t = self.tracking
+        mature = self.map.n_obs[ids[i_map]] >= t.mature_observations
+        weights = None
+        if t.young_point_weight < 1.0 and mature.sum() >= t.min_inliers:
+            weights = np.where(mature, 1.0, t.young_point_weight)
         T, inlier = refine_pose(
             T_pred,
             X[i_map],
@@ -220,6 +225,7 @@ class VisualOdometry:
             np.radians(t.max_error_deg),
             np.radians(t.huber_deg),
             t.pose_iterations,
+            weights,
         )
         return T, inlier, i_map, i_frame
 
