@@ -1,8 +1,12 @@
 # i3dLoc on the simulated campus `small` preset (6 train traversals, ~900 samples at 1 m).
 # Budget: <= 30 min on the shared 2-core CPU (1 thread): sample cache ~4 min (once per
-# dataset), stage 1 ~5 min, stage 2 ~15 min (more when the host is busy).
+# dataset), stage 1 ~8 min, stage 2 ~18 min (more when the host is busy).
 model:
   name: i3dloc
+  # p_theta1 sees local-contrast-normalized luminance: brightness, gain and colour casts of
+  # unseen conditions are gone before the network (64x64 NCC to sunny_noon, same poses:
+  # winter 0.26 -> 0.84, dusk 0.27 -> 0.80, night 0.58 -> 0.70 raw -> normalized)
+  transfer: {input_norm: local_contrast}
   # transfer, spherical CNN (8/16/32 channels, lmax 24/16/8) and NetVLAD (16 clusters,
   # D = 512): the ModelConfig defaults
 loss:
@@ -18,7 +22,7 @@ data:
   d_neg_m: 20.0
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
 transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
-descriptor_stage: {epochs: 8, batch_size: 8, lr: 0.0005}
+descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}  # L_Joint still falling at 8
 augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
 seed: 0
 threads: 1
