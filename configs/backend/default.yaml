@@ -7,9 +7,10 @@ gate_chi2: 16.27               # Mahalanobis^2 gate of a prior (3 dof, p = 0.999
 gate_inflation_m: 2.0          # extra std in the gate (VO drift is under-estimated)
 min_priors_for_alignment: 6    # priors buffered before a segment's RANSAC alignment
 min_inliers_for_alignment: 5
-ransac_inlier_threshold_m: 3.0 # plus 2 sigma of the prior
+ransac_inlier_threshold_m: 3.0 # plus 1 sigma of the prior
 ransac_iterations: 200
-alignment_window: 40           # most recent priors used to align a segment
+alignment_window: 100          # most recent priors used to align a segment (enough to span
+                               #   the ~30 m that pin the scale with 3-6 m priors)
 min_spread_ratio: 0.03         # 2nd/1st singular value of the aligned VO positions
 smoother_lag_keyframes: 300    # older keyframes are marginalized (0: keep all)
 factorization: QR              # QR | CHOLESKY (QR survives gross outliers)

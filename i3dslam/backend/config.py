@@ -34,9 +34,9 @@ class BackendConfig(StrictModel):
     )
     min_priors_for_alignment: int = Field(6, ge=3, description="priors before RANSAC alignment")
     min_inliers_for_alignment: int = Field(5, ge=3)
-    ransac_inlier_threshold_m: float = Field(3.0, gt=0, description="plus 2 sigma of the prior")
+    ransac_inlier_threshold_m: float = Field(3.0, gt=0, description="plus 1 sigma of the prior")
     ransac_iterations: int = Field(200, ge=1)
-    alignment_window: int = Field(40, ge=3, description="most recent priors used to align")
+    alignment_window: int = Field(100, ge=3, description="most recent priors used to align")
     min_spread_ratio: float = Field(
         0.03, ge=0, description="2nd/1st singular value of aligned VO positions (no straight line)"
     )

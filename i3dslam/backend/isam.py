@@ -65,7 +65,7 @@ class FusionBackend:
         ransac_inlier_threshold_m: float = 3.0,
         ransac_iterations: int = 200,
         min_spread_ratio: float = 0.03,
-        alignment_window: int = 40,
+        alignment_window: int = 100,
         factorization: str = "QR",
         relinearize_threshold: float = 0.05,
         relinearize_skip: int = 10,
