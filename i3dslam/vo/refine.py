@@ -124,7 +124,7 @@ def refine_pose(
         g = Jw @ r[use].reshape(-1)
         xi = -np.linalg.solve(H, g)
         T = retract(T, xi, exact=False)
-        if it >= 2 and float(xi @ xi) < 1e-16:  # converged (after the first inlier check)
+        if it >= 2 and float(xi @ xi) < 1e-12:  # converged (after the first inlier check)
             break
     T[:3, :3] = orthonormalize(T[:3, :3])
     p_cam = points_vo @ T[:3, :3].T + T[:3, 3]

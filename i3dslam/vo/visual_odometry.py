@@ -66,6 +66,7 @@ class VisualOdometry:
         self._velocity = np.eye(4)  # T_cur_last of the last two tracked frames
         self._frames: list[tuple[float, int, int, np.ndarray]] = []  # t, segment, kf, T_kf_cam
         self._steps: list[float] = []  # translation per frame of the current segment
+        self._window_ids: tuple | None = None  # ((map, n_keyframes), point ids)
 
     def track(self, image_rgb: np.ndarray, t_sec: float) -> FrameResult:
         """Process one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec`` (or its ``[h, w]``
@@ -141,7 +142,7 @@ class VisualOdometry:
 
     def _track(self, features: Features, t_sec: float) -> FrameResult:
         T_pred = self._velocity @ self._T_cam_vo
-        ids = self.map.point_ids_of(self.map.window(self.inserter.window))
+        ids = self._window_point_ids()
         self.map.n_visible[ids] += 1
         tracked = None
         for radius_deg in (self.matching.search_radius_deg, self.matching.wide_search_radius_deg):
@@ -176,6 +177,15 @@ class VisualOdometry:
         )
         return self._tracked(result, n_tracked, keyframe, t_sec)
 
+    def _window_point_ids(self) -> np.ndarray:
+        """Live points of the tracking window; the map only changes when a keyframe is
+        inserted, so they are cached per map and keyframe count."""
+        key = (self.map, len(self.map.keyframes))
+        if self._window_ids is None or self._window_ids[0] != key:
+            ids = self.map.point_ids_of(self.map.window(self.inserter.window))
+            self._window_ids = (key, ids)
+        return self._window_ids[1]
+
     def _implausible(self, T_cam_vo, T_pred, inlier, point_ids) -> str | None:
         """Why the tracked pose should not be trusted, or None: too few of the matches are
         inliers, or it left the motion-model prediction by more than a walker can."""
@@ -184,7 +194,8 @@ class VisualOdometry:
         if ratio < t.min_inlier_ratio:
             return f"inconsistent matches ({ratio:.0%} inliers)"
         delta = T_cam_vo @ invert_pose(T_pred)
-        angle_deg = np.degrees(Rotation.from_matrix(orthonormalize(delta[:3, :3])).magnitude())
+        cos_angle = 0.5 * (np.trace(orthonormalize(delta[:3, :3])) - 1.0)
+        angle_deg = np.degrees(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
         if angle_deg > t.max_rotation_jump_deg:
             return f"pose jump ({angle_deg:.0f} deg off the motion model)"
         # Typical step of this segment, floored by the scene depth (a walker at rest).
