@@ -1,7 +1,7 @@
 """Benchmark: descriptor extraction time, i3dLoc vs a VGG16-conv5 + NetVLAD baseline.
 
 Times ``describe_images`` (i3dLoc: transfer + spherical CNN + NetVLAD) and
-``describe_ranges`` (spherical CNN + NetVLAD) of the default i3dLoc config against the
+``describe_ranges`` (spherical CNN + NetVLAD) of the shipped i3dLoc architecture against the
 image branch of the NetVLAD baseline with a VGG16 backbone (conv5_3, random init, same
 64 x 64 input, same K), in eval mode under ``torch.inference_mode``, at batch 1 and at a
 larger batch (ms per image = time per call / batch). Prints a markdown table and writes
@@ -22,6 +22,7 @@ from pathlib import Path
 import torch
 
 from i3dslam.models import CNNConfig, ModelConfig, count_parameters, get_model
+from i3dslam.models.config import TransferConfig
 
 
 def time_per_image_ms(fn, batch: torch.Tensor, min_time_s: float, blocks: int = 5) -> dict:
@@ -57,7 +58,9 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 
-    ours = get_model(ModelConfig(name="i3dloc"), device=args.device).eval()
+    # the shipped checkpoint's architecture (local-contrast input normalization included)
+    shipped = ModelConfig(name="i3dloc", transfer=TransferConfig(input_norm="local_contrast"))
+    ours = get_model(shipped, device=args.device).eval()
     vgg = get_model(
         ModelConfig(name="netvlad", cnn=CNNConfig(backbone="vgg16")), device=args.device
     ).eval()

@@ -35,13 +35,14 @@ def demo(
         summary = run_demo(out, ckpt, seed=seed, sim_preset=sim_preset,
                            progress=RichProgress(bar))  # fmt: skip
     table = Table(title=f"i3dslam demo ({summary['model']}, {out})")
-    for col in ("traversal", "condition", "frames", "localized", "VO APE (Sim3)",
+    for col in ("traversal", "condition", "frames", "localized (fused / online)", "VO APE (Sim3)",
                 "fused APE", "online APE", "real time"):  # fmt: skip
         table.add_column(col)
     for row in summary["traversals"]:
         table.add_row(
             row["traversal"], row["condition"], str(row["frames"]),
-            _fmt(row["localized_fraction"], "{:.0%}"),
+            f"{_fmt(row['localized_fraction'], '{:.0%}')} / "
+            f"{_fmt(row['online_localized_fraction'], '{:.0%}')}",
             _fmt(row["vo_ape_sim3_m"], "{:.2f} m"), _fmt(row["fused_ape_m"], "{:.2f} m"),
             _fmt(row["fused_online_ape_m"], "{:.2f} m"),
             f"{_fmt(row['realtime_factor'], '{:.1f}x')} / "
