@@ -31,3 +31,7 @@ retrieval_sigma:               # retrieval confidence -> prior sigma (localize)
   sigma_max_m: 25.0            # a barely distinctive one
   distance_ref: 1.2            # descriptor distance of zero confidence
   margin_ref: 0.2              # margin to the best other place for full trust
+up_axis_cam: [0.0, -1.0, 0.0]  # the odometry body's up axis when carried level (COLMAP camera:
+                               #   -y); [0, 0, 1] for a z-up robot / LiDAR frame; null: none
+tilt_sigma_deg: 10.0           # weak prior keeping that axis near map +z (null: none)
+max_alignment_rel_std: 0.1     # align once the priors pin the scale / heading this well

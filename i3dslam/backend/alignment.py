@@ -7,9 +7,8 @@ refuses degenerate geometry: an alignment is accepted only once its predicted re
 scale (and heading) uncertainty, ``sigma / (spread * sqrt(places))`` with the inliers' median
 prior sigma and their RMS horizontal spread, is at most ``max_rel_std`` -- a short stretch
 of metre-accurate priors would otherwise fix the scale badly and the whole segment with it.
-Support is counted in *distinct places*: a retrieval that keeps
-returning the same map keyframe while the camera moves (a "hub" descriptor) is one vote,
-not many.
+Support is counted in *distinct places*: a retrieval that keeps returning the same map
+keyframe while the camera moves (a "hub" descriptor) is one vote, not many.
 
 Two variants:
 
