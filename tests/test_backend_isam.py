@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from test_backend_fuse import VO_SCALE, drifting_vo, noisy_priors, route
 
-from i3dslam.backend import BackendConfig, FusionBackend, get_backend
+from i3dslam.backend import BackendConfig, get_backend
+from i3dslam.backend.isam import FusionBackend
 from i3dslam.geometry import invert_pose
 
 
