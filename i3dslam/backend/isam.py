@@ -13,10 +13,10 @@ Design
   its keyframes from the first inlier prior on, and a weak Sim(3) prior on that keyframe
   fixes the gauge. A camera carried roughly level (``up_axis_cam``: its up axis in the camera
   frame) makes the alignment gravity-aware (yaw + translation + scale: a straight path
-  suffices and the path cannot come out upside down), and each keyframe gets a weak tilt
-  factor (``tilt_sigma_deg``) keeping that axis near map ``+z``. Keyframes before it, and
-  all keyframes of unaligned segments, are reported as not localized. Segments after
-  tracking loss join the map through their priors.
+  suffices and the path cannot come out upside down), and every ``TILT_EVERY``-th keyframe
+  gets a weak tilt factor (``tilt_sigma_deg``) keeping that axis near map ``+z``.
+  Keyframes before it, and all keyframes of unaligned segments, are reported as not
+  localized. Segments after tracking loss join the map through their priors.
 * **Priors**: unary centre factors (a GPSFactor for Sim(3), ``CustomFactor``) with a Cauchy or
   Huber kernel. Each prior on an aligned segment is gated by its Mahalanobis distance to the
   current estimate, with the marginal covariance of that one variable (computed only when a
@@ -47,6 +47,8 @@ from .alignment import ransac_umeyama
 from .state import BackendError, BackendStats, KeyframeRecord, PositionPrediction, SegmentRecord
 
 logger = logging.getLogger(__name__)
+
+TILT_EVERY = 10  # keyframes per tilt factor
 
 
 class FusionBackend:
@@ -282,7 +284,9 @@ class FusionBackend:
         self._mark_in_graph(kf)
 
     def _mark_in_graph(self, kf: KeyframeRecord) -> None:
-        if self._tilt_noise is not None:
+        # Gravity is a weak, global constraint: one tilt factor every TILT_EVERY keyframes
+        # holds the chain level at a fraction of the cost of a Python factor per keyframe.
+        if self._tilt_noise is not None and len(self._active) % TILT_EVERY == 0:
             self._push(F.up_direction_factor(X(kf.kf_id), self.up_axis_cam, self._tilt_noise))
         kf.in_graph = True
         self._active.append(kf.kf_id)
