@@ -210,18 +210,8 @@ class VisualOdometry:
     def _match_and_refine(self, features: Features, T_pred: np.ndarray, ids, radius_rad):
         """Guided matching of map points ``ids`` predicted by ``T_pred``, then pose refinement."""
         X = self.map.positions_vo[ids]
-        p_cam = X @ T_pred[:3, :3].T + T_pred[:3, 3]
-        bearings = p_cam / np.maximum(np.linalg.norm(p_cam, axis=1, keepdims=True), 1e-12)
-        m = self.matching
-        i_map, i_frame = match_guided(
-            bearings,
-            self.map.descriptors[ids],
-            features,
-            radius_rad,
-            m.max_hamming,
-            m.ratio,
-            m.max_candidates,
-        )
+        i_map, i_frame = self._guided_matches(features, ids, T_pred, radius_rad,
+                                              self.matching.max_candidates)  # fmt: skip
         if len(i_map) < self.tracking.min_inliers:
             return None
         t = self.tracking
@@ -244,25 +234,25 @@ class VisualOdometry:
         """Fallback when the motion model failed: wide guided search around the last pose,
         PnP RANSAC, then refinement."""
         X = self.map.positions_vo[ids]
-        T_last = self._T_cam_vo
-        p_cam = X @ T_last[:3, :3].T + T_last[:3, 3]
-        bearings = p_cam / np.maximum(np.linalg.norm(p_cam, axis=1, keepdims=True), 1e-12)
         m = self.matching
-        i_map, i_frame = match_guided(
-            bearings,
-            self.map.descriptors[ids],
-            features,
-            np.radians(3 * m.wide_search_radius_deg),
-            m.max_hamming,
-            m.ratio,
-            2 * m.max_candidates,
-        )
+        i_map, i_frame = self._guided_matches(features, ids, self._T_cam_vo,
+                                              np.radians(3 * m.wide_search_radius_deg),
+                                              2 * m.max_candidates)  # fmt: skip
         est = absolute_pose(
             features.bearings[i_frame], X[i_map], np.radians(self.tracking.pnp_ransac_max_error_deg)
         )
         if est is None:
             return None
         return self._match_and_refine(features, est[0], ids, np.radians(m.search_radius_deg))
+
+    def _guided_matches(self, features: Features, ids, T_cam_vo, radius_rad, max_candidates):
+        """Match map points ``ids``, projected by ``T_cam_vo``, to the frame's features within
+        ``radius_rad`` of their predicted bearings: ``(i_map, i_frame)`` index arrays."""
+        p_cam = self.map.positions_vo[ids] @ T_cam_vo[:3, :3].T + T_cam_vo[:3, 3]
+        bearings = p_cam / np.maximum(np.linalg.norm(p_cam, axis=1, keepdims=True), 1e-12)
+        m = self.matching
+        return match_guided(bearings, self.map.descriptors[ids], features, radius_rad,
+                            m.max_hamming, m.ratio, max_candidates)  # fmt: skip
 
     def _needs_keyframe(self, n_tracked: int) -> bool:
         last = self.map.keyframes[-1]
