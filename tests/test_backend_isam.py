@@ -56,6 +56,29 @@ def test_gross_outliers_over_3000_updates_do_not_crash():
     err_m = np.array([np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in poses])
     assert np.sqrt(np.mean(err_m**2)) < 3.0
     assert backend.stats.n_priors_gated_out > 0.2 * len(priors)
+    assert backend.stats.n_relocalizations == 0  # scattered outliers never agree
+
+
+@pytest.mark.parametrize("relocalize", [True, False])
+def test_wrong_alignment_is_left_when_rejected_priors_agree(relocalize):
+    """The first 60 keyframes' priors are all 40 m off (a consistent wrong lock, e.g. a
+    repeated facade); from then on 3 in 4 are right, but the gate rejects them, and every
+    4th still confirms the wrong estimate (what a gated retrieval around it returns)."""
+    gt, n_wrong = route(240), 60
+    vo, priors = drifting_vo(gt), noisy_priors(gt)
+    wrong = (priors.t_sec < n_wrong) | (np.arange(len(priors.t_sec)) % 4 == 0)
+    priors.position_world_m[wrong] += [40.0, 0.0, 0.0]
+    backend = get_backend(BackendConfig(relocalize=relocalize))
+    _feed(backend, vo, priors, 0, 240)
+    err_m = np.linalg.norm(backend.pose(239)[:3, 3] - gt.positions_xyz[239])
+    if not relocalize:  # the failure mode this guards against
+        assert err_m > 20.0 and backend.stats.n_relocalizations == 0
+        return
+    assert backend.stats.n_relocalizations == 1
+    assert err_m < 3.0
+    assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.1)
+    assert not backend.same_alignment(n_wrong - 1, 239) and backend.same_alignment(200, 239)
+    assert backend.alignment_scale_of(239) == pytest.approx(1.0 / VO_SCALE, rel=0.1)
 
 
 def test_recovers_from_failed_update(monkeypatch):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from i3dslam.backend import read_priors
+from i3dslam.backend import PositionPrediction, read_priors
 from i3dslam.config import load_config
 from i3dslam.dataset import Dataset
 from i3dslam.errors import DataError
@@ -162,6 +162,26 @@ def test_untrackable_sequence_gets_no_pose(campus, oracle_db, tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["localized_fraction"] == 0.0
     assert metrics["eval"]["fused"]["ape"] is None and metrics["eval"]["fused"]["note"]
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_unconfident_gated_query_falls_back_to_the_whole_map(campus, oracle_db, fallback):
+    """A wrong estimate 30 m off: nothing in its gate matches, the global answer is right."""
+    db, keys = oracle_db
+    seq = campus.sequences["train_00_sunny_noon"]
+    config = LocalizeConfig.model_validate(
+        {"retrieval": {"global_fallback": fallback, "max_descriptor_distance": 0.5}}
+    )
+    loc = get_localizer(config, OracleModel(seq, keys), db, 256, 128)
+    truth = seq.poses_gt.positions_xyz[5]
+    wrong = PositionPrediction(truth + [30.0, 0.0, 0.0], np.eye(3))
+    loc.backend.predicted_position = lambda kf_id: wrong
+    info = loc._query(0, seq.load_image(5), dict.fromkeys(STAGES, 0.0))
+    if fallback:
+        assert info.mode == "global" and info.radius_m is None
+        assert np.linalg.norm(info.prior_xyz - truth) < 2.0
+    else:
+        assert info.mode == "gated" and info.prior_xyz is None
 
 
 def test_distinct_margin_skips_neighbouring_keyframes():

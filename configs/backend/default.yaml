@@ -25,6 +25,9 @@ metric_scale_sigma: 0.0001     # log-scale sigma for metric odometry
 anchor_sigma_rot_rad: 0.5      # weak gauge prior of a newly aligned segment
 anchor_sigma_trans_m: 10.0
 anchor_sigma_log_scale: 0.5
+relocalize: true               # cut a segment whose gated-out priors agree on another alignment
+relocalize_min_offset_m: 10.0  #   that moves their keyframes at least this far
+relocalize_support_ratio: 2.0  #   with this many times the priors accepted meanwhile
 match_tolerance_sec: 0.05      # prior-to-odometry time matching (fuse)
 retrieval_sigma:               # retrieval confidence -> prior sigma (localize)
   sigma_min_m: 1.0             # a perfectly confident match

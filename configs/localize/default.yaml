@@ -21,6 +21,7 @@ retrieval:
   gate_min_radius_m: 25.0      #   predicted position covariance), clipped to [min, max]
   gate_max_radius_m: 500.0
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
+  global_fallback: true        # nothing confident in the gate: ask the whole map (relocalization)
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
   # Best distance above this: no prior. Calibrated on *training* traversals (campus_small
   # dusk, rain; shipped i3dloc_small): top-1 is right (< 10 m) in >= 97 % of queries below

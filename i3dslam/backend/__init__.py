@@ -46,6 +46,9 @@ def get_backend(config: BackendConfig, metric_scale: bool = False) -> FusionBack
         up_axis_cam=config.up_axis_cam,
         tilt_sigma_deg=config.tilt_sigma_deg,
         max_alignment_rel_std=config.max_alignment_rel_std,
+        relocalize=config.relocalize,
+        relocalize_min_offset_m=config.relocalize_min_offset_m,
+        relocalize_support_ratio=config.relocalize_support_ratio,
     )
 
 

@@ -75,5 +75,14 @@ class BackendConfig(StrictModel):
         description="align a segment once its scale is pinned this well: prior "
         "sigma / (RMS spread of the inlier priors x sqrt(distinct places))",
     )
+    relocalize: bool = Field(
+        True, description="cut a segment whose gated-out priors agree on another alignment"
+    )
+    relocalize_min_offset_m: float = Field(
+        10.0, gt=0, description="... that moves their keyframes at least this far"
+    )
+    relocalize_support_ratio: float = Field(
+        2.0, gt=0, description="... with this many times the priors accepted meanwhile"
+    )
     match_tolerance_sec: float = Field(0.05, ge=0, description="prior-to-odometry time match")
     retrieval_sigma: RetrievalSigmaConfig = RetrievalSigmaConfig()

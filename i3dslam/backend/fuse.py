@@ -50,6 +50,7 @@ class FuseResult:
             "n_priors_gated_out": self.stats.n_priors_gated_out,
             "n_priors_ransac_out": self.stats.n_priors_ransac_out,
             "n_recoveries": self.stats.n_recoveries,
+            "n_relocalizations": self.stats.n_relocalizations,
             "scale_per_segment": self.scale_per_segment,
         }
 

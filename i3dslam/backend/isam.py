@@ -17,6 +17,13 @@ Design
   gets a weak tilt factor (``tilt_sigma_deg``) keeping that axis near map ``+z``.
   Keyframes before it, and all keyframes of unaligned segments, are reported as not
   localized. Segments after tracking loss join the map through their priors.
+* **Relocalization**: a wrong alignment that priors confirm would never be left, because
+  the gate then rejects the right priors. So priors an aligned segment gates out are kept as
+  *challengers*; when RANSAC finds a consensus among them that puts their keyframes at least
+  ``relocalize_min_offset_m`` from the current estimate and has ``relocalize_support_ratio``
+  times more distinct support than the priors accepted over the same keyframes, the segment
+  is cut: its later keyframes form a new back-end segment (same VO frame, no odometry link to
+  the old part) that starts at the challengers' alignment.
 * **Priors**: unary centre factors (a GPSFactor for Sim(3), ``CustomFactor``) with a Cauchy or
   Huber kernel. Each prior on an aligned segment is gated by its Mahalanobis distance to the
   current estimate, with the marginal covariance of that one variable (computed only when a
@@ -82,6 +89,9 @@ class FusionBackend:
         up_axis_cam: tuple[float, float, float] | None = (0.0, -1.0, 0.0),
         tilt_sigma_deg: float | None = 10.0,
         max_alignment_rel_std: float = 0.1,
+        relocalize: bool = True,
+        relocalize_min_offset_m: float = 10.0,
+        relocalize_support_ratio: float = 2.0,
     ) -> None:
         self.robust_kernel, self.kernel_param = robust_kernel, kernel_param
         self.gate_chi2, self.gate_inflation_m = gate_chi2, gate_inflation_m
@@ -102,6 +112,9 @@ class FusionBackend:
             sigma = np.sin(np.radians(tilt_sigma_deg))
             self._tilt_noise = gtsam.noiseModel.Isotropic.Sigma(2, sigma)
         self.max_alignment_rel_std = max_alignment_rel_std
+        self.relocalize = relocalize
+        self.relocalize_min_offset_m = relocalize_min_offset_m
+        self.relocalize_support_ratio = relocalize_support_ratio
         self._isam_settings = (
             relinearize_threshold,
             relinearize_skip,
@@ -114,7 +127,9 @@ class FusionBackend:
         self._order: list[int] = []
         self._t_sec_sorted: list[float] = []  # keyframe times, sorted, and their ids
         self._ids_by_t: list[int] = []
-        self._segments: dict[int, SegmentRecord] = {}
+        self._segments: dict[int, SegmentRecord] = {}  # back-end segments by their own id
+        self._current_segment: dict[int, int] = {}  # VO segment id -> its back-end segment
+        self._last_kf_of_vo_segment: dict[int, KeyframeRecord] = {}  # the VO chain
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         self._pending_priors: list[tuple[int, np.ndarray, float]] = []
@@ -140,21 +155,26 @@ class FusionBackend:
         covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units)."""
         if kf_id in self._keyframes:
             raise ValueError(f"keyframe {kf_id} added twice")
-        segment = self._segments.setdefault(segment_id, SegmentRecord())
-        prev = self._keyframes[segment.kf_ids[-1]] if segment.kf_ids else None
-        if T_vo_cam is None and T_prev_cur is None and prev is not None:
+        if segment_id not in self._current_segment:
+            self._new_segment(segment_id)
+        internal_id = self._current_segment[segment_id]
+        segment = self._segments[internal_id]
+        last = self._last_kf_of_vo_segment.get(segment_id)
+        if T_vo_cam is None and T_prev_cur is None and last is not None:
             raise ValueError("give T_vo_cam or T_prev_cur")
-        if prev is None:
+        if last is None:
             T_vo_cam, T_prev_cur = (np.eye(4) if T_vo_cam is None else T_vo_cam), None
         elif T_vo_cam is None:
-            T_vo_cam = prev.T_vo_cam @ T_prev_cur
+            T_vo_cam = last.T_vo_cam @ T_prev_cur
         else:
-            T_prev_cur = invert_pose(prev.T_vo_cam) @ T_vo_cam
+            T_prev_cur = invert_pose(last.T_vo_cam) @ T_vo_cam
         if T_prev_cur is not None and cov_prev_cur is None:
             cov_prev_cur = F.default_vo_cov(T_prev_cur, *self.odom_sigmas)
         kf = KeyframeRecord(
-            kf_id, t_sec, segment_id, np.asarray(T_vo_cam, float), T_prev_cur, cov_prev_cur
+            kf_id, t_sec, internal_id, np.asarray(T_vo_cam, float), T_prev_cur, cov_prev_cur
         )
+        self._last_kf_of_vo_segment[segment_id] = kf
+        prev = self._keyframes[segment.kf_ids[-1]] if segment.kf_ids else None
         self._keyframes[kf_id] = kf
         self._order.append(kf_id)
         i = bisect.bisect_right(self._t_sec_sorted, t_sec)  # O(1) when added in time order
@@ -163,6 +183,16 @@ class FusionBackend:
         segment.kf_ids.append(kf_id)
         if segment.aligned:
             self._add_odometry(prev, kf)
+        elif segment.pending_alignment is not None:  # the first keyframe after a relocalization
+            self._insert_aligned(segment, segment.pending_alignment, start=0)
+            segment.pending_alignment = None
+
+    def _new_segment(self, vo_segment_id: int) -> int:
+        """Open a back-end segment for VO segment ``vo_segment_id``; later keyframes join it."""
+        internal_id = len(self._segments)
+        self._segments[internal_id] = SegmentRecord(vo_segment_id)
+        self._current_segment[vo_segment_id] = internal_id
+        return internal_id
 
     def add_prior(self, kf_id: int, position_world_m: np.ndarray, sigma_m: float) -> None:
         """A map-frame position prior (m) on keyframe ``kf_id``; gated and used at ``update``."""
@@ -192,24 +222,33 @@ class FusionBackend:
         if self._new_values.size() or self._new_factors.size():
             self._solve()
         if self._pending_priors:
-            for kf_id, p_world, sigma_m in self._pending_priors:
+            challenged = set()
+            for prior in self._pending_priors:
+                kf_id, p_world, sigma_m = prior
+                segment_id = self._keyframes[kf_id].segment_id
                 usable = self._keyframes[kf_id].in_graph and kf_id not in self._frozen
                 if usable and self._passes_gate(kf_id, p_world, sigma_m):
                     self._add_prior_factor(kf_id, p_world, sigma_m)
+                    self._segments[segment_id].accepted_kf_ids.append(kf_id)
                 elif usable:
                     self.stats.n_priors_gated_out += 1
+                    self._segments[segment_id].challengers.append(prior)
+                    challenged.add(segment_id)
                 else:  # before the segment's first inlier prior, or already marginalized
                     self.stats.n_priors_unused += 1
             self._pending_priors = []
             if self._new_factors.size():
                 self._solve()
+            if self.relocalize:
+                for segment_id in challenged:
+                    self._try_relocalize(segment_id)
         if self.lag and len(self._active) > self.lag + max(50, self.lag // 4):
             self._marginalize_old()
 
     def _marginalize_old(self) -> None:
         """Fixed lag: freeze and marginalize keyframes older than the last ``lag`` (keeping
         each segment's newest), which keeps the Bayes tree, hence the update cost, bounded."""
-        newest = {self._segments[s].kf_ids[-1] for s in self._segments}
+        newest = {s.kf_ids[-1] for s in self._segments.values() if s.kf_ids}
         old = [k for k in self._active[: -self.lag] if k not in newest]
         keys = gtsam.KeyList()
         for k in old:
@@ -304,29 +343,49 @@ class FusionBackend:
         S = prediction.cov_world_m2 + (sigma_m**2 + self.gate_inflation_m**2) * np.eye(3)
         return float(r @ np.linalg.solve(S, r)) <= self.gate_chi2
 
-    def _try_align(self, segment_id: int, segment: SegmentRecord) -> None:
-        kf_ids = [p[0] for p in segment.buffered]
+    def _align(self, priors: list[tuple[int, np.ndarray, float]]):
+        """RANSAC alignment (``Sim3Alignment`` or None) of the VO positions of the priors'
+        keyframes to the priors."""
+        kf_ids = [p[0] for p in priors]
         p_vo = np.stack([self._keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
-        p_world = np.stack([p[1] for p in segment.buffered])
-        sigma_m = np.array([p[2] for p in segment.buffered])
+        p_world = np.stack([p[1] for p in priors])
+        sigma_m = np.array([p[2] for p in priors])
         up_vo = None
         if self.up_axis_cam is not None:  # mean up axis of the cameras, in the VO frame
             up_vo = sum(self._keyframes[k].T_vo_cam[:3, :3] @ self.up_axis_cam for k in kf_ids)
-        alignment = ransac_umeyama(
+        return ransac_umeyama(
             p_vo, p_world, sigma_m, threshold_m=self.ransac_threshold_m,
             iterations=self.ransac_iterations, min_inliers=self.min_inliers,
             min_spread_ratio=self.min_spread_ratio, with_scale=not self.metric_scale,
             up_vo=up_vo, max_rel_std=self.max_alignment_rel_std,
         )  # fmt: skip
+
+    def _try_align(self, segment_id: int, segment: SegmentRecord) -> None:
+        alignment = self._align(segment.buffered)
         if alignment is None:
             return
         logger.info(
             "segment %d aligned: scale %.3f m/unit, %d/%d priors agree",
-            segment_id, alignment.scale, alignment.n_inliers, len(kf_ids),
+            segment_id, alignment.scale, alignment.n_inliers, len(segment.buffered),
         )  # fmt: skip
-        segment.aligned, segment.alignment_scale = True, alignment.scale
         position_in_segment = {k: i for i, k in enumerate(segment.kf_ids)}
-        start = min(position_in_segment[k] for k, ok in zip(kf_ids, alignment.inlier_mask) if ok)
+        inliers = [p for p, ok in zip(segment.buffered, alignment.inlier_mask) if ok]
+        start = min(position_in_segment[kf_id] for kf_id, _, _ in inliers)
+        self._insert_aligned(segment, alignment, start)
+        for (kf_id, p_world_i, sigma_i), inlier in zip(segment.buffered, alignment.inlier_mask):
+            if inlier and self._keyframes[kf_id].in_graph:
+                self._add_prior_factor(kf_id, p_world_i, sigma_i)
+                segment.accepted_kf_ids.append(kf_id)
+            elif self._keyframes[kf_id].in_graph:
+                self.stats.n_priors_ransac_out += 1
+            else:
+                self.stats.n_priors_unused += 1
+        segment.buffered = []
+
+    def _insert_aligned(self, segment: SegmentRecord, alignment, start: int) -> None:
+        """Put the segment's keyframes from its ``start``-th on into the graph: the first at
+        ``alignment`` with a weak Sim(3) anchor (the gauge), the rest chained by VO."""
+        segment.aligned, segment.alignment_scale = True, alignment.scale
         T_world_vo = np.eye(4)
         T_world_vo[:3, :3], T_world_vo[:3, 3] = alignment.R_world_vo, alignment.t_world_vo
         for i, kf_id in enumerate(segment.kf_ids[start:]):
@@ -340,14 +399,36 @@ class FusionBackend:
                 self._mark_in_graph(kf)
             else:
                 self._add_odometry(self._keyframes[segment.kf_ids[start + i - 1]], kf)
-        for (kf_id, p_world_i, sigma_i), inlier in zip(segment.buffered, alignment.inlier_mask):
-            if inlier and self._keyframes[kf_id].in_graph:
-                self._add_prior_factor(kf_id, p_world_i, sigma_i)
-            elif self._keyframes[kf_id].in_graph:
-                self.stats.n_priors_ransac_out += 1
-            else:
-                self.stats.n_priors_unused += 1
-        segment.buffered = []
+
+    def _try_relocalize(self, segment_id: int) -> None:
+        """Cut the segment when its gated-out priors agree on another alignment (see the
+        module docstring); the next keyframe of its VO segment starts at that alignment."""
+        segment = self._segments[segment_id]
+        segment.challengers = segment.challengers[-self.alignment_window :]
+        if len(segment.challengers) < self.min_priors:
+            return
+        alignment = self._align(segment.challengers)
+        if alignment is None:
+            return
+        inliers = [k for (k, _, _), ok in zip(segment.challengers, alignment.inlier_mask) if ok]
+        p_vo = np.stack([self._keyframes[k].T_vo_cam[:3, 3] for k in inliers])
+        p_now = np.stack([F.center_of(self._initial_guess(k)) for k in inliers])
+        offset_m = float(np.median(np.linalg.norm(alignment.apply(p_vo) - p_now, axis=1)))
+        support = sum(1 for k in segment.accepted_kf_ids if k >= min(inliers))
+        segment.accepted_kf_ids = [k for k in segment.accepted_kf_ids if k >= min(inliers)]
+        if offset_m < self.relocalize_min_offset_m:
+            return
+        if alignment.n_inliers < self.relocalize_support_ratio * support:
+            return
+        logger.warning(
+            "relocalizing VO segment %d: %d rejected priors agree on a pose %.1f m from the "
+            "estimate (%d priors accepted meanwhile)",
+            segment.vo_segment_id, alignment.n_inliers, offset_m, support,
+        )  # fmt: skip
+        self.stats.n_relocalizations += 1
+        segment.challengers = []
+        new_id = self._new_segment(segment.vo_segment_id)
+        self._segments[new_id].pending_alignment = alignment
 
     def _anchor_noise(self, S0: gtsam.Similarity3) -> gtsam.noiseModel.Base:
         rot, trans_m, log_scale = self.anchor_sigmas
@@ -429,18 +510,28 @@ class FusionBackend:
         return Trajectory(np.array([self._keyframes[k].t_sec for k in ids]), T), mask
 
     def scales(self) -> dict[int, float]:
-        """Median estimated metres per VO unit of each aligned segment."""
+        """Median estimated metres per VO unit of each aligned VO segment (its part after
+        the last relocalization)."""
         values = self._all_values()
         out = {}
-        for segment_id, segment in self._segments.items():
+        for segment in self._segments.values():  # in creation order: later parts win
             s = [values[k].scale() for k in segment.kf_ids if k in values]
             if s:
-                out[segment_id] = float(np.median(s))
+                out[segment.vo_segment_id] = float(np.median(s))
         return out
 
     def alignment_scales(self) -> dict[int, float]:
-        """Metres per VO unit found by each segment's RANSAC initialization."""
-        return {i: s.alignment_scale for i, s in self._segments.items() if s.aligned}
+        """Metres per VO unit found by each VO segment's (latest) alignment."""
+        return {s.vo_segment_id: s.alignment_scale for s in self._segments.values() if s.aligned}
+
+    def alignment_scale_of(self, kf_id: int) -> float | None:
+        """Metres per VO unit of the alignment of keyframe ``kf_id``'s back-end segment."""
+        return self._segments[self._keyframes[kf_id].segment_id].alignment_scale
+
+    def same_alignment(self, kf_a: int, kf_b: int) -> bool:
+        """True when two keyframes lie in one back-end segment (one alignment to the map,
+        chained by odometry): not across tracking loss, nor across a relocalization."""
+        return self._keyframes[kf_a].segment_id == self._keyframes[kf_b].segment_id
 
     def refine(self, max_iterations: int = 20) -> None:
         """Batch Levenberg-Marquardt over the whole graph (all factors, none marginalized)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import I3dslamError
+from .alignment import Sim3Alignment
 
 
 class BackendError(I3dslamError):
@@ -34,11 +35,18 @@ class KeyframeRecord:
 
 @dataclass
 class SegmentRecord:
+    """A run of keyframes sharing one map alignment: a VO segment, or the part of it after a
+    relocalization (``vo_segment_id`` is the VO segment; the record's key is the back end's)."""
+
+    vo_segment_id: int
     kf_ids: list[int] = field(default_factory=list)
     aligned: bool = False
     buffered: list[tuple[int, np.ndarray, float]] = field(default_factory=list)
     alignment_scale: float | None = None
     dirty: bool = False  # priors buffered since the last alignment attempt
+    pending_alignment: Sim3Alignment | None = None  # relocalized: aligns its first keyframe
+    challengers: list[tuple[int, np.ndarray, float]] = field(default_factory=list)  # gated out
+    accepted_kf_ids: list[int] = field(default_factory=list)  # keyframes with accepted priors
 
 
 @dataclass
@@ -48,3 +56,4 @@ class BackendStats:
     n_priors_ransac_out: int = 0
     n_priors_unused: int = 0
     n_recoveries: int = 0
+    n_relocalizations: int = 0

@@ -33,6 +33,11 @@ class RetrievalConfig(StrictModel):
     global_when_unlocalized: bool = Field(
         True, description="query the whole map when there is no prediction (else: no prior)"
     )
+    global_fallback: bool = Field(
+        True,
+        description="when no gated candidate is within max_descriptor_distance, query the "
+        "whole map (the back end then notices a wrong alignment and relocalizes)",
+    )
     distinct_place_m: float = Field(
         5.0, ge=0, description="candidates nearer than this to the best are the same place"
     )

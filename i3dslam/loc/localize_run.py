@@ -42,6 +42,7 @@ from ..evaluation.run_eval import (
 from ..geometry import Trajectory, write_tum
 from ..models.base import DescriptorModel
 from ..models.factory import resolve_device
+from ..prefetch import Prefetcher
 from ..progress import NoProgress, Progress
 from ..vo import write_vo_results
 from ..vo.config import adapt_to_width
@@ -85,11 +86,12 @@ def localize(
     gt_index = None if gt is None else nearest_in_time(gt.t_sec, sequence.poses_gt.t_sec[:n])
     steps: list[StepResult] = []
     cpu_ms = np.zeros(n)
-    for i in range(n):
-        image = sequence.load_image(i)
-        cpu_start = time.process_time()
+    prefetcher = Prefetcher(sequence.load_image, range(n))
+    for i, image in prefetcher:  # decoded ahead, on the other core
+        cpu_start, loader_start = time.process_time(), prefetcher.loader_cpu_sec
         step = localizer.step(image, float(sequence.poses_gt.t_sec[i]))
-        cpu_ms[i] = 1000.0 * (time.process_time() - cpu_start)
+        cpu_ms[i] = 1000.0 * (time.process_time() - cpu_start
+                              - (prefetcher.loader_cpu_sec - loader_start))  # fmt: skip
         steps.append(step)
         error_m = None
         if step.localized and gt_index is not None and gt_index[i] >= 0:

@@ -7,7 +7,9 @@ One frame's path, short and forward::
 * **VO** tracks every frame (``VisualOdometry.track``); only keyframes reach the back end.
 * **Descriptor** (i3dLoc, batch 1) of every ``every_n_keyframes``-th keyframe image.
 * **Retrieval** against the ``MapDatabase``: *gated* around the back end's predicted position
-  when the keyframe's segment is aligned to the map, *global* otherwise. The best candidate's
+  when the keyframe's segment is aligned to the map, *global* otherwise, and global again
+  when nothing in the gate is confident (a wrong alignment is then noticed by the back end,
+  which relocalizes the segment). The best candidate's
   position becomes a map-frame position prior; its sigma comes from the descriptor distance
   and the margin to the best candidate of a different place (``sigma_from_retrieval``).
 * **Back end** (``FusionBackend``): the keyframe's VO motion and the prior enter the Sim(3)
@@ -212,7 +214,7 @@ class Localizer:
         """Metres per VO unit over the segment's last localized keyframes: path length in
         the map over path length in VO (falls back to the segment's alignment scale)."""
         same = [k for k in self.vo.keyframes[max(0, kf.kf_id - _SCALE_WINDOW + 1) : kf.kf_id + 1]
-                if k.segment_id == kf.segment_id]  # fmt: skip
+                if self.backend.same_alignment(k.kf_id, kf.kf_id)]  # fmt: skip
         poses = [(k, self.backend.pose(k.kf_id)) for k in same]
         poses = [(k, T) for k, T in poses if T is not None]
         if len(poses) >= 2:
@@ -221,7 +223,8 @@ class Localizer:
             vo_len = np.linalg.norm(np.diff(p_vo, axis=0), axis=1).sum()
             if vo_len > 1e-9:
                 return float(np.linalg.norm(np.diff(p_world, axis=0), axis=1).sum() / vo_len)
-        return float(self.backend.alignment_scales().get(kf.segment_id, self._scale_ref))
+        scale = self.backend.alignment_scale_of(kf.kf_id)
+        return self._scale_ref if scale is None else float(scale)
 
     # ------------------------------------------------------------------ retrieval
 
@@ -248,9 +251,14 @@ class Localizer:
                                      cfg.gate_max_radius_m))  # fmt: skip
             mode = "gated"
             found = self.db.query(desc, cfg.top_k, prediction.position_world_m, radius_m)
+            if cfg.global_fallback and not _confident(found, cfg.max_descriptor_distance):
+                # nothing near the estimate looks right: the estimate may be what is wrong,
+                # so the whole map's answer goes to the back end (its gate and relocalization)
+                mode, radius_m = "global", None
+                found = self.db.query(desc, cfg.top_k)
         info = RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances,
                              distinct_margin(found, cfg.distinct_place_m))  # fmt: skip
-        if len(found.distances) and found.distances[0] <= cfg.max_descriptor_distance:
+        if _confident(found, cfg.max_descriptor_distance):
             info.prior_xyz = found.positions_xyz[0]
             info.sigma_m = sigma_from_retrieval(found.distances[0], info.margin,
                                                 self.retrieval_sigma)  # fmt: skip
@@ -275,6 +283,10 @@ def distinct_margin(found: Retrieval, distinct_place_m: float) -> float:
     if not len(other):
         return float("inf")
     return float(found.distances[1 + other[0]] - found.distances[0])
+
+
+def _confident(found: Retrieval, max_descriptor_distance: float) -> bool:
+    return bool(len(found.distances)) and found.distances[0] <= max_descriptor_distance
 
 
 def _ms_since(t0: float) -> float:

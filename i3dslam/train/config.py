@@ -75,8 +75,9 @@ class StageConfig(StrictModel):
 
 
 class AugmentConfig(StrictModel):
-    """Photometric jitter of training images (so that unseen conditions, e.g. night, are
-    less far from the training ones): ``x' = clip(b g_c mix(x, c)^gamma + noise)``."""
+    """Appearance augmentation of training images (so that unseen conditions, e.g. night,
+    are less far from the training ones): random sky, point lights, then photometric jitter
+    ``x' = clip(b g_c mix(x, c)^gamma + noise)`` (``i3dslam/train/augment.py``)."""
 
     enabled: bool = False
     probability: float = Field(0.8, ge=0, le=1, description="share of images jittered")
@@ -85,6 +86,15 @@ class AugmentConfig(StrictModel):
     channel_gain: float = Field(0.25, ge=0, description="g_c uniform in 1 +- this")
     contrast: tuple[float, float] = Field((0.5, 1.2), description="c: mix with the mean")
     noise_sigma: float = Field(0.03, ge=0, description="max std of Gaussian pixel noise")
+    sky_probability: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="share of images whose sky (no return above the horizon) "
+        "gets a random level: see train/augment.py",
+    )
+    lights_probability: float = Field(0.0, ge=0, le=1, description="share given bright specks")
+    max_lights: int = Field(24, ge=1, description="at most this many specks per image")
 
 
 class TrainConfig(StrictModel):

@@ -35,7 +35,8 @@ from ..models.losses import (
     view_loss,
 )
 from ..progress import NoProgress, Progress
-from .config import AugmentConfig, StageConfig, TrainConfig
+from .augment import augment_images
+from .config import StageConfig, TrainConfig
 from .history import epoch_means, plot_history
 from .netvlad_init import describe_all_samples, init_netvlad_clusters
 from .tuples import (
@@ -115,9 +116,11 @@ class Trainer:
     # ------------------------------------------------------------------ batches
 
     def _images(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
-        x = self.samples.image_batch(sample.reshape(-1), rotation.reshape(-1))
+        sample, rotation = sample.reshape(-1), rotation.reshape(-1)
+        x = self.samples.image_batch(sample, rotation)
         if self.config.augment.enabled:
-            x = photometric_jitter(x, self.config.augment, self.rng)
+            y = self.samples.range_batch(sample, rotation)
+            x = augment_images(x, y, self.config.augment, self.rng)
         return torch.from_numpy(x).to(self.device)
 
     def _ranges(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
@@ -241,23 +244,6 @@ class Trainer:
         torch.set_rng_state(state["torch_rng"])
         return RunState(dict(state["epochs_done"]), json.loads(state["history"]),
                         float(state["train_seconds"]))  # fmt: skip
-
-
-def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
-    """Jitter images ``[B, 3, H, W]`` float32 in [0, 1] (see ``AugmentConfig``)."""
-    B = len(x)
-    on = rng.uniform(size=B) < cfg.probability
-    lo, hi = np.log(cfg.brightness)
-    b = np.where(on, np.exp(rng.uniform(lo, hi, B)), 1.0)
-    gamma = np.where(on, rng.uniform(*cfg.gamma, B), 1.0)
-    gain = np.where(on[:, None], rng.uniform(1 - cfg.channel_gain, 1 + cfg.channel_gain, (B, 3)), 1)
-    c = np.where(on, rng.uniform(*cfg.contrast, B), 1.0)
-    sigma = np.where(on, rng.uniform(0, cfg.noise_sigma, B), 0.0)
-    mean = x.mean(axis=(1, 2, 3), keepdims=True)
-    x = np.clip(mean + c[:, None, None, None] * (x - mean), 0, 1) ** gamma[:, None, None, None]
-    x = x * (b[:, None] * gain)[:, :, None, None]
-    x = x + sigma[:, None, None, None] * rng.standard_normal(x.shape)
-    return np.clip(x, 0.0, 1.0).astype(np.float32)
 
 
 def _split(desc: torch.Tensor, B: int, R: int, P: int, N: int):

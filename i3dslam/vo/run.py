@@ -26,6 +26,7 @@ from ..dataset import Sequence
 from ..errors import DataError
 from ..evaluation.trajectory_metrics import ape, rpe, split_by_segment
 from ..geometry import Trajectory, read_tum
+from ..prefetch import Prefetcher
 from ..progress import NoProgress, Progress
 from .config import VOConfig, adapt_to_width
 from .results import TrackingStatus, read_vo_trajectory, write_vo_results
@@ -43,7 +44,8 @@ def run_vo(
 ) -> Path:
     """Track every frame of ``sequence`` (the first ``max_frames``) and write the run folder
     ``out_dir``; returns it. ``fps`` in ``vo_stats.json`` counts tracking time only (image
-    decoding excluded); ``fps_with_io`` includes it."""
+    decoding excluded); ``fps_with_io`` is the wall-clock rate with frames decoded ahead in
+    a loader thread (``Prefetcher``), as a camera driver would deliver them."""
     progress = progress or NoProgress()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -57,12 +59,12 @@ def run_vo(
     frames, track_sec, track_cpu_sec = [], 0.0, 0.0
     start, cpu_start = time.perf_counter(), time.process_time()
     load_avg = os.getloadavg()[0]
-    for i in range(n):
-        image = load(i)
-        t0, c0 = time.perf_counter(), time.process_time()
+    prefetcher = Prefetcher(load, range(n))
+    for i, image in prefetcher:  # decoded ahead, on the other core
+        t0, c0, l0 = time.perf_counter(), time.process_time(), prefetcher.loader_cpu_sec
         frames.append(vo.track(image, float(sequence.poses_gt.t_sec[i])))
         track_sec += time.perf_counter() - t0
-        track_cpu_sec += time.process_time() - c0
+        track_cpu_sec += time.process_time() - c0 - (prefetcher.loader_cpu_sec - l0)
         advance(1)
     wall_sec, cpu_sec = time.perf_counter() - start, time.process_time() - cpu_start
     segments = {s: vo.trajectory(s) for s in range(vo.segment_id + 1)}

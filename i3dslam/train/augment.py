@@ -1,0 +1,95 @@
+"""Training-time appearance augmentation of 64x64 equirect images (never at inference).
+
+    x = randomize_sky(x, empty, cfg, rng)    # what the map cannot see gets a random look
+    x = add_point_lights(x, empty, cfg, rng) # lit windows, lamp heads: bright specks
+    x = photometric_jitter(x, cfg, rng)      # brightness, gamma, colour gain, contrast, noise
+
+The sky (and whatever lies beyond the projection's cut-off range) has no counterpart in a
+range projection, yet by day it is the brightest, most textured part of an image: clouds and
+sun the descriptor may latch onto. At night it is flat and dark and the skyline contrast
+flips sign. ``randomize_sky`` replaces the pixels above the horizon that have no return in
+the paired projection with a random flat or graded level, darker or brighter than the scene,
+so that only the silhouette is left to learn from.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import AugmentConfig
+
+
+def empty_above_horizon(ranges: np.ndarray) -> np.ndarray:
+    """Normalized ranges ``[B, 1, H, W]`` (0 = no return) -> ``[B, 1, H, W]`` bool: no
+    return in the upper half of the image (sky or beyond the cut-off; below the horizon an
+    empty pixel is a hole in the map, not sky)."""
+    H = ranges.shape[2]
+    upper = (np.arange(H) < H // 2)[None, None, :, None]
+    return (ranges <= 0) & upper
+
+
+def randomize_sky(
+    x: np.ndarray, empty: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Images ``[B, 3, H, W]`` in [0, 1]: with ``cfg.sky_probability`` per image, the
+    ``empty`` pixels become ``level * tint * (1 + slope * (v - 0.5))`` plus a little noise,
+    ``v`` the row in [0, 1] over the upper half; level uniform in [0, 1]."""
+    B, _, H, _ = x.shape
+    on = rng.uniform(size=B) < cfg.sky_probability
+    if not on.any():
+        return x
+    level = rng.uniform(0.0, 1.0, B)
+    tint = rng.uniform(0.85, 1.15, (B, 3))
+    slope = rng.uniform(-0.8, 0.8, B)
+    v = np.arange(H, dtype=np.float32) / max(1, H // 2 - 1)
+    sky = (level[:, None, None] * tint[:, :, None])[..., None] * (
+        1.0 + slope[:, None, None, None] * (v[None, None, :, None] - 0.5)
+    )
+    sky = sky + 0.01 * rng.standard_normal(x.shape)
+    mask = empty & on[:, None, None, None]
+    return np.where(mask, np.clip(sky, 0.0, 1.0), x).astype(np.float32)
+
+
+def add_point_lights(
+    x: np.ndarray, empty: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Images ``[B, 3, H, W]``: with ``cfg.lights_probability`` per image, up to
+    ``cfg.max_lights`` single pixels on structure (not ``empty``) set to a warm bright
+    colour, as lit windows and lamp heads look at 64x64."""
+    B, _, H, W = x.shape
+    out = x.copy()
+    for b in np.flatnonzero(rng.uniform(size=B) < cfg.lights_probability):
+        n = int(rng.integers(1, cfg.max_lights + 1))
+        rows, cols = rng.integers(0, H, n), rng.integers(0, W, n)
+        keep = ~empty[b, 0, rows, cols]
+        colour = np.asarray([1.0, 0.9, 0.65], np.float32) * rng.uniform(0.7, 1.0)
+        out[b, :, rows[keep], cols[keep]] = colour
+    return out
+
+
+def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
+    """Jitter images ``[B, 3, H, W]`` float32 in [0, 1] (see ``AugmentConfig``)."""
+    B = len(x)
+    on = rng.uniform(size=B) < cfg.probability
+    lo, hi = np.log(cfg.brightness)
+    b = np.where(on, np.exp(rng.uniform(lo, hi, B)), 1.0)
+    gamma = np.where(on, rng.uniform(*cfg.gamma, B), 1.0)
+    gain = np.where(on[:, None], rng.uniform(1 - cfg.channel_gain, 1 + cfg.channel_gain, (B, 3)), 1)
+    c = np.where(on, rng.uniform(*cfg.contrast, B), 1.0)
+    sigma = np.where(on, rng.uniform(0, cfg.noise_sigma, B), 0.0)
+    mean = x.mean(axis=(1, 2, 3), keepdims=True)
+    x = np.clip(mean + c[:, None, None, None] * (x - mean), 0, 1) ** gamma[:, None, None, None]
+    x = x * (b[:, None] * gain)[:, :, None, None]
+    x = x + sigma[:, None, None, None] * rng.standard_normal(x.shape)
+    return np.clip(x, 0.0, 1.0).astype(np.float32)
+
+
+def augment_images(
+    x: np.ndarray, ranges: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Images ``[B, 3, H, W]`` and their paired normalized ranges ``[B, 1, H, W]`` ->
+    augmented images ``[B, 3, H, W]`` float32 in [0, 1]."""
+    empty = empty_above_horizon(ranges)
+    x = randomize_sky(x, empty, cfg, rng)
+    x = add_point_lights(x, empty, cfg, rng)
+    return photometric_jitter(x, cfg, rng)

@@ -1,0 +1,60 @@
+"""Training-time appearance augmentation: what it may touch, ranges, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from i3dslam.train.augment import (
+    add_point_lights,
+    augment_images,
+    empty_above_horizon,
+    randomize_sky,
+)
+from i3dslam.train.config import AugmentConfig
+
+
+def _batch(seed: int = 0, B: int = 6, H: int = 16, W: int = 32):
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.2, 0.8, (B, 3, H, W)).astype(np.float32)
+    ranges = rng.uniform(0.1, 1.0, (B, 1, H, W)).astype(np.float32)
+    ranges[:, :, :4] = 0.0  # sky rows
+    ranges[:, :, 12:, :3] = 0.0  # a hole in the map below the horizon: not sky
+    return x, ranges
+
+
+def test_empty_above_horizon_is_sky_only():
+    _, ranges = _batch()
+    empty = empty_above_horizon(ranges)
+    assert empty[:, :, :4].all() and not empty[:, :, 4:].any()
+
+
+def test_sky_is_the_only_part_randomized():
+    x, ranges = _batch()
+    empty = empty_above_horizon(ranges)
+    out = randomize_sky(x, empty, AugmentConfig(sky_probability=1.0), np.random.default_rng(1))
+    assert np.array_equal(out[~np.broadcast_to(empty, x.shape)],
+                          x[~np.broadcast_to(empty, x.shape)])  # fmt: skip
+    assert not np.allclose(out[:, :, :4], x[:, :, :4])
+    assert out.min() >= 0.0 and out.max() <= 1.0
+    same = randomize_sky(x, empty, AugmentConfig(sky_probability=0.0), np.random.default_rng(1))
+    assert np.array_equal(same, x)
+
+
+def test_point_lights_land_on_structure():
+    x, ranges = _batch()
+    empty = empty_above_horizon(ranges)
+    cfg = AugmentConfig(lights_probability=1.0, max_lights=200)
+    out = add_point_lights(x, empty, cfg, np.random.default_rng(2))
+    changed = np.any(out != x, axis=1, keepdims=True)
+    assert changed.any() and not (changed & empty).any()
+    assert np.all(out[np.broadcast_to(changed, x.shape)] >= 0.69 * 0.65)
+
+
+def test_augmentation_is_seeded_and_in_range():
+    x, ranges = _batch()
+    cfg = AugmentConfig(enabled=True, sky_probability=0.5, lights_probability=0.5)
+    a = augment_images(x, ranges, cfg, np.random.default_rng(3))
+    b = augment_images(x, ranges, cfg, np.random.default_rng(3))
+    assert a.dtype == np.float32 and a.shape == x.shape
+    assert np.array_equal(a, b) and 0.0 <= a.min() and a.max() <= 1.0
+    assert not np.array_equal(a, augment_images(x, ranges, cfg, np.random.default_rng(4)))
