@@ -37,8 +37,16 @@ def test_spaced_frame_indices():
 
 def test_database_describes_every_keyframe(dataset, model, tmp_path):
     db = build_map_database(dataset, model, spacing_m=2.0, batch_size=7, meta={"ckpt": "x.pt"})
-    T_key = map_keyframe_poses(dataset.lidar_poses, 2.0)
+    # at the height of the cameras the model was trained with, not the LiDAR's
+    offset_m = db.meta["height_offset_m"]
+    train_z = np.concatenate([s.poses_gt.positions_xyz[:, 2] for s in dataset.split("train")])
+    lidar_z = np.median(dataset.lidar_poses.positions_xyz[:, 2])
+    assert offset_m == pytest.approx(np.median(train_z) - lidar_z, abs=0.05) and offset_m < 0
+    T_key = map_keyframe_poses(dataset.lidar_poses, 2.0, offset_m)
     assert len(db) == len(T_key) and np.allclose(db.T_world_key, T_key)
+    assert np.allclose(
+        T_key[:, 2, 3] - offset_m, map_keyframe_poses(dataset.lidar_poses, 2.0)[:, 2, 3]
+    )
     assert np.allclose(np.linalg.norm(db.desc_db, axis=1), 1.0, atol=1e-5)
     assert db.meta["ckpt"] == "x.pt" and db.meta["model"] == "I3dLoc"
     y = range_input(range_projection(dataset.map_points(), T_key[3], 30.0, 64, 64))

@@ -66,6 +66,11 @@ def map_build(
     ckpt: Path = typer.Option(None, help="model checkpoint (default: the shipped one)"),
     method: str = typer.Option(None, help=f"shipped model to use: {', '.join(SHIPPED_METHODS)}"),
     spacing: float = typer.Option(1.0, help="keyframe spacing along the mapping traversal (m)"),
+    height_offset: float = typer.Option(
+        None,
+        help="keyframes this far above the mapping LiDAR (m); default: the train "
+        "traversals' cameras' median height above it",
+    ),
     device: str = typer.Option("cpu", help="cpu or cuda"),
 ):
     """Describe the map's range projections at keyframes; write a searchable database."""
@@ -76,7 +81,8 @@ def map_build(
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
         db = build_map_database(dataset, model, spacing, progress=RichProgress(bar),
-                                meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
+                                meta={"model_name": config.name, "ckpt": str(path)},
+                                height_offset_m=height_offset)  # fmt: skip
     db.save(out)
     console.print(f"{len(db)} keyframes ({config.name}) written to [bold]{out}[/bold]")
 

@@ -1,7 +1,8 @@
 """Build the map database: descriptors of map range projections at the map keyframes.
 
 ``build_map_database`` renders a range projection of the offline LiDAR map at every map
-keyframe (``map_keyframe_poses``, about every ``spacing_m`` along the mapping traversal),
+keyframe (``map_keyframe_poses``, about every ``spacing_m`` along the mapping traversal, at
+the query camera's height),
 describes them with ``DescriptorModel.describe_ranges`` in batches and returns a
 ``MapDatabase``. ``describe_sequence_images`` describes the camera frames of a traversal
 (the queries) the same way.
@@ -22,7 +23,7 @@ from ..progress import NoProgress, Progress
 from ..projection import MapProjector
 from .database import MapDatabase
 from .inputs import MAX_RANGE_M, image_input, range_input, to_batch
-from .map_keyframes import map_keyframe_poses
+from .map_keyframes import camera_height_offset_m, map_keyframe_poses
 
 logger = logging.getLogger(__name__)
 
@@ -73,6 +74,7 @@ def build_map_database(
     batch_size: int = 64,
     progress: Progress | None = None,
     meta: dict | None = None,
+    height_offset_m: float | None = None,
 ) -> MapDatabase:
     """Describe the map of ``dataset`` at keyframes every ``spacing_m`` of the mapping traversal.
 
@@ -81,11 +83,17 @@ def build_map_database(
         model: the descriptor model (eval mode is set here); ranges are normalized by
             ``max_range_m`` as in training.
         meta: more entries for the database's meta (e.g. ``{"ckpt": path}``).
+        height_offset_m: keyframes this far above the mapping LiDAR (world z); None: the
+            train traversals' cameras' median height above it (``camera_height_offset_m``),
+            where the training projections were rendered.
     Returns:
         the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``).
     """
     model.eval()
-    T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m)
+    if height_offset_m is None:
+        train = [s.poses_gt for s in dataset.split("train")]
+        height_offset_m = camera_height_offset_m(dataset.lidar_poses, train)
+    T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
     projector = MapProjector(dataset.map_points())
     advance = (progress or NoProgress()).task("describe map keyframes", len(T_world_key))
     desc_db = describe_ranges_at(projector, T_world_key, model, max_range_m, batch_size, advance)
@@ -93,6 +101,7 @@ def build_map_database(
         "model": type(model).__name__,
         "dataset": str(dataset.root),
         "spacing_m": spacing_m,
+        "height_offset_m": height_offset_m,
         "max_range_m": max_range_m,
         "descriptor_dim": int(desc_db.shape[1]),
         **(meta or {}),

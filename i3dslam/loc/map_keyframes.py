@@ -1,7 +1,9 @@
 """Map keyframes: where range projections of the offline map are rendered for the database.
 
 Keyframes sit on the mapping traversal (the only places the map is known to be observed
-from), about every ``spacing_m`` metres, each looking along the LiDAR's forward axis.
+from), about every ``spacing_m`` metres, each looking along the LiDAR's forward axis, raised
+or lowered to the height the query camera is carried at (``camera_height_offset_m``): a
+projection from 20 cm higher sees the ground and kerbs at other rows than the camera does.
 """
 
 from __future__ import annotations
@@ -26,8 +28,32 @@ def spaced_frame_indices(positions_xyz: np.ndarray, spacing_m: float) -> np.ndar
     return np.asarray(keep, dtype=np.int64)
 
 
-def map_keyframe_poses(lidar_poses: Trajectory, spacing_m: float = 1.0) -> np.ndarray:
+def map_keyframe_poses(
+    lidar_poses: Trajectory, spacing_m: float = 1.0, height_offset_m: float = 0.0
+) -> np.ndarray:
     """``T_world_key`` ``[K, 4, 4]`` (camera convention) every ``spacing_m`` along the mapping
-    traversal ``lidar_poses`` (``T_world_lidar``); always includes the first pose."""
+    traversal ``lidar_poses`` (``T_world_lidar``), ``height_offset_m`` above it (world z);
+    always includes the first pose."""
     keep = spaced_frame_indices(lidar_poses.positions_xyz, spacing_m)
-    return lidar_poses.T_world_cam[keep] @ T_LIDAR_CAM
+    T_world_key = lidar_poses.T_world_cam[keep] @ T_LIDAR_CAM
+    T_world_key[:, 2, 3] += height_offset_m
+    return T_world_key
+
+
+def camera_height_offset_m(
+    lidar_poses: Trajectory, camera_trajectories: list[Trajectory], max_horizontal_m: float = 2.0
+) -> float:
+    """Median height (world z, m) of the camera poses ``camera_trajectories`` (``T_world_cam``,
+    e.g. the train traversals' ground truth) above the mapping traversal pose nearest each
+    of them horizontally, within ``max_horizontal_m``; 0 when none is that near."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(lidar_poses.positions_xyz[:, :2])
+    dz = []
+    for traj in camera_trajectories:
+        p = traj.positions_xyz
+        dist, nearest = tree.query(p[:, :2], distance_upper_bound=max_horizontal_m)
+        near = np.isfinite(dist)
+        dz.append(p[near, 2] - lidar_poses.positions_xyz[nearest[near], 2])
+    dz = np.concatenate(dz) if dz else np.zeros(0)
+    return float(np.median(dz)) if len(dz) else 0.0
