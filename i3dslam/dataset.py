@@ -6,6 +6,8 @@
       splits.yaml                     train: [names], eval: [names]
       map/map.pcd                     offline LiDAR map, world frame, voxel-downsampled
       map/lidar_poses.tum             poses T_world_lidar of the mapping traversal
+      map/rig.yaml                    optional: camera_height_above_lidar_m (query camera's
+                                      carrying height minus the mapping LiDAR's, metres)
       sequences/<name>/images/000000.png   equirect RGB frames, 6-digit index from 0
       sequences/<name>/poses_gt.tum   T_world_cam, one line per frame, in frame order
       sequences/<name>/meta.yaml      world, condition, camera model/resolution, seed
@@ -50,6 +52,12 @@ class SequenceMeta(StrictModel):
     seed: int | None = None
     source: str = "sim"
     notes: dict[str, Any] = {}
+
+
+class RigMeta(StrictModel):
+    """``map/rig.yaml``: how the query camera is carried relative to the mapping LiDAR."""
+
+    camera_height_above_lidar_m: float | None = None
 
 
 class Splits(StrictModel):
@@ -143,6 +151,7 @@ class Dataset:
     splits: Splits
     sequences: dict[str, Sequence]
     lidar_poses: Trajectory
+    rig: RigMeta = field(default_factory=RigMeta)
     _map_points: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -175,7 +184,10 @@ class Dataset:
             sequences[name] = Sequence.open(seq_root / name)
         if not (root / "map" / "map.pcd").is_file():
             raise DataError(f"{root / 'map' / 'map.pcd'}: map file not found")
-        dataset = Dataset(root, splits, sequences, read_tum(root / "map" / "lidar_poses.tum"))
+        rig_path = root / "map" / "rig.yaml"
+        rig = _read_yaml(rig_path, RigMeta) if rig_path.is_file() else RigMeta()
+        dataset = Dataset(root, splits, sequences, read_tum(root / "map" / "lidar_poses.tum"),
+                          rig)  # fmt: skip
         if load_map:
             dataset.map_points()
         return dataset
@@ -225,12 +237,17 @@ class DatasetWriter:
         (self.root / "map").mkdir(parents=True, exist_ok=True)
         (self.root / "sequences").mkdir(parents=True, exist_ok=True)
 
-    def write_map(self, points_world: np.ndarray, lidar_poses: Trajectory) -> Path:
+    def write_map(
+        self, points_world: np.ndarray, lidar_poses: Trajectory, rig: RigMeta | None = None
+    ) -> Path:
         from .map_io import write_map_pcd
 
         if len(points_world) == 0:
             raise DataError(f"{self.root / 'map'}: refusing to write an empty map")
         write_tum(self.root / "map" / "lidar_poses.tum", lidar_poses)
+        if rig is not None:
+            text = yaml.safe_dump(rig.model_dump(mode="json"), sort_keys=False)
+            _write_atomic(self.root / "map" / "rig.yaml", text.encode())
         return write_map_pcd(self.root / "map" / "map.pcd", points_world)
 
     def sequence(self, name: str, meta: SequenceMeta, png_compression: int = 1) -> SequenceWriter:

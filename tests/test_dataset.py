@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from helpers import toy_trajectory
 
-from i3dslam.dataset import CameraMeta, Dataset, DatasetWriter, SequenceMeta
+from i3dslam.dataset import CameraMeta, Dataset, DatasetWriter, RigMeta, SequenceMeta
 from i3dslam.errors import DataError
 
 W, H = 32, 16
@@ -104,3 +104,14 @@ def test_bad_splits_and_meta(tmp_path):
         Dataset.open(root)
     with pytest.raises(DataError, match="dataset folder not found"):
         Dataset.open(tmp_path / "nowhere")
+
+
+def test_rig_file_is_optional_and_validated(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    assert Dataset.open(root).rig.camera_height_above_lidar_m is None
+    DatasetWriter(root).write_map(np.ones((3, 3), np.float32), toy_trajectory(5),
+                                  RigMeta(camera_height_above_lidar_m=-0.2))  # fmt: skip
+    assert Dataset.open(root).rig.camera_height_above_lidar_m == pytest.approx(-0.2)
+    (root / "map" / "rig.yaml").write_text("camera_height_above_lidar_m: high\n")
+    with pytest.raises(DataError, match=r"rig.yaml: camera_height_above_lidar_m"):
+        Dataset.open(root)

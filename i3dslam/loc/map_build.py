@@ -84,12 +84,14 @@ def build_map_database(
             ``max_range_m`` as in training.
         meta: more entries for the database's meta (e.g. ``{"ckpt": path}``).
         height_offset_m: keyframes this far above the mapping LiDAR (world z); None: the
-            train traversals' cameras' median height above it (``camera_height_offset_m``),
-            where the training projections were rendered.
+            dataset's ``map/rig.yaml`` says, else the train traversals' cameras' median
+            height above it (``camera_height_offset_m``), else 0.
     Returns:
         the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``).
     """
     model.eval()
+    if height_offset_m is None:
+        height_offset_m = dataset.rig.camera_height_above_lidar_m
     if height_offset_m is None:
         train = [s.poses_gt for s in dataset.split("train")]
         height_offset_m = camera_height_offset_m(dataset.lidar_poses, train)

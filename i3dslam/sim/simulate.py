@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import SimConfig, WorldName, save_config
-from ..dataset import CameraMeta, DatasetWriter, SequenceMeta, SequenceWriter
+from ..dataset import CameraMeta, DatasetWriter, RigMeta, SequenceMeta, SequenceWriter
 from ..errors import ConfigError, DataError, SimulationError
 from ..geometry import Trajectory
 from ..progress import NoProgress, Progress
@@ -83,7 +83,8 @@ def build_map(
         progress=advance,
     )
     log.info("map: %d scans -> %d points", len(T_world_lidar), len(points))
-    return writer.write_map(points, T_world_lidar)
+    rig = RigMeta(camera_height_above_lidar_m=config.camera.eye_height_m - lidar_cfg.mount_height_m)
+    return writer.write_map(points, T_world_lidar, rig)
 
 
 # Per-process state of render workers (set by _init_worker).
