@@ -23,9 +23,6 @@ data:
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
 transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
 descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}  # L_Joint still falling at 8
-# photometric jitter (brightness down to 0.05x): helps night and snow; a random sky where the
-# map has no return above the horizon (clouds and sun are no evidence) and bright specks (lit
-# windows, lamp heads) for conditions with lights: see i3dslam/train/augment.py
-augment: {enabled: true, sky_probability: 0.5, lights_probability: 0.3}
+augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
 seed: 0
 threads: 1
