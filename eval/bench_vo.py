@@ -59,6 +59,7 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
         "rpe_percent_10m": o["rpe_percent"],
         "rpe_length_m": o["rpe_length_m"],
         "fps": stats["fps"],
+        "fps_with_io": stats.get("fps_with_io"),
         "fps_cpu": stats["fps_cpu"],
         "fps_cpu_with_io": stats["fps_cpu_with_io"],
         "load_average_1min": stats["load_average_1min"],
@@ -73,13 +74,15 @@ def _f(value, fmt: str) -> str:
 
 def markdown(rows: list[dict], complete: bool) -> str:
     head = ("| sequence | condition | frames | tracked | segments | APE Sim(3) (m) | "
-            "RPE (% / 10 m) | fps (wall) | fps (CPU) | fps (CPU, I/O) | load 1 min |")  # fmt: skip
-    lines = [head, "|" + "---|" * 11]
+            "RPE (% / 10 m) | fps (wall) | fps (wall, I/O) | fps (CPU) | fps (CPU, I/O) | "
+            "load 1 min |")  # fmt: skip
+    lines = [head, "|" + "---|" * 12]
     for r in rows:
         lines.append(
             f"| {r['sequence']} | {r['condition']} | {r['frames']} | "
             f"{r['tracked_fraction']:.0%} | {r['segments']} | {_f(r['ape_sim3_m'], '.3f')} | "
-            f"{_f(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | {r['fps_cpu']:.1f} | "
+            f"{_f(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | "
+            f"{_f(r.get('fps_with_io'), '.1f')} | {r['fps_cpu']:.1f} | "
             f"{r['fps_cpu_with_io']:.1f} | "
             f"{r['load_average_1min'][0]:.1f}-{r['load_average_1min'][1]:.1f} |"
         )
@@ -88,8 +91,9 @@ def markdown(rows: list[dict], complete: bool) -> str:
         "APE: RMSE after Sim(3) alignment of each segment (monocular scale); overall values "
         "are weighted by the ground-truth length of the segments. RPE: evo, translation, "
         "consecutive 10 m pairs. fps (wall): tracking only, on a shared 2-core machine at the "
-        "load shown; fps (CPU): tracking frames per CPU second of the process; with I/O: "
-        "image decoding included.",
+        "load shown; fps (wall, I/O): the whole loop, frames decoded ahead in a loader thread; "
+        "fps (CPU): tracking frames per CPU second of the process; with I/O: image decoding "
+        "included.",
     ]
     if not complete:
         notes.append("Partial dataset: only the traversals finished when the benchmark ran.")

@@ -4,7 +4,7 @@ observations, fixed cameras, the reported inlier order and covariance."""
 import numpy as np
 
 from i3dslam.geometry import make_pose, transform_points
-from i3dslam.vo.refine import bundle_adjust, refine_pose
+from i3dslam.vo.refine import GroundConstraint, bundle_adjust, refine_pose
 
 
 def unit(v):
@@ -55,3 +55,40 @@ def test_bundle_adjust_accepts_shuffled_observations_and_reports_them_in_order()
     assert np.abs(cov[:12]).max() == 0.0 and np.abs(cov[:, :12]).max() == 0.0
     free = cov[12:, 12:]
     assert np.allclose(free, free.T) and np.linalg.eigvalsh(free).min() > 0
+
+
+def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
+    """Cameras 1.6 m above ground points (VO frame z up) walking along x; with one camera
+    fixed the bearings leave the scale free. Everything but the fixed camera scaled by 1.2
+    about it fits the bearings exactly; the camera-height residuals bring it back."""
+    rng = np.random.default_rng(4)
+    ground = np.c_[rng.uniform(-10, 15, (300, 2)), np.zeros(300)]
+    walls = np.c_[rng.uniform(-10, 15, 200), rng.choice([-8.0, 8.0], 200), rng.uniform(0, 6, 200)]
+    points = np.r_[ground, walls]
+    # COLMAP camera frame (x right, y down, z forward) looking along +x, upright: up = -y
+    R_cam_vo = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    T = np.stack([make_pose(R_cam_vo, -R_cam_vo @ [x, 0.0, 1.6]) for x in np.arange(6.0)])
+    cams = np.repeat(np.arange(len(T)), len(points))
+    pids = np.tile(np.arange(len(points)), len(T))
+    bearings = np.concatenate([unit(transform_points(Tk, points)) for Tk in T])
+    T0, X0 = T.copy(), 1.2 * points
+    T0[:, :3, 3] *= 1.2  # the same scene, 1.2 times larger about camera 0 at the origin...
+    T0[0] = T[0]
+    T0[0, :3, 3] = -R_cam_vo @ [0.0, 0.0, 1.2 * 1.6]  # ...camera 0 included (held fixed)
+    fixed = np.arange(len(T)) == 0
+    args = (cams, pids, bearings, fixed, 0.02, 0.005, 10)
+    free = bundle_adjust(T0, X0, *args)
+    c = np.stack([-Tk[:3, :3].T @ Tk[:3, 3] for Tk in free.T_cam_vo])
+    assert np.allclose(c[:, 0], 1.2 * np.arange(6.0), atol=1e-3)  # the bearings are content
+    # the camera's height is 1.6 over its ground points (measured from -z: z is up here)
+    is_ground = pids < len(ground)
+    height = GroundConstraint(is_ground, np.array([0.0, 0.0, 1.0]), 1.2 * 1.6, 0.1, 1e-4)
+    # with the reference height at the scaled value nothing moves...
+    same = bundle_adjust(T0, X0, *args, ground=height)
+    assert np.abs(same.T_cam_vo - T0).max() < 1e-6
+    # ...and at 1.6 the free cameras come back to the true spacing
+    height.height = 1.6
+    fixed_scale = bundle_adjust(T0, X0, *args, ground=height)
+    c = np.stack([-Tk[:3, :3].T @ Tk[:3, 3] for Tk in fixed_scale.T_cam_vo])
+    steps = np.diff(c[1:, 0])
+    assert np.allclose(steps, 1.0, atol=0.02), steps

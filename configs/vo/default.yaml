@@ -54,3 +54,10 @@ refine:                   # local bundle adjustment, on keyframes only
   covisible: 20           # older keyframes observing window points join the BA, held fixed
   iterations: 4
   min_point_observations: 3   # two-view points wait for a third keyframe (see tracking)
+  # The camera is carried upright at a constant height over locally flat ground (a person,
+  # a robot): the BA holds its height above the ground points it sees, the one metric cue
+  # monocular VO has (sunny_noon RPE 2.31 -> 1.25 %/10 m). null switches it off (drones,
+  # stairs, hilly ground).
+  ground_height_sigma: 0.1      # per ground point, relative to the height
+  ground_min_depression_deg: 8  # points this far below the horizon count as ground
+  ground_start_keyframes: 10    # keyframes whose ground points fix the segment's height

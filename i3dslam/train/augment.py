@@ -1,6 +1,7 @@
 """Training-time appearance augmentation of 64x64 equirect images (never at inference).
 
     x = randomize_sky(x, empty, cfg, rng)    # what the map cannot see gets a random look
+    x = invert_structure(x, empty, cfg, rng) # facades: dark panes by day, lit ones at night
     x = add_point_lights(x, empty, cfg, rng) # lit windows, lamp heads: bright specks
     x = photometric_jitter(x, cfg, rng)      # brightness, gamma, colour gain, contrast, noise
 
@@ -50,6 +51,22 @@ def randomize_sky(
     return np.where(mask, np.clip(sky, 0.0, 1.0), x).astype(np.float32)
 
 
+def invert_structure(
+    x: np.ndarray, empty: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Images ``[B, 3, H, W]``: with ``cfg.invert_probability`` per image, the pixels above
+    the horizon that the map sees (not ``empty``: facades, trees, poles) become ``1 - x``.
+    Their contrast polarity is no evidence of place: window panes are darker than the wall
+    by day and brighter at night, and a silhouette may be darker or brighter than the sky."""
+    B, _, H, _ = x.shape
+    on = rng.uniform(size=B) < cfg.invert_probability
+    if not on.any():
+        return x
+    upper = (np.arange(H) < H // 2)[None, None, :, None]
+    mask = upper & ~empty & on[:, None, None, None]
+    return np.where(mask, 1.0 - x, x).astype(np.float32)
+
+
 def add_point_lights(
     x: np.ndarray, empty: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
 ) -> np.ndarray:
@@ -91,5 +108,6 @@ def augment_images(
     augmented images ``[B, 3, H, W]`` float32 in [0, 1]."""
     empty = empty_above_horizon(ranges)
     x = randomize_sky(x, empty, cfg, rng)
+    x = invert_structure(x, empty, cfg, rng)
     x = add_point_lights(x, empty, cfg, rng)
     return photometric_jitter(x, cfg, rng)

@@ -93,6 +93,9 @@ class AugmentConfig(StrictModel):
         description="share of images whose sky (no return above the horizon) "
         "gets a random level: see train/augment.py",
     )
+    invert_probability: float = Field(
+        0.0, ge=0, le=1, description="share whose structure above the horizon is inverted"
+    )
     lights_probability: float = Field(0.0, ge=0, le=1, description="share given bright specks")
     max_lights: int = Field(24, ge=1, description="at most this many specks per image")
 

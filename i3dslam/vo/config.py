@@ -112,6 +112,19 @@ class RefineConfig(StrictModel):
         3, ge=2, description="keyframes observing a point for it to join the BA (first BA: 2)"
     )
 
+    # A camera carried upright at a constant height over locally flat ground: the BA holds
+    # its height above the ground points it sees (below ground_min_depression_deg) at the
+    # value measured over the segment's first ground_start_keyframes keyframes.
+    ground_height_sigma: float | None = Field(
+        0.1, gt=0, description="per ground point, relative to the height (null: no constraint)"
+    )
+    ground_min_depression_deg: float = Field(
+        8.0, gt=0, lt=90, description="points this far below the horizon count as ground"
+    )
+    ground_start_keyframes: int = Field(
+        10, ge=3, description="keyframes whose ground points fix the segment's height"
+    )
+
     @model_validator(mode="after")
     def _fixed_fits(self) -> RefineConfig:
         if self.n_fixed >= self.window:

@@ -11,7 +11,7 @@ from ..geometry import invert_pose, transform_points
 from .config import KeyframeConfig, RefineConfig
 from .features import match_epipolar
 from .local_map import LocalMap, MapKeyframe
-from .refine import bundle_adjust, relative_covariance
+from .refine import GroundConstraint, bundle_adjust, relative_covariance
 from .results import Keyframe
 from .two_view import triangulate
 
@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 _MAX_HAMMING_NEW = 64  # new points come from unguided matches; BA culls the rest
 _RATIO_NEW = 0.9
 _MIN_FOUND_RATIO = 0.25
+_UP_CAM = np.array([0.0, -1.0, 0.0])  # an upright camera's up axis (COLMAP frame: y down)
 
 
 class KeyframeInserter:
@@ -39,6 +40,9 @@ class KeyframeInserter:
         self.covisible = refine.covisible
         self.iterations = refine.iterations
         self.min_obs = refine.min_point_observations
+        self.ground_sigma = refine.ground_height_sigma
+        self.ground_sin = np.sin(np.radians(refine.ground_min_depression_deg))
+        self.ground_start = refine.ground_start_keyframes
         self.max_error_rad, self.huber_rad = max_error_rad, huber_rad
 
     def insert(self, local_map: LocalMap, kf: MapKeyframe, keyframes: list[Keyframe]) -> None:
@@ -113,6 +117,7 @@ class KeyframeInserter:
         cameras = window + older
         fixed = np.arange(len(cameras)) < (self.n_fixed if K > self.n_fixed else 1)
         fixed[K:] = True
+        ground = self._ground(local_map, cameras, cams, uniq[point_index], bearings)
         result = bundle_adjust(
             np.stack([kf.T_cam_vo for kf in cameras]),
             local_map.positions_vo[uniq],
@@ -123,6 +128,7 @@ class KeyframeInserter:
             self.max_error_rad,
             self.huber_rad,
             self.iterations,
+            ground,
         )
         T, X = result.T_cam_vo, result.points_vo
         if K == 2:  # two-view map: the scale is free, keep the baseline at 1
@@ -145,3 +151,27 @@ class KeyframeInserter:
                 block = np.r_[6 * (k - 1) : 6 * k + 6]
                 cov = result.covariance[np.ix_(block, block)]
                 report.cov_prev_cur = relative_covariance(prev.T_cam_vo, T[k], cov)
+
+    def _ground(self, local_map: LocalMap, cameras, cams, pids, bearings):
+        """The camera-height constraint of this BA (None while the segment's height is not
+        known yet, or when disabled): observations ``[O]`` looking at least the configured
+        angle below the horizon, the cameras' mean up axis as the VO frame's up."""
+        if self.ground_sigma is None or len(cameras) < 3:
+            return None
+        R = np.stack([kf.T_cam_vo[:3, :3] for kf in cameras])  # R_cam_vo
+        up_vo = np.einsum("kji,j->i", R, _UP_CAM)  # sum of R^T up_cam
+        up_vo /= np.linalg.norm(up_vo)
+        u = R[cams] @ up_vo  # up in each observing camera
+        is_ground = np.einsum("ni,ni->n", bearings, u) < -self.ground_sin
+        if local_map.ground_height is None:
+            if len(local_map.keyframes) < self.ground_start or not is_ground.any():
+                return None
+            c = np.stack([-Rk.T @ kf.T_cam_vo[:3, 3] for Rk, kf in zip(R, cameras)])
+            h = (c[cams[is_ground]] - local_map.positions_vo[pids[is_ground]]) @ up_vo
+            h = h[h > 0]
+            if len(h) < 50:
+                return None
+            local_map.ground_height = float(np.median(h))
+            log.debug("segment camera height: %.3f VO units", local_map.ground_height)
+        h = local_map.ground_height
+        return GroundConstraint(is_ground, up_vo, h, self.ground_sigma * h, self.huber_rad**2)

@@ -41,6 +41,7 @@ class LocalMap:
         self.n_obs = np.zeros(capacity, np.int32)  # keyframes observing it
         self.alive = np.zeros(capacity, bool)
         self.n_points = 0
+        self.ground_height: float | None = None  # camera above the ground, VO units
 
     # ------------------------------------------------------------------ points
 

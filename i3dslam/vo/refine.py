@@ -5,6 +5,13 @@ Residuals are angular: an observed unit bearing ``b`` spans a tangent plane with
 radians, valid while ``b.p > 0``). Poses are ``T_cam_vo`` and are perturbed on the left,
 ``T <- Exp(xi) T`` with ``xi = (rho, phi)`` (translation, rotation) in the camera frame.
 Huber weights make both solvers robust; the window BA uses the Schur complement on points.
+
+Optionally (``GroundConstraint``) the window BA also holds the camera at a constant height
+above the ground points it observes: a camera carried at a fixed height over locally flat
+ground (a person, a robot) sees its own height in every ground point below it, which is the
+one metric cue monocular VO has; without it the scale drifts by several percent over tens
+of metres. Residual per ground observation ``r = up . (c_k - X_j) - height`` (VO units):
+it depends on the camera centre and the point only, not on the camera's rotation.
 """
 
 from __future__ import annotations
@@ -133,6 +140,20 @@ def refine_pose(
 
 
 @dataclass
+class GroundConstraint:
+    """Ground observations ``is_ground`` ``[O]`` (bool, in the BA's observation order), the
+    VO frame's unit ``up_vo`` ``[3]``, the camera ``height`` above them (VO units) and its
+    per-observation ``sigma`` (VO units); residuals beyond ``4 sigma`` (kerbs, benches, car
+    roofs) are ignored, and ``weight`` scales them into the angular residuals' units."""
+
+    is_ground: np.ndarray
+    up_vo: np.ndarray
+    height: float
+    sigma: float
+    weight: float
+
+
+@dataclass
 class BAResult:
     """Refined window: ``T_cam_vo`` ``[K, 4, 4]``, ``points_vo`` ``[P, 3]``, the inlier mask
     of the observations ``[O]``, and the joint covariance ``[6K, 6K]`` of all poses in the
@@ -154,16 +175,19 @@ def bundle_adjust(
     max_error_rad: float,
     huber_rad: float,
     iterations: int = 6,
+    ground: GroundConstraint | None = None,
 ) -> BAResult:
     """Levenberg-Marquardt over poses ``[K, 4, 4]`` (``fixed`` ``[K]`` bool held still) and
     points ``[P, 3]``; observation ``o`` sees point ``obs_point[o]`` from camera
-    ``obs_cam[o]`` along the unit bearing ``obs_bearing[o]`` ``[O, 3]``.
+    ``obs_cam[o]`` along the unit bearing ``obs_bearing[o]`` ``[O, 3]``; ``ground`` adds the
+    camera-height residuals (module docstring).
 
     The covariance is that of the last linearization (one step before the returned state,
     which moves it by a fraction of a percent) rather than of one more linearization."""
     K, P = len(T_cam_vo), len(points_vo)
     order = np.argsort(obs_cam, kind="stable")  # contiguous per camera: per-camera products
     obs_cam, obs_point, obs_bearing = obs_cam[order], obs_point[order], obs_bearing[order]
+    g_obs = np.flatnonzero(ground.is_ground[order]) if ground is not None else np.zeros(0, int)
     bases = tangent_bases(obs_bearing)
     T, X = T_cam_vo.copy(), points_vo.copy()
     inlier = np.ones(len(obs_cam), bool)
@@ -193,9 +217,12 @@ def bundle_adjust(
         use = inlier & valid
         w = huber_weights(r, huber_rad) * use
         cost = float(np.sum(w * np.minimum(np.linalg.norm(r, axis=1), 10.0) ** 2))
-        return r, J_p, p_cam, R, valid, w, cost
+        g = _ground_terms(ground, g_obs, R, p_cam)
+        if g is not None:
+            cost += float(np.sum(g[2] * g[0] ** 2))
+        return r, J_p, p_cam, R, valid, w, cost, g
 
-    def normal_equations(r, J_p, p_cam, R, w):
+    def normal_equations(r, J_p, p_cam, R, w, g):
         Jc = pose_jacobian(p_cam[free_obs], J_p[free_obs])  # [O', 2, 6]
         Jx = J_p @ R  # [O, 2, 3]
         JcT_w = Jc.transpose(0, 2, 1) * w[free_obs, None, None]
@@ -210,6 +237,19 @@ def bundle_adjust(
         Hpp = _segment_sum(obs_point, JxT_w @ Jx, P)
         Hcp = _segment_sum(obs_pair, JcT_w @ Jx[free_obs], len(pairs))  # [Q, 6, 3]
         gp = _segment_sum(obs_point, (JxT_w @ r[:, :, None])[:, :, 0], P)
+        if g is not None:  # d r / d c_k = up (through -u_k on rho), d r / d X_j = -up
+            r_g, u, w_g = g
+            up = ground.up_vo
+            o = g_obs
+            np.add.at(Hpp, obs_point[o], w_g[:, None, None] * np.outer(up, up))
+            np.add.at(gp, obs_point[o], -(w_g * r_g)[:, None] * up)
+            free_g = free_obs[o]
+            f, og = cam_to_free[obs_cam[o][free_g]], o[free_g]
+            wf, rf, uf = w_g[free_g], r_g[free_g], u[free_g]
+            np.add.at(Hcc[:, :3, :3], f, wf[:, None, None] * np.einsum("ni,nj->nij", uf, uf))
+            np.add.at(gc[:, :3], f, -(wf * rf)[:, None] * uf)
+            pair = obs_pair[np.searchsorted(np.flatnonzero(free_obs), og)]
+            np.add.at(Hcp[:, :3, :], pair, wf[:, None, None] * np.einsum("ni,j->nij", uf, up))
         return Hcc, Hpp, Hcp, gc, gp
 
     def solve(Hcc, Hpp, Hcp, gc, gp, lam):
@@ -228,24 +268,24 @@ def bundle_adjust(
 
     state, S = linearize(T, X, inlier), None
     for it in range(iterations):
-        r, J_p, p_cam, R, valid, w, cost = state
+        r, J_p, p_cam, R, valid, w, cost, g = state
         if it == iterations // 2:  # drop outliers once, then converge without them
             inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
             state = linearize(T, X, inlier)
-            r, J_p, p_cam, R, valid, w, cost = state
-        dc, dp, S = solve(*normal_equations(r, J_p, p_cam, R, w), lam)
+            r, J_p, p_cam, R, valid, w, cost, g = state
+        dc, dp, S = solve(*normal_equations(r, J_p, p_cam, R, w, g), lam)
         T_new = T.copy()
         for f, k in enumerate(free_cams):
             T_new[k] = retract(T[k], dc[f], exact=False)
         X_new = X + dp
         new_state = linearize(T_new, X_new, inlier)
-        if new_state[-1] < cost:
+        if new_state[6] < cost:
             T, X, state, lam = T_new, X_new, new_state, max(lam / 10, 1e-7)
         else:
             lam *= 10
     for k in free_cams:
         T[k, :3, :3] = orthonormalize(T[k, :3, :3])
-    r, J_p, p_cam, R, valid, w, _ = state
+    r, J_p, p_cam, R, valid, w, _, _ = state
     inlier = valid & (np.linalg.norm(r, axis=1) < max_error_rad)
     sigma2 = _residual_variance(r[inlier])
     cov = np.zeros((6 * K, 6 * K))
@@ -254,6 +294,18 @@ def bundle_adjust(
     inlier_in = np.empty_like(inlier)
     inlier_in[order] = inlier
     return BAResult(T, X, inlier_in, cov)
+
+
+def _ground_terms(ground: GroundConstraint | None, g_obs, R, p_cam):
+    """Ground residuals ``[G]``, the up axis in each observing camera ``u = R_k up`` ``[G, 3]``
+    and IRLS weights ``[G]`` (Huber at 2 sigma, zero beyond 4 sigma); None without ground."""
+    if ground is None or not len(g_obs):
+        return None
+    u = np.einsum("nij,j->ni", R[g_obs], ground.up_vo)
+    r_g = -np.einsum("ni,ni->n", u, p_cam[g_obs]) - ground.height  # up . (c - X) - h
+    n = np.abs(r_g) / ground.sigma
+    w_g = ground.weight / ground.sigma**2 * np.where(n <= 2.0, 1.0, 2.0 / np.maximum(n, 1e-12))
+    return r_g, u, w_g * (n < 4.0)
 
 
 def _csr_pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
