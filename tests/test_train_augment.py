@@ -8,6 +8,7 @@ from i3dslam.train.augment import (
     add_point_lights,
     augment_images,
     empty_above_horizon,
+    invert_structure,
     randomize_sky,
 )
 from i3dslam.train.config import AugmentConfig
@@ -38,6 +39,17 @@ def test_sky_is_the_only_part_randomized():
     assert out.min() >= 0.0 and out.max() <= 1.0
     same = randomize_sky(x, empty, AugmentConfig(sky_probability=0.0), np.random.default_rng(1))
     assert np.array_equal(same, x)
+
+
+def test_inversion_touches_structure_above_the_horizon_only():
+    x, ranges = _batch()
+    empty = empty_above_horizon(ranges)
+    out = invert_structure(
+        x, empty, AugmentConfig(invert_probability=1.0), np.random.default_rng(5)
+    )
+    assert np.allclose(out[:, :, 4:8], 1.0 - x[:, :, 4:8])  # structure above the horizon
+    assert np.array_equal(out[:, :, :4], x[:, :, :4])  # sky
+    assert np.array_equal(out[:, :, 8:], x[:, :, 8:])  # below the horizon
 
 
 def test_point_lights_land_on_structure():
