@@ -4,11 +4,12 @@
 # each run folder as localize_config.yaml.
 vo: {}
 backend:
-  # Monocular scale drifts faster along a walk than the back end's default random walk
-  # (0.01 per keyframe) follows: the newest keyframe then lags ~0.5 m behind (measured on
-  # campus_small with oracle retrieval: online APE 0.76 -> 0.40 m at keyframes; 20 %
-  # gross-outlier priors: 2.1 -> 1.3 m).
-  scale_drift_sigma: 0.03
+  # Log-scale random walk per keyframe. Since the VO holds the camera height above the
+  # ground (session 3) its scale wanders ~1-3 % over 150 m, and a tight walk lets VO carry
+  # the trajectory between good priors: eval/bench_localize.py fused APE winter / snow /
+  # night 3.05 / 1.22 / 4.54 m at 0.03 (the value for the drifting VO of session 2),
+  # 2.13 / 1.15 / 3.67 at 0.01, 1.78 / 1.15 / 3.40 at 0.003, 1.74 / - / 3.27 at 0.001.
+  scale_drift_sigma: 0.003
   # Learned retrievals (shipped i3dloc_small) are right ~50-80 % of the time and a few
   # metres off when right: narrower sigmas than the back end's 1-25 m default keep correct
   # priors strong enough to hold the trajectory (demo winter traversal: fused APE 25.9 m
