@@ -50,3 +50,21 @@ def test_latitude_weights_favour_the_equator():
     w = latitude_weights(16)
     assert w.shape == (16,) and abs(float(w.mean()) - 1) < 1e-6
     assert w[8] > w[1] > w[0] >= 0
+
+
+def test_inference_operator_equals_the_transforms_and_follows_weight_updates():
+    torch.manual_seed(3)
+    for grid_in, grid_out, lmax in (((64, 64), (32, 64), 24), ((16, 32), (16, 32), 8)):
+        conv = SphericalConv(4, 6, grid_in, grid_out, lmax)
+        x = torch.randn(3, 4, *grid_in)
+        with torch.no_grad():
+            ref = conv.filter_transforms(x)
+            assert torch.allclose(conv.filter_operator(x), ref, atol=1e-5)
+            conv.weight.mul_(2.0)  # an optimizer step or a loaded state: rebuilt, not stale
+            assert torch.allclose(conv.filter_operator(x), 2.0 * ref, atol=1e-5)
+    conv.eval()
+    with torch.no_grad():
+        fast = conv(x)
+    with torch.enable_grad():
+        slow = conv(x)  # gradients wanted: the transforms themselves
+    assert slow.requires_grad and torch.allclose(fast, slow.detach(), atol=1e-5)

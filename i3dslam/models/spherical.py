@@ -17,10 +17,14 @@ Grid convention: torch-harmonics' equiangular grid has nodes at the poles (theta
 pi k / (nlat - 1)), while equirect pixel centres sit at (k + 0.5) pi / nlat. We treat image
 rows as the grid nodes: a latitude stretch of at most half a pixel, irrelevant to yaw.
 
-Cost (64 x 64 input, 1 thread of the shared 2-core CPU): the default 3 layers (8/16/32
-channels, lmax 24/16/8, grids 32x64 / 16x32 / 16x32) + NetVLAD cost ~1.4 ms per range
-image at batch 64 and ~3-6 ms at batch 1, where the fixed per-call overhead of the
-transforms dominates; see ``eval/bench_descriptor.py``.
+Inference (eval mode, no gradients) runs each layer's linear part with torch-harmonics'
+own quadrature weights and Legendre tables but fewer, larger calls: one rFFT, three batched
+matmuls over the orders m (forward Legendre, zonal filter, inverse Legendre; real and
+imaginary parts and the batch as matrix columns) and one inverse rFFT -- the same numbers to
+float rounding, with less of the per-call overhead that dominates at batch 1. Training uses
+the transforms themselves (gradients flow through ``weight``).
+
+Cost: see ``eval/bench_descriptor.py`` and the README.
 """
 
 from __future__ import annotations
@@ -58,13 +62,53 @@ class SphericalConv(nn.Module):
         # Instance norm (per channel over the sphere; exactly shift-equivariant): without it
         # the mean (l = 0) of non-negative inputs dominates and all positions look alike.
         self.norm = nn.InstanceNorm2d(out_channels, affine=True)
+        self._operator_cache: tuple | None = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``[B x C_in x nlat_in x nlon_in]`` -> ``[B x C_out x nlat_out x nlon_out]``."""
+        if self.training or torch.is_grad_enabled():
+            out = self.filter_transforms(x)
+        else:
+            out = self.filter_operator(x)
+        return F.leaky_relu(self.norm(out), 0.1)
+
+    def filter_transforms(self, x: torch.Tensor) -> torch.Tensor:
+        """The linear part by SHT -> zonal filter -> inverse SHT (differentiable)."""
         coeffs = torch.view_as_real(self.sht(x))  # [B, C_in, L, M, 2]
         coeffs = torch.einsum("bilmr,oil->bolmr", coeffs, self.weight).contiguous()
-        out = self.isht(torch.view_as_complex(coeffs))
-        return F.leaky_relu(self.norm(out), 0.1)
+        return self.isht(torch.view_as_complex(coeffs))
+
+    def filter_operator(self, x: torch.Tensor) -> torch.Tensor:
+        """The same linear part with real and imaginary parts (and the batch) as matrix
+        columns: three batched matmuls over the orders m (module docstring)."""
+        B, C_in, nlat_in, _ = x.shape
+        P_in, W, P_out = self._operators(x.dtype, x.device)
+        M, L = P_in.shape[:2]
+        X = torch.fft.rfft(x, dim=-1, norm="forward")
+        if X.shape[-1] < M:
+            X = F.pad(X, (0, M - X.shape[-1]))
+        X = torch.view_as_real(X[..., :M])  # [B, C_in, nlat_in, M, 2]
+        X = X.permute(3, 2, 1, 0, 4).reshape(M, nlat_in, -1)  # columns (i, b, re/im)
+        coeffs = torch.bmm(P_in, X).reshape(M * L, C_in, -1)  # [M L, C_in, B 2]
+        coeffs = torch.bmm(W, coeffs).reshape(M, L, -1)  # [M, L, C_out B 2]
+        Y = torch.bmm(P_out, coeffs).reshape(M, self.grid_out[0], -1, B, 2)  # [M, k, o, b, 2]
+        Y = torch.view_as_complex(Y.permute(3, 2, 1, 0, 4).contiguous())  # [B, O, k, M]
+        return torch.fft.irfft(Y, n=self.grid_out[1], dim=-1, norm="forward")
+
+    def _operators(self, dtype: torch.dtype, device: torch.device):
+        """``P_in`` ``[M, L, nlat_in]``, the filter ``W`` ``[M L, C_out, C_in]`` (repeated per
+        m) and ``P_out`` ``[M, nlat_out, L]``, cached until ``weight`` changes."""
+        w = self.weight
+        key = (w._version, w.data_ptr(), dtype, device)
+        if self._operator_cache is None or self._operator_cache[0] != key:
+            with torch.no_grad():
+                P_in = self.sht.weights.to(dtype=dtype, device=device).contiguous()
+                P_out = self.isht.pct.to(dtype=dtype, device=device).contiguous()
+                M = P_in.shape[0]
+                W = w.detach().to(dtype=dtype, device=device).permute(2, 0, 1)  # [L, O, I]
+                W = W.unsqueeze(0).expand(M, -1, -1, -1).reshape(-1, *W.shape[1:])
+            self._operator_cache = (key, (P_in, W.contiguous(), P_out))
+        return self._operator_cache[1]
 
 
 def latitude_weights(nlat: int) -> torch.Tensor:
