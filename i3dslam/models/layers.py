@@ -51,11 +51,26 @@ class LocalContrastNorm(nn.Module):
         self.register_buffer("luma", torch.tensor(self.LUMA).reshape(1, 3, 1, 1), persistent=False)
 
     def blur(self, g: torch.Tensor) -> torch.Tensor:
-        """Separable Gaussian blur of ``[B x 1 x H x W]``."""
-        r = self.radius
-        g = F.conv2d(F.pad(g, (r, r, 0, 0), mode="circular"), self.taps.to(g.dtype))
-        g = F.pad(g.transpose(2, 3), (r, r, 0, 0), mode="replicate")
-        return F.conv2d(g, self.taps.to(g.dtype)).transpose(2, 3)
+        """Separable Gaussian blur of ``[B x 1 x H x W]``: ``B_rows @ g @ B_cols^T`` with the
+        padding folded into the two matrices (two small matmuls instead of pads and convs)."""
+        B_rows, B_cols = self._blur_matrices(g.shape[2], g.shape[3], g.dtype, g.device)
+        return B_rows @ g @ B_cols.T
+
+    def _blur_matrices(self, H: int, W: int, dtype: torch.dtype, device: torch.device):
+        key = (H, W, dtype, device)
+        if getattr(self, "_blur_cache", (None,))[0] != key:
+            taps = self.taps.reshape(-1).double().cpu()
+            offsets = torch.arange(-self.radius, self.radius + 1)
+
+            def matrix(n: int, circular: bool) -> torch.Tensor:
+                src = torch.arange(n)[:, None] + offsets[None, :]  # [n, taps]
+                src = src % n if circular else src.clamp(0, n - 1)  # seam wraps, poles repeat
+                M = torch.zeros(n, n, dtype=torch.float64)
+                M.scatter_add_(1, src, taps.expand(n, -1).contiguous())
+                return M.to(dtype=dtype, device=device)
+
+            self._blur_cache = (key, matrix(H, circular=False), matrix(W, circular=True))
+        return self._blur_cache[1], self._blur_cache[2]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         g = (x * self.luma.to(x.dtype)).sum(dim=1, keepdim=True)
