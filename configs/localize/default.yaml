@@ -10,6 +10,11 @@ backend:
   # night 3.05 / 1.22 / 4.54 m at 0.03 (the value for the drifting VO of session 2),
   # 2.13 / 1.15 / 3.67 at 0.01, 1.78 / 1.15 / 3.40 at 0.003, 1.74 / - / 3.27 at 0.001.
   scale_drift_sigma: 0.003
+  # Gate priors at p = 0.95 instead of the back end's 0.999: at night a third of the
+  # retrievals are confident and wrong, and with a steady VO the estimate needs them less
+  # (fused APE winter / snow / night 1.78 / 1.15 / 3.40 m at 16.27, 1.78 / 1.17 / 3.02 at
+  # 7.81, 1.78 / 1.20 / 2.91 at 4.11).
+  gate_chi2: 7.81
   # Learned retrievals (shipped i3dloc_small) are right ~50-80 % of the time and a few
   # metres off when right: narrower sigmas than the back end's 1-25 m default keep correct
   # priors strong enough to hold the trajectory (demo winter traversal: fused APE 25.9 m
