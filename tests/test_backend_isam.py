@@ -76,6 +76,15 @@ def test_wrong_alignment_is_left_when_rejected_priors_agree(relocalize):
         return
     assert backend.stats.n_relocalizations == 1
     assert err_m < 3.0
+    # right after a cut, the new segment's first keyframe is predicted before it is solved
+    cut = next(k for k in range(n_wrong, 240) if not backend.same_alignment(k - 1, k))
+    replay = get_backend(BackendConfig(relocalize=relocalize))
+    _feed(replay, vo, priors, 0, cut)
+    T_prev_cur = invert_pose(vo.T_world_cam[cut - 1]) @ vo.T_world_cam[cut]
+    replay.add_keyframe(cut, float(vo.t_sec[cut]), 0, T_prev_cur=T_prev_cur)
+    prediction = replay.predicted_position(cut)
+    assert np.linalg.norm(prediction.position_world_m - gt.positions_xyz[cut]) < 5.0
+    assert np.all(np.isfinite(prediction.cov_world_m2))
     assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.1)
     assert not backend.same_alignment(n_wrong - 1, 239) and backend.same_alignment(200, 239)
     assert backend.alignment_scale_of(239) == pytest.approx(1.0 / VO_SCALE, rel=0.1)

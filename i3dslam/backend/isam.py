@@ -471,9 +471,14 @@ class FusionBackend:
         segment = self._segments[kf.segment_id]
         extra_m2, solved = 0.0, kf
         while not self.is_localized(solved.kf_id):  # inserted, not yet solved: chain back
+            position = segment.kf_ids.index(solved.kf_id)
+            if position == 0:  # a relocalized segment's anchor, not yet solved
+                anchor_m2 = self.anchor_sigmas[1] ** 2 + extra_m2
+                return PositionPrediction(F.center_of(self._initial_guess(kf_id)),
+                                          anchor_m2 * np.eye(3))  # fmt: skip
             S = self._new_values.atSimilarity3(X(solved.kf_id))
             extra_m2 += S.scale() ** 2 * float(np.trace(solved.cov_prev_cur[3:, 3:])) / 3.0
-            solved = self._keyframes[segment.kf_ids[segment.kf_ids.index(solved.kf_id) - 1]]
+            solved = self._keyframes[segment.kf_ids[position - 1]]
         if solved.kf_id in self._frozen:
             solved = self._keyframes[next(k for k in segment.kf_ids if k not in self._frozen)]
         key = X(solved.kf_id)
