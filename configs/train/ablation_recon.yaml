@@ -3,6 +3,7 @@
 # sample cache ~4 min (once per dataset).
 model:
   name: i3dloc
+  transfer: {input_norm: local_contrast}  # as i3dloc_small: only the transfer terms differ
   # transfer, spherical CNN (8/16/32 channels, lmax 24/16/8) and NetVLAD (16 clusters,
   # D = 512): the ModelConfig defaults
 loss:
@@ -18,7 +19,7 @@ data:
   d_neg_m: 20.0
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
 transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
-descriptor_stage: {epochs: 8, batch_size: 8, lr: 0.0005}
+descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}
 augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
 seed: 0
 threads: 1
