@@ -49,6 +49,7 @@ class LocalContrastNorm(nn.Module):
         self.radius, self.eps = radius, eps
         self.register_buffer("taps", (taps / taps.sum()).reshape(1, 1, 1, -1), persistent=False)
         self.register_buffer("luma", torch.tensor(self.LUMA).reshape(1, 3, 1, 1), persistent=False)
+        self._blur_cache: tuple | None = None  # (H, W, dtype, device), B_rows, B_cols
 
     def blur(self, g: torch.Tensor) -> torch.Tensor:
         """Separable Gaussian blur of ``[B x 1 x H x W]``: ``B_rows @ g @ B_cols^T`` with the
@@ -58,7 +59,7 @@ class LocalContrastNorm(nn.Module):
 
     def _blur_matrices(self, H: int, W: int, dtype: torch.dtype, device: torch.device):
         key = (H, W, dtype, device)
-        if getattr(self, "_blur_cache", (None,))[0] != key:
+        if self._blur_cache is None or self._blur_cache[0] != key:
             taps = self.taps.reshape(-1).double().cpu()
             offsets = torch.arange(-self.radius, self.radius + 1)
 
