@@ -9,6 +9,8 @@ overall, in percent.
         --ckpt i3dloc=i3dslam/checkpoints/i3dloc_small.pt --ckpt netvlad=runs/train/netvlad.pt
 
 Without ``--ckpt`` it uses every shipped checkpoint (``i3dslam/checkpoints/*_small.pt``).
+Models with a range prediction (i3dLoc, i3d-Net) get two rows: descriptor only (the paper's
+metric) and ``+ rerank`` (top ``--rerank-k`` candidates re-ranked by range NCC).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import torch
 
 from i3dslam.dataset import Dataset
+from i3dslam.loc.config import RerankConfig
 from i3dslam.loc.recall_eval import evaluate_recall
 from i3dslam.models import load_checkpoint
 
@@ -63,6 +66,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--ckpt", action="append", default=[], help="NAME=PATH (repeatable)")
     parser.add_argument("--query-spacing", type=float, default=1.0, help="m between queries")
+    parser.add_argument("--rerank-k", type=int, default=10, help="candidates re-ranked (0: no)")
     args = parser.parse_args()
 
     torch.set_num_threads(1)
@@ -70,9 +74,14 @@ def main() -> None:
     results = {}
     for name, path in parse_checkpoints(args.ckpt).items():
         model, _, _ = load_checkpoint(path)
-        results[name] = evaluate_recall(dataset, model, args.out / name, args.query_spacing,
-                                        method=name)  # fmt: skip
-        print(f"{name}: {json.dumps(results[name]['overall'])}", flush=True)
+        variants = {name: RerankConfig(top_k=0)}
+        if model.has_transfer and args.rerank_k > 0:
+            variants[f"{name} + rerank"] = RerankConfig(top_k=args.rerank_k)
+        for row, rerank in variants.items():
+            folder = args.out / row.replace(" + ", "_")
+            results[row] = evaluate_recall(dataset, model, folder, args.query_spacing,
+                                           method=row, rerank=rerank)  # fmt: skip
+            print(f"{row}: {json.dumps(results[row]['overall'])}", flush=True)
     if not results:
         raise SystemExit("no checkpoints given and none shipped")
     text = table(results)

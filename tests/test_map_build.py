@@ -9,7 +9,11 @@ import torch
 from i3dslam.dataset import Dataset
 from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.inputs import image_input, range_input, to_batch
-from i3dslam.loc.map_build import build_map_database, describe_sequence_images
+from i3dslam.loc.map_build import (
+    build_map_database,
+    describe_sequence_images,
+    describe_sequence_images_and_ranges,
+)
 from i3dslam.loc.map_keyframes import map_keyframe_poses, spaced_frame_indices
 from i3dslam.models import get_model, tiny_model_config
 from i3dslam.projection import range_projection
@@ -53,8 +57,12 @@ def test_database_describes_every_keyframe(dataset, model, tmp_path):
     with torch.no_grad():
         direct = model.describe_ranges(to_batch([y]))[0].numpy()
     assert np.allclose(db.desc_db[3], direct, atol=1e-5)
+    # the range images are kept for re-ranking (float16)
+    assert db.range_db.shape == (len(T_key), 64, 64)
+    assert np.allclose(db.range_db[3], y[0], atol=1e-3)
     loaded = MapDatabase.load(db.save(tmp_path / "db.npz"))
     assert np.array_equal(loaded.desc_db, db.desc_db) and loaded.meta["ckpt"] == "x.pt"
+    assert np.array_equal(loaded.range_db, db.range_db)
 
 
 def test_describe_sequence_images(dataset, model):
@@ -65,3 +73,10 @@ def test_describe_sequence_images(dataset, model):
         direct = model.describe_images(to_batch([image_input(seq.load_image(5))]))[0].numpy()
     assert np.allclose(desc[1], direct, atol=1e-5)
     assert describe_sequence_images(seq, model, []).shape == (0, model.descriptor_dim)
+    desc2, ranges = describe_sequence_images_and_ranges(seq, model, [0, 5, 9], batch_size=2)
+    assert np.array_equal(desc2, desc) and ranges.shape == (3, 64, 64)
+    with torch.no_grad():
+        y_hat = model.transfer.image_to_range(to_batch([image_input(seq.load_image(9))]))
+    assert np.allclose(ranges[2], y_hat[0, 0].numpy(), atol=1e-6)
+    netvlad = get_model(tiny_model_config("netvlad")).eval()
+    assert describe_sequence_images_and_ranges(seq, netvlad, [0])[1] is None

@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from i3dslam.dataset import Dataset
+from i3dslam.loc.config import RerankConfig
 from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.map_keyframes import map_keyframe_poses, spaced_frame_indices
 from i3dslam.loc.recall_eval import evaluate_recall
@@ -45,6 +46,7 @@ def test_oracle_database_scores_everything(tiny_campus, tmp_path):
     class Oracle(torch.nn.Module):  # answers with the query frame's true position
         height = width = 64
         descriptor_dim = 3
+        has_transfer = False
         device, dtype = torch.device("cpu"), torch.float32
 
         def eval(self):
@@ -56,9 +58,24 @@ def test_oracle_database_scores_everything(tiny_campus, tmp_path):
             d = torch.as_tensor(code(np.array(xyz)), dtype=torch.float32)
             return d / d.norm(dim=1, keepdim=True)
 
+        def describe_images_and_ranges(self, x):
+            return self.describe_images(x), None
+
     seq = dataset.split("eval")[0]
     positions = list(
         seq.poses_gt.positions_xyz[spaced_frame_indices(seq.poses_gt.positions_xyz, 1.0)]
     )
     result = evaluate_recall(dataset, Oracle(), tmp_path, database=db, success_radius_m=1.5)
     assert result["overall"]["recall@1"] == 1.0 and result["n_database"] == len(T_key)
+
+
+def test_rerank_applies_to_models_with_a_range_prediction(tiny_campus, tmp_path):
+    torch.manual_seed(0)
+    dataset = Dataset.open(tiny_campus)
+    model = get_model(tiny_model_config("i3dloc")).eval()
+    reranked = evaluate_recall(dataset, model, tmp_path / "a")
+    assert reranked["reranked"] == {"top_k": 10, "weight": 2.0}
+    assert "re-ranked by range NCC" in (tmp_path / "a" / "recall.md").read_text()
+    plain = evaluate_recall(dataset, model, tmp_path / "b", rerank=RerankConfig(top_k=0))
+    assert plain["reranked"] is None
+    assert "descriptor only" in (tmp_path / "b" / "recall.md").read_text()

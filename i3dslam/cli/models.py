@@ -96,9 +96,13 @@ def recall(
     method: str = typer.Option(None, help=f"shipped model to use: {', '.join(SHIPPED_METHODS)}"),
     query_spacing: float = typer.Option(1.0, help="one query per this much walking (m)"),
     device: str = typer.Option("cpu", help="cpu or cuda"),
+    rerank_k: int = typer.Option(
+        10, help="re-rank this many top candidates by range NCC (0: descriptor only, as the paper)"
+    ),
 ):
     """Place-recognition recall@1 / recall@1% of camera frames against the map database."""
     from ..dataset import Dataset
+    from ..loc.config import RerankConfig
     from ..loc.map_build import build_map_database
     from ..loc.recall_eval import evaluate_recall, recall_markdown
 
@@ -109,6 +113,7 @@ def recall(
         db = build_map_database(dataset, model, progress=progress,
                                 meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
         result = evaluate_recall(dataset, model, out, query_spacing, progress, database=db,
-                                 method=method or config.name)  # fmt: skip
+                                 method=method or config.name,
+                                 rerank=RerankConfig(top_k=rerank_k))  # fmt: skip
     console.print(recall_markdown(result), highlight=False)
     console.print(f"written to [bold]{out}[/bold]")

@@ -14,6 +14,23 @@ from ..config import StrictModel
 from ..vo.config import VOConfig
 
 
+class RerankConfig(StrictModel):
+    """Re-ranking of the descriptor's top candidates by range-image NCC (``rerank.py``).
+
+    Needs a model with the cross-domain transfer (i3dLoc, i3d-Net) and a map database with
+    range images (``map build`` writes them); otherwise the descriptor order stands.
+    """
+
+    top_k: int = Field(10, ge=0, description="candidates re-ranked (0: off)")
+    weight: float = Field(
+        2.0, ge=0, description="score = descriptor distance - weight * best yaw NCC"
+    )
+
+    @property
+    def enabled(self) -> bool:
+        return self.top_k > 0 and self.weight > 0
+
+
 class RetrievalConfig(StrictModel):
     """When and where the map database is queried, and which answers become priors.
 
@@ -26,6 +43,7 @@ class RetrievalConfig(StrictModel):
     """
 
     top_k: int = Field(10, ge=1, description="candidates retrieved per query")
+    rerank: RerankConfig = RerankConfig()
     every_n_keyframes: int = Field(1, ge=1, description="query at every Nth keyframe")
     gate_k_sigma: float = Field(3.0, gt=0, description="gate radius in predicted sigmas")
     gate_min_radius_m: float = Field(5.0, gt=0, description="smallest gate radius")

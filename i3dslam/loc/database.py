@@ -5,6 +5,9 @@
 estimate exists yet) and *gated* (only keyframes within ``radius_m`` of an initial position,
 the i3dLoc method's "initial position"). Saved as one ``.npz`` file; the FAISS index is
 rebuilt on load (exact inner-product search: cheap at map scale and bit-reproducible).
+Optionally the database keeps each keyframe's range projection ``range_db`` ``[N, H, W]``
+(the descriptor model's normalized input, float16) for re-ranking (``rerank.py``); databases
+written without it still load, and are then searched by descriptor alone.
 """
 
 from __future__ import annotations
@@ -23,23 +26,43 @@ FORMAT_VERSION = 1
 @dataclass(frozen=True)
 class Retrieval:
     """Top-k candidates of one query, best first: map keyframe ``indices`` ``[k]``, their
-    ``positions_xyz`` ``[k, 3]`` (world, m) and descriptor ``distances`` ``[k]``."""
+    ``positions_xyz`` ``[k, 3]`` (world, m) and descriptor ``distances`` ``[k]``.
+
+    After re-ranking (``rerank.rerank``) the order is that of ``scores`` ``[k]`` (lower is
+    better), with each candidate's range-image ``range_ncc`` ``[k]`` and yaw ``shift_cols``
+    ``[k]``; otherwise these are None and the order is that of ``distances``.
+    """
 
     indices: np.ndarray
     positions_xyz: np.ndarray
     distances: np.ndarray
+    scores: np.ndarray | None = None
+    range_ncc: np.ndarray | None = None
+    shift_cols: np.ndarray | None = None
+
+    @property
+    def ranking(self) -> np.ndarray:
+        """What the order is by: ``scores`` if re-ranked, else ``distances`` ``[k]``."""
+        return self.distances if self.scores is None else self.scores
 
     @property
     def margin(self) -> float:
-        """Distance gap between the first and second candidate (inf with one candidate)."""
-        return float(self.distances[1] - self.distances[0]) if len(self.distances) > 1 else np.inf
+        """Ranking gap between the first and second candidate (inf with one candidate)."""
+        return float(self.ranking[1] - self.ranking[0]) if len(self.ranking) > 1 else np.inf
 
 
 class MapDatabase:
     """Descriptors ``desc_db`` ``[N, D]`` of map keyframes at poses ``T_world_key``
-    ``[N, 4, 4]``; ``meta`` holds how they were made (model, checkpoint, max range...)."""
+    ``[N, 4, 4]``, optionally their range projections ``range_db`` ``[N, H, W]``; ``meta``
+    holds how they were made (model, checkpoint, max range...)."""
 
-    def __init__(self, desc_db: np.ndarray, T_world_key: np.ndarray, meta: dict | None = None):
+    def __init__(
+        self,
+        desc_db: np.ndarray,
+        T_world_key: np.ndarray,
+        meta: dict | None = None,
+        range_db: np.ndarray | None = None,
+    ):
         import faiss
 
         desc_db = np.ascontiguousarray(desc_db, dtype=np.float32)
@@ -49,6 +72,14 @@ class MapDatabase:
             )
         if len(T_world_key) != len(desc_db):
             raise DataError(f"{len(desc_db)} descriptors but {len(T_world_key)} keyframe poses")
+        if range_db is not None:
+            range_db = np.asarray(range_db, dtype=np.float16)
+            if range_db.ndim != 3 or len(range_db) != len(desc_db):
+                raise DataError(
+                    f"{len(desc_db)} descriptors but range images of shape {range_db.shape} "
+                    "(expected [N, H, W])"
+                )
+        self.range_db = range_db
         self.desc_db = desc_db
         self.T_world_key = np.asarray(T_world_key, dtype=np.float64)
         self.meta = dict(meta or {})
@@ -114,7 +145,9 @@ class MapDatabase:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
         meta = json.dumps({"format_version": FORMAT_VERSION, **self.meta})
-        np.savez(tmp, desc_db=self.desc_db, T_world_key=self.T_world_key, meta=np.array(meta))
+        ranges = {} if self.range_db is None else {"range_db": self.range_db}
+        np.savez(tmp, desc_db=self.desc_db, T_world_key=self.T_world_key, meta=np.array(meta),
+                 **ranges)  # fmt: skip
         tmp.replace(path)
         return path
 
@@ -129,9 +162,10 @@ class MapDatabase:
         try:
             with np.load(path, allow_pickle=False) as data:
                 desc, T, meta = data["desc_db"], data["T_world_key"], json.loads(str(data["meta"]))
+                range_db = data["range_db"] if "range_db" in data.files else None
         except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
             raise DataError(f"{path}: not a readable map database ({exc})") from None
         if meta.get("format_version") != FORMAT_VERSION:
             raise DataError(f"{path}: map database format {meta.get('format_version')} "
                             f"(expected {FORMAT_VERSION})")  # fmt: skip
-        return MapDatabase(desc, T, meta)
+        return MapDatabase(desc, T, meta, range_db)

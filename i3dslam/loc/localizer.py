@@ -9,9 +9,11 @@ One frame's path, short and forward::
 * **Retrieval** against the ``MapDatabase``: *gated* around the back end's predicted position
   when the keyframe's segment is aligned to the map, *global* otherwise, and global again
   when nothing in the gate is confident (a wrong alignment is then noticed by the back end,
-  which relocalizes the segment). The best candidate's
-  position becomes a map-frame position prior; its sigma comes from the descriptor distance
-  and the margin to the best candidate of a different place (``sigma_from_retrieval``).
+  which relocalizes the segment). The candidates are re-ranked by comparing the model's
+  range prediction with their range images (``rerank.py``, when the model and database
+  have them). The best candidate's position becomes a map-frame position prior; its sigma
+  comes from its descriptor distance and the ranking margin to the best candidate of a
+  different place (``sigma_from_retrieval``).
 * **Back end** (``FusionBackend``): the keyframe's VO motion and the prior enter the Sim(3)
   graph; one iSAM2 update; the keyframe's pose ``T_world_cam`` (metric, map frame) is read.
 
@@ -44,6 +46,7 @@ from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visu
 from .config import LocalizeConfig, RetrievalConfig
 from .database import MapDatabase, Retrieval
 from .inputs import image_input, to_batch
+from .rerank import rerank
 
 logger = logging.getLogger(__name__)
 
@@ -54,9 +57,9 @@ _SCALE_WINDOW = 6  # localized keyframes of a segment used for its local metric 
 @dataclass
 class RetrievalInfo:
     """One map query: ``mode`` global/gated (``radius_m`` of the gate), the candidates'
-    ``candidates_xyz`` ``[k, 3]`` (world, m) and ``distances`` ``[k]`` best first, the
-    ``margin`` to the best different place, and the prior made of it (``prior_xyz`` ``[3]``,
-    ``sigma_m``; both None when no prior was added)."""
+    ``candidates_xyz`` ``[k, 3]`` (world, m) and descriptor ``distances`` ``[k]`` best first
+    (after re-ranking), the ranking ``margin`` to the best different place, and the prior made
+    of it (``prior_xyz`` ``[3]``, ``sigma_m``; both None when no prior was added)."""
 
     mode: Literal["global", "gated"]
     radius_m: float | None
@@ -126,6 +129,7 @@ class Localizer:
             )
         self.vo, self.model, self.db, self.backend = vo, model.eval(), db, backend
         self.retrieval, self.retrieval_sigma = retrieval, retrieval_sigma
+        self._rerank = retrieval.rerank.enabled and _can_rerank(model, db)
         self._frame_index = -1
         self._n_keyframes_added = 0  # VO keyframes handed to the back end so far
         self._keyframes_since_query = retrieval.every_n_keyframes - 1  # query the first one
@@ -239,23 +243,23 @@ class Localizer:
             return None
         predict_ms = _ms_since(t0)
         t0 = time.perf_counter()
-        desc = self.describe(image_rgb)  # descriptor
+        desc, range_pred = self._describe_with_range(image_rgb)  # descriptor
         timing_ms["descriptor"] = _ms_since(t0)
         t0 = time.perf_counter()
         if prediction is None:
             mode, radius_m = "global", None
-            found = self.db.query(desc, cfg.top_k)
+            found = self._search(desc, range_pred)
         else:
             sigma_max_m = float(np.sqrt(max(np.linalg.eigvalsh(prediction.cov_world_m2)[-1], 0.0)))
             radius_m = float(np.clip(cfg.gate_k_sigma * sigma_max_m, cfg.gate_min_radius_m,
                                      cfg.gate_max_radius_m))  # fmt: skip
             mode = "gated"
-            found = self.db.query(desc, cfg.top_k, prediction.position_world_m, radius_m)
+            found = self._search(desc, range_pred, prediction.position_world_m, radius_m)
             if cfg.global_fallback and not _confident(found, cfg.max_descriptor_distance):
                 # nothing near the estimate looks right: the estimate may be what is wrong,
                 # so the whole map's answer goes to the back end (its gate and relocalization)
                 mode, radius_m = "global", None
-                found = self.db.query(desc, cfg.top_k)
+                found = self._search(desc, range_pred)
         info = RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances,
                              distinct_margin(found, cfg.distinct_place_m))  # fmt: skip
         if _confident(found, cfg.max_descriptor_distance):
@@ -265,24 +269,61 @@ class Localizer:
         timing_ms["retrieval"] = predict_ms + _ms_since(t0)
         return info
 
+    def _search(
+        self,
+        desc: np.ndarray,
+        range_pred: np.ndarray | None,
+        center_xyz: np.ndarray | None = None,
+        radius_m: float | None = None,
+    ) -> Retrieval:
+        """Top candidates of the map (gated when ``center_xyz``/``radius_m`` are given),
+        re-ranked by range NCC when the model, database and config allow it."""
+        cfg = self.retrieval
+        if not self._rerank or range_pred is None:
+            return self.db.query(desc, cfg.top_k, center_xyz, radius_m)
+        found = self.db.query(desc, cfg.rerank.top_k, center_xyz, radius_m)
+        return rerank(found, range_pred, self.db.range_db, cfg.rerank.weight)
+
     def describe(self, image_rgb: np.ndarray) -> np.ndarray:
         """The model's descriptor ``[D]`` (float32, unit length) of one RGB frame."""
+        return self._describe_with_range(image_rgb)[0]
+
+    def _describe_with_range(self, image_rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Descriptor ``[D]`` and, if the model predicts one, range image ``[H, W]``."""
         batch = to_batch([image_input(image_rgb, self.model.height)], self.model.device)
         with torch.inference_mode():
-            return self.model.describe_images(batch.to(self.model.dtype))[0].float().cpu().numpy()
+            desc, range_pred = self.model.describe_images_and_ranges(batch.to(self.model.dtype))
+        desc = desc[0].float().cpu().numpy()
+        return desc, None if range_pred is None else range_pred[0, 0].float().cpu().numpy()
 
 
 def distinct_margin(found: Retrieval, distinct_place_m: float) -> float:
-    """Descriptor-distance gap between the best candidate and the best one more than
-    ``distinct_place_m`` away from it (inf when every candidate is the same place):
-    neighbouring map keyframes look alike, so the plain top-2 gap says nothing."""
-    if len(found.distances) < 2:
+    """Ranking gap (descriptor distance, or re-ranking score) between the best candidate and
+    the best one more than ``distinct_place_m`` away from it (inf when every candidate is the
+    same place): neighbouring map keyframes look alike, so the plain top-2 gap says nothing."""
+    ranking = found.ranking
+    if len(ranking) < 2:
         return float("inf")
     far = np.linalg.norm(found.positions_xyz[1:] - found.positions_xyz[0], axis=1)
     other = np.flatnonzero(far > distinct_place_m)
     if not len(other):
         return float("inf")
-    return float(found.distances[1 + other[0]] - found.distances[0])
+    return float(ranking[1 + other[0]] - ranking[0])
+
+
+def _can_rerank(model: DescriptorModel, db: MapDatabase) -> bool:
+    """Whether range re-ranking is possible; says why not when it is not."""
+    if not model.has_transfer:
+        logger.info("no range re-ranking: %s predicts no range image", type(model).__name__)
+        return False
+    if db.range_db is None:
+        logger.info("no range re-ranking: the map database has no range images (rebuild it)")
+        return False
+    if db.range_db.shape[1:] != (model.height, model.width):
+        logger.info("no range re-ranking: database range images are %s, the model's %s",
+                    db.range_db.shape[1:], (model.height, model.width))  # fmt: skip
+        return False
+    return True
 
 
 def _confident(found: Retrieval, max_descriptor_distance: float) -> bool:

@@ -31,18 +31,22 @@ logger = logging.getLogger(__name__)
 def _describe_in_batches(
     make_input: Callable[[int], np.ndarray],
     n: int,
-    describe: Callable[[torch.Tensor], torch.Tensor],
+    describe: Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor | None]],
     device: torch.device,
     batch_size: int,
     advance: Callable[[int], None],
-) -> np.ndarray:
-    out = []
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """``describe`` (descriptors, ranges or None) over inputs ``0..n-1`` in batches ->
+    ``(desc [n, D] float32, ranges [n, H, W] float32 or None)``."""
+    desc, ranges = [], []
     for start in range(0, n, batch_size):
         items = range(start, min(n, start + batch_size))
-        batch = to_batch([make_input(i) for i in items], device)
-        out.append(describe(batch).cpu().numpy())
+        d, r = describe(to_batch([make_input(i) for i in items], device))
+        desc.append(d.float().cpu().numpy())
+        if r is not None:
+            ranges.append(r[:, 0].float().cpu().numpy())
         advance(len(items))
-    return np.concatenate(out).astype(np.float32)
+    return np.concatenate(desc), (np.concatenate(ranges) if ranges else None)
 
 
 def describe_ranges_at(
@@ -52,17 +56,21 @@ def describe_ranges_at(
     max_range_m: float = MAX_RANGE_M,
     batch_size: int = 64,
     advance: Callable[[int], None] | None = None,
-) -> np.ndarray:
-    """Descriptors ``[K, D]`` of the map projections at poses ``T_world_cam`` ``[K, 4, 4]``."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Descriptors ``[K, D]`` of the map projections at poses ``T_world_cam`` ``[K, 4, 4]``,
+    and the projections ``[K, H, W]`` themselves (normalized by ``max_range_m``)."""
 
     def make_input(i: int) -> np.ndarray:
         range_m = projector.project(T_world_cam[i], max_range_m, model.height, model.width)
         return range_input(range_m, max_range_m)
 
+    def describe(y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return model.describe_ranges(y), y
+
     advance = advance or (lambda n=1: None)
     with torch.no_grad():
         return _describe_in_batches(
-            make_input, len(T_world_cam), model.describe_ranges, model.device, batch_size, advance
+            make_input, len(T_world_cam), describe, model.device, batch_size, advance
         )
 
 
@@ -87,7 +95,8 @@ def build_map_database(
             dataset's ``map/rig.yaml`` says, else the train traversals' cameras' median
             height above it (``camera_height_offset_m``), else 0.
     Returns:
-        the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``).
+        the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``, the projections
+        ``range_db [K, H, W]`` for re-ranking).
     """
     model.eval()
     if height_offset_m is None:
@@ -98,7 +107,8 @@ def build_map_database(
     T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
     projector = MapProjector(dataset.map_points())
     advance = (progress or NoProgress()).task("describe map keyframes", len(T_world_key))
-    desc_db = describe_ranges_at(projector, T_world_key, model, max_range_m, batch_size, advance)
+    desc_db, range_db = describe_ranges_at(projector, T_world_key, model, max_range_m,
+                                           batch_size, advance)  # fmt: skip
     info = {
         "model": type(model).__name__,
         "dataset": str(dataset.root),
@@ -109,7 +119,7 @@ def build_map_database(
         **(meta or {}),
     }
     logger.info("map database: %d keyframes, D = %d", len(desc_db), desc_db.shape[1])
-    return MapDatabase(desc_db, T_world_key, info)
+    return MapDatabase(desc_db, T_world_key, info, range_db)
 
 
 def describe_sequence_images(
@@ -121,11 +131,26 @@ def describe_sequence_images(
 ) -> np.ndarray:
     """Descriptors ``[Q, D]`` (float32, L2-normalized) of the frames ``frame_indices`` of
     ``sequence``, each decoded and squeezed to the model's input size (``image_input``)."""
+    return describe_sequence_images_and_ranges(
+        sequence, model, frame_indices, batch_size, progress
+    )[0]
+
+
+def describe_sequence_images_and_ranges(
+    sequence: Sequence,
+    model: DescriptorModel,
+    frame_indices: Iterable[int],
+    batch_size: int = 32,
+    progress: Progress | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """As ``describe_sequence_images``, plus the model's range predictions ``[Q, H, W]``
+    (``DescriptorModel.describe_images_and_ranges``; None for models without a transfer)."""
     model.eval()
     frames = [int(i) for i in frame_indices]
     advance = (progress or NoProgress()).task(f"describe {sequence.name}", len(frames))
     if not frames:
-        return np.zeros((0, model.descriptor_dim), dtype=np.float32)
+        empty = np.zeros((0, model.height, model.width), np.float32) if model.has_transfer else None
+        return np.zeros((0, model.descriptor_dim), dtype=np.float32), empty
 
     def make_input(i: int) -> np.ndarray:
         return image_input(sequence.load_image(frames[i]), model.height)
@@ -133,5 +158,5 @@ def describe_sequence_images(
     if model.height != model.width:  # image_input squeezes to a square
         raise ModelError(f"image inputs are square, model wants {model.height}x{model.width}")
     with torch.no_grad():
-        return _describe_in_batches(make_input, len(frames), model.describe_images, model.device,
-                                    batch_size, advance)  # fmt: skip
+        return _describe_in_batches(make_input, len(frames), model.describe_images_and_ranges,
+                                    model.device, batch_size, advance)  # fmt: skip

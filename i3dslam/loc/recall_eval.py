@@ -2,7 +2,9 @@
 
 Database: the map's range projections at the map keyframes (``build_map_database``).
 Queries: camera frames of the eval traversals about every ``query_spacing_m``. Global
-retrieval (no position prior); a query succeeds when a retrieved keyframe lies within
+retrieval (no position prior), optionally re-ranked by range NCC (``rerank``, a
+``RerankConfig``: top-10 by default; ``RerankConfig(top_k=0)`` gives the paper's
+descriptor-only metric); a query succeeds when a retrieved keyframe lies within
 ``success_radius_m`` (10 m) of its true position (``recall.recall``). Writes
 ``recall.json`` and ``recall.md`` to ``out_dir``.
 """
@@ -19,10 +21,11 @@ import numpy as np
 from ..dataset import Dataset
 from ..models.base import DescriptorModel
 from ..progress import NoProgress, Progress
+from .config import RerankConfig
 from .database import MapDatabase
-from .map_build import build_map_database, describe_sequence_images
+from .map_build import build_map_database, describe_sequence_images_and_ranges
 from .map_keyframes import spaced_frame_indices
-from .recall import SUCCESS_RADIUS_M, recall
+from .recall import SUCCESS_RADIUS_M, can_rerank, recall
 
 logger = logging.getLogger(__name__)
 
@@ -37,35 +40,46 @@ def evaluate_recall(
     split: Literal["train", "eval"] = "eval",
     success_radius_m: float = SUCCESS_RADIUS_M,
     method: str | None = None,
+    rerank: RerankConfig | None = None,
 ) -> dict:
     """recall@1 and recall@1% of ``model`` on the ``split`` traversals of ``dataset``.
 
     Args:
         database: a map database made with ``model`` (built here, 1 m keyframes, if None).
         method: a name for the tables (default: the model's class name).
+        rerank: re-ranking of the top candidates (default ``RerankConfig()``); it applies
+            only to models with a range prediction and databases with range images.
     Returns:
         ``{"overall": {"recall@1", "recall@1%", "n_queries", "top_percent_k"},
         "per_sequence": {name: {"condition", "recall@1", "recall@1%", "n_queries"}},
-        "method", "split", "n_database", "success_radius_m"}``; fractions in [0, 1].
+        "method", "split", "n_database", "success_radius_m", "reranked"}``; fractions in
+        [0, 1]; ``reranked`` the re-ranking used (``{"top_k", "weight"}``) or None.
     """
     progress = progress or NoProgress()
+    rerank = RerankConfig() if rerank is None else rerank
     db = database if database is not None else build_map_database(dataset, model,
                                                                    progress=progress)  # fmt: skip
-    per_sequence, desc_all, pos_all = {}, [], []
+    per_sequence, desc_all, range_all, pos_all = {}, [], [], []
     for seq in dataset.split(split):
         frames = spaced_frame_indices(seq.poses_gt.positions_xyz, query_spacing_m)
-        desc = describe_sequence_images(seq, model, frames, progress=progress)
+        desc, range_pred = describe_sequence_images_and_ranges(seq, model, frames,
+                                                               progress=progress)  # fmt: skip
         pos = seq.poses_gt.positions_xyz[frames]
-        r = recall(db, desc, pos, success_radius_m)
+        r = recall(db, desc, pos, success_radius_m, range_pred, rerank)
         per_sequence[seq.name] = {
             "condition": seq.meta.condition,
             **{k: r[k] for k in ("recall@1", "recall@1%", "n_queries")},
         }
         desc_all.append(desc)
+        range_all.append(range_pred)
         pos_all.append(pos)
     if not desc_all:  # no traversals in the split
         desc_all, pos_all = [np.zeros((0, db.desc_db.shape[1]), np.float32)], [np.zeros((0, 3))]
-    overall = recall(db, np.concatenate(desc_all), np.concatenate(pos_all), success_radius_m)
+        range_all = [None]
+    ranges = None if any(r is None for r in range_all) else np.concatenate(range_all)
+    desc_all, pos_all = np.concatenate(desc_all), np.concatenate(pos_all)
+    overall = recall(db, desc_all, pos_all, success_radius_m, ranges, rerank)
+    reranked = can_rerank(db, ranges, rerank) and len(desc_all) > 0
     result = {
         "method": method or type(model).__name__,
         "split": split,
@@ -73,6 +87,7 @@ def evaluate_recall(
         "success_radius_m": success_radius_m,
         "overall": overall,
         "per_sequence": per_sequence,
+        "reranked": {"top_k": rerank.top_k, "weight": rerank.weight} if reranked else None,
     }
     write_recall(result, Path(out_dir))
     return result
@@ -81,8 +96,14 @@ def evaluate_recall(
 def recall_markdown(result: dict) -> str:
     """A markdown table of one ``evaluate_recall`` result (percentages)."""
     k = result["overall"].get("top_percent_k", 1)
+    reranked = result.get("reranked")
+    how = (
+        f"global retrieval, top-{reranked['top_k']} re-ranked by range NCC"
+        if reranked
+        else "global retrieval, descriptor only"
+    )
     lines = [
-        f"# Recall of {result['method']} ({result['split']} traversals, global retrieval, "
+        f"# Recall of {result['method']} ({result['split']} traversals, {how}, "
         f"success within {result['success_radius_m']:g} m, {result['n_database']} map "
         f"keyframes, top-1% = top-{k})",
         "",

@@ -44,6 +44,19 @@ class DescriptorModel(nn.Module):
         self.check_input(x, 3, "images")
         return self._describe_images(x)
 
+    def describe_images_and_ranges(
+        self, x: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Descriptors of camera images and, if the model predicts one, their range image.
+
+        Args:
+            x: ``[B x 3 x H x W]`` as for ``describe_images``.
+        Returns:
+            ``([B x D] descriptors, [B x 1 x H x W] range predictions)``; models without the
+            cross-domain transfer return None for the ranges.
+        """
+        return self.describe_images(x), None
+
     def describe_ranges(self, y: torch.Tensor) -> torch.Tensor:
         """Global descriptors of LiDAR range projections.
 

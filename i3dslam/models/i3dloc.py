@@ -31,6 +31,13 @@ class I3dLoc(DescriptorModel):
     def _describe_ranges(self, y: torch.Tensor) -> torch.Tensor:
         return self.head(y)
 
+    def describe_images_and_ranges(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Descriptors ``[B x D]`` and range predictions y_hat ``[B x 1 x H x W]`` (in the
+        normalized units of the map's projections) of images ``[B x 3 x H x W]``."""
+        self.check_input(x, 3, "images")
+        range_pred = self.transfer.image_to_range(x)
+        return self.head(range_pred), range_pred
+
     def transfer_forward(
         self, x: torch.Tensor, y: torch.Tensor | None = None
     ) -> dict[str, torch.Tensor]:

@@ -1,0 +1,91 @@
+"""Re-ranking of retrieved map keyframes by comparing range images in the LiDAR domain.
+
+The i3dLoc transfer turns a camera image into a range prediction ``y_hat``; the map database
+keeps the range projection ``y`` of every keyframe. The global descriptor ranks the whole map;
+for its top-K candidates this module looks again, at the images themselves: the normalized
+cross-correlation (NCC) of ``y_hat`` with ``y``, maximized over the yaw (a circular shift of
+the equirect columns), is a geometric check the pooled descriptor cannot make (where along the
+horizon each structure is). Candidates are re-ordered by
+
+    score = d_descriptor - weight * NCC_max        (lower is better)
+
+The column shift of the best NCC is the yaw of the query relative to the keyframe, quantized
+to ``2 pi / W``. All shifts come at once from FFTs along the longitude: O(K H W log W).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .database import Retrieval
+
+
+def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """NCC of one range image with each candidate, maximized over circular column shifts.
+
+    Args:
+        range_query: ``[H, W]`` range image (any consistent unit; 0 = no return).
+        range_candidates: ``[K, H, W]`` range images of the candidates.
+    Returns:
+        ``(ncc [K], shift_cols [K])``: the best NCC in [-1, 1] and the shift ``s`` with
+        ``np.roll(range_candidates[k], s, axis=1)`` best matching ``range_query``.
+        A constant image (no structure) has NCC 0.
+    """
+    q = np.asarray(range_query, dtype=np.float64)
+    c = np.asarray(range_candidates, dtype=np.float64)
+    if q.ndim != 2 or c.ndim != 3 or c.shape[1:] != q.shape:
+        raise ValueError(
+            f"expected range_query [H, W] and range_candidates [K, H, W], got "
+            f"{list(q.shape)}, {list(c.shape)}"
+        )
+    # mean and std over the whole image do not change under a circular shift
+    q = _standardized(q.ravel()).reshape(q.shape)
+    c = _standardized(c.reshape(len(c), -1)).reshape(c.shape)
+    width = q.shape[1]
+    spectrum = np.fft.rfft(q, axis=1)[None] * np.conj(np.fft.rfft(c, axis=2))  # [K, H, F]
+    corr = np.fft.irfft(spectrum.sum(axis=1), n=width, axis=1) / q.size  # [K, W]: per shift
+    shift_cols = corr.argmax(axis=1)
+    return corr[np.arange(len(c)), shift_cols], shift_cols
+
+
+def _standardized(x: np.ndarray) -> np.ndarray:
+    """Zero mean, unit std over the last axis (all zeros where the std is 0)."""
+    x = x - x.mean(axis=-1, keepdims=True)
+    std = x.std(axis=-1, keepdims=True)
+    return np.divide(x, std, out=np.zeros_like(x), where=std > 1e-12)
+
+
+def rerank(
+    found: Retrieval,
+    range_query: np.ndarray,
+    range_db: np.ndarray,
+    weight: float,
+    top_k: int | None = None,
+) -> Retrieval:
+    """``found`` re-ordered by ``distance - weight * NCC_max`` of ``range_query`` ``[H, W]``
+    with the candidates' range images ``range_db[found.indices]`` (``range_db`` ``[N, H, W]``).
+
+    Only the first ``top_k`` candidates (all if None) are re-ranked; the others follow in
+    their descriptor order with score inf, NCC nan and shift -1. The result carries
+    ``scores`` (best first), ``range_ncc`` and ``shift_cols`` per candidate; ``distances``
+    stay the descriptor distances.
+    """
+    n = len(found.indices) if top_k is None else min(top_k, len(found.indices))
+    ncc = np.full(len(found.indices), np.nan)
+    shift_cols = np.full(len(found.indices), -1, dtype=np.int64)
+    scores = np.full(len(found.indices), np.inf)
+    if n:
+        ncc[:n], shift_cols[:n] = yaw_ncc(range_query, range_db[found.indices[:n]])
+        scores[:n] = found.distances[:n] - weight * ncc[:n]
+    order = np.argsort(scores, kind="stable")
+    return replace(
+        found,
+        indices=found.indices[order],
+        positions_xyz=found.positions_xyz[order],
+        distances=found.distances[order],
+        scores=scores[order],
+        range_ncc=ncc[order],
+        shift_cols=shift_cols[order],
+    )

@@ -1,0 +1,95 @@
+"""Range re-ranking: yaw NCC against brute force, shift recovery on real map projections,
+re-ordering of candidates, and the database round trip of the range images."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from i3dslam.dataset import Dataset
+from i3dslam.loc.database import MapDatabase, Retrieval
+from i3dslam.loc.inputs import range_input
+from i3dslam.loc.map_keyframes import map_keyframe_poses
+from i3dslam.loc.rerank import rerank, yaw_ncc
+from i3dslam.projection import MapProjector
+
+
+def brute_force_ncc(q, c):
+    """NCC of q with np.roll(c, s, axis=1) for every shift s -> [W]."""
+    out = []
+    for s in range(q.shape[1]):
+        a, b = q.ravel(), np.roll(c, s, axis=1).ravel()
+        out.append(np.corrcoef(a, b)[0, 1])
+    return np.array(out)
+
+
+def test_yaw_ncc_matches_brute_force_and_finds_the_shift():
+    rng = np.random.default_rng(0)
+    q = rng.random((8, 16))
+    cands = np.stack([np.roll(q, -5, axis=1), rng.random((8, 16)), np.roll(q, 3, axis=1)])
+    ncc, shift = yaw_ncc(q, cands)
+    for k in range(3):
+        expected = brute_force_ncc(q, cands[k])
+        assert ncc[k] == pytest.approx(expected.max(), abs=1e-9)
+        assert shift[k] == expected.argmax()
+    assert ncc[0] == pytest.approx(1.0) and shift[0] == 5
+    assert ncc[2] == pytest.approx(1.0) and shift[2] == 16 - 3
+    assert ncc[1] < 0.9
+
+
+def test_yaw_ncc_of_blank_images_is_zero_not_nan():
+    ncc, _ = yaw_ncc(np.zeros((4, 8)), np.ones((2, 4, 8)))
+    assert np.array_equal(ncc, [0.0, 0.0])
+    with pytest.raises(ValueError, match="range_candidates"):
+        yaw_ncc(np.zeros((4, 8)), np.zeros((2, 4, 9)))
+
+
+def test_yaw_rotated_map_projection_is_a_column_shift(tiny_campus):
+    """A keyframe turned 90 degrees about the vertical sees the same ranges W/4 columns on."""
+    dataset = Dataset.open(tiny_campus)
+    T = map_keyframe_poses(dataset.lidar_poses, 1.0)[3]
+    projector = MapProjector(dataset.map_points())
+    c, s = np.cos(np.pi / 2), np.sin(np.pi / 2)
+    T_turned = T.copy()
+    T_turned[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ T[:3, :3]
+    ranges = [range_input(projector.project(t, 30.0, 64, 64))[0] for t in (T, T_turned)]
+    ncc, shift = yaw_ncc(ranges[0], ranges[1][None])
+    assert ncc[0] > 0.95
+    assert shift[0] in (16, 48)  # W / 4 one way or the other
+    unshifted = np.corrcoef(ranges[0].ravel(), ranges[1].ravel())[0, 1]
+    assert unshifted < ncc[0] - 0.1
+
+
+def test_rerank_puts_the_matching_range_image_first():
+    rng = np.random.default_rng(1)
+    range_db = rng.random((5, 8, 16)).astype(np.float16)
+    query = np.roll(range_db[3].astype(np.float64), 2, axis=1)
+    found = Retrieval(
+        indices=np.array([0, 1, 3, 4]),
+        positions_xyz=np.arange(12.0).reshape(4, 3),
+        distances=np.array([0.50, 0.55, 0.60, 0.70]),
+    )
+    out = rerank(found, query, range_db, weight=2.0, top_k=3)
+    assert out.indices[0] == 3 and out.shift_cols[0] == 2
+    assert out.range_ncc[0] == pytest.approx(1.0, abs=1e-3)
+    assert np.array_equal(out.positions_xyz[0], found.positions_xyz[2])
+    assert out.distances[0] == 0.60  # descriptor distances travel with their candidate
+    assert np.all(np.diff(out.scores[:3]) >= 0) and np.array_equal(out.ranking, out.scores)
+    # beyond top_k: not re-ranked, last, in descriptor order
+    assert out.indices[3] == 4 and np.isinf(out.scores[3]) and out.shift_cols[3] == -1
+    unchanged = rerank(found, query, range_db, weight=0.0)
+    assert np.array_equal(unchanged.indices, found.indices)
+
+
+def test_database_keeps_range_images_and_loads_without_them(tmp_path):
+    rng = np.random.default_rng(2)
+    desc = rng.normal(size=(4, 8)).astype(np.float32)
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    T = np.tile(np.eye(4), (4, 1, 1))
+    ranges = rng.random((4, 8, 16))
+    loaded = MapDatabase.load(MapDatabase(desc, T, {}, ranges).save(tmp_path / "db.npz"))
+    assert loaded.range_db.dtype == np.float16
+    np.testing.assert_allclose(loaded.range_db, ranges, atol=1e-3)
+    assert MapDatabase.load(MapDatabase(desc, T).save(tmp_path / "old.npz")).range_db is None
+    with pytest.raises(Exception, match="range images"):
+        MapDatabase(desc, T, {}, ranges[:3])
