@@ -10,7 +10,11 @@ model:
   # transfer, spherical CNN (8/16/32 channels, lmax 24/16/8) and NetVLAD (16 clusters,
   # D = 512): the ModelConfig defaults
 loss:
-  transfer_terms: full
+  # L_Recon + L_GAN, without the mutual-information triplet and the condition classifier:
+  # over three seeds each (eval/recall_table.py, campus_small, recall@1) recon_gan gave
+  # 80.9 / 79.7 / 77.6 %, the full L_Transfer 73.7 / 74.1 / 74.4 % (ablation_full.yaml).
+  # Local-contrast input leaves z_C no condition to carry (its classifier sits at chance).
+  transfer_terms: recon_gan
   # pix2pix-like balance: with weight_gan 1 the LSGAN term swamped the L1 range term
   # (range L1 stuck at 0.10 vs 0.04 in 300-400 steps on 2 campus traversals)
   weight_recon_range: 5.0

@@ -1,0 +1,29 @@
+# Ablation of i3dLoc (transfer terms: the full L_Transfer = L_Recon + L_GAN + L_M + condition CE,
+# as the paper) on the simulated campus `small` preset (6 train traversals, ~900 samples at 1 m).
+# Budget: <= 30 min on the shared 2-core CPU (1 thread): sample cache ~4 min (once per
+# dataset), stage 1 ~8 min, stage 2 ~18 min (more when the host is busy).
+model:
+  name: i3dloc
+  # p_theta1 sees local-contrast-normalized luminance: brightness, gain and colour casts of
+  # unseen conditions are gone before the network (64x64 NCC to sunny_noon, same poses:
+  # winter 0.26 -> 0.84, dusk 0.27 -> 0.80, night 0.58 -> 0.70 raw -> normalized)
+  transfer: {input_norm: local_contrast}  # as i3dloc_small: only the transfer terms differ
+  # transfer, spherical CNN (8/16/32 channels, lmax 24/16/8) and NetVLAD (16 clusters,
+  # D = 512): the ModelConfig defaults
+loss:
+  transfer_terms: full
+  # pix2pix-like balance: with weight_gan 1 the LSGAN term swamped the L1 range term
+  # (range L1 stuck at 0.10 vs 0.04 in 300-400 steps on 2 campus traversals)
+  weight_recon_range: 5.0
+  weight_gan: 0.02
+data:
+  sample_spacing_m: 1.0
+  rotation_step_deg: 30
+  d_pos_m: 5.0
+  d_neg_m: 20.0
+tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
+transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
+descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}  # L_Joint still falling at 8
+augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
+seed: 0
+threads: 1
