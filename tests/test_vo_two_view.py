@@ -97,6 +97,24 @@ def test_keypoint_bearings_match_pixels_and_pycolmap():
     assert np.array_equal(hamming(feats.descriptors, feats.descriptors), np.zeros(len(feats)))
 
 
+def test_median_blur_keeps_specks_from_taking_the_keypoints():
+    """Isolated 1-px bright dots (snowflakes at working size) are corners for FAST; with
+    median_blur_px they vanish before detection, while blocky structure keeps its corners."""
+    rng = np.random.default_rng(1)
+    W, H = 1024, 512
+    blocks = (rng.uniform(0, 255, (16, 32)) > 128).astype(np.uint8) * 120 + 60
+    grey = np.kron(blocks, np.ones((16, 16), np.uint8))  # working size 512 x 256
+    specks = grey.copy()
+    rows, cols = rng.integers(0, 256, 3000), rng.integers(0, 512, 3000)
+    specks[rows, cols] = 255
+    plain = OrbExtractor(W, H, n_features=3000)
+    filtered = OrbExtractor(W, H, n_features=3000, median_blur_px=3)
+    n_structure = len(plain.extract(grey))
+    assert len(plain.extract(specks)) > 2 * n_structure  # the dots take keypoints
+    n_filtered = len(filtered.extract(specks))
+    assert 0.5 * n_structure < n_filtered < 1.5 * n_structure
+
+
 def observations(T_cam_vo, points, seed=0, noise_rad=0.0):
     rng = np.random.default_rng(seed)
     cams, pids, bearings = [], [], []

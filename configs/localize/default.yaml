@@ -29,9 +29,14 @@ retrieval:
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
   global_fallback: true        # nothing confident in the gate: ask the whole map (relocalization)
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
+  # Re-rank the top candidates by the NCC of the predicted range image with each
+  # candidate's map projection (best yaw): score = distance - weight * NCC. Shipped
+  # checkpoint, bench_localize mean fused APE 2.25 m without, 1.65 m with. top_k 0: off.
+  rerank: {top_k: 10, weight: 2.0}
   # Best distance above this: no prior. Calibrated on *training* traversals (campus_small
-  # dusk, rain; shipped i3dloc_small): top-1 is right (< 10 m) in >= 97 % of queries below
-  # 0.9, wrong ones sit at ~1.0 (eval/retrieval_confidence.py). 2 would keep all.
+  # dusk, rain; shipped i3dloc_small, re-ranked): top-1 is right (< 10 m) in 100 % of
+  # queries below 0.9, which keeps 94-98 % of them (eval/retrieval_confidence.py; unseen:
+  # winter 97 %, snow 100 %, night 88 %). 2 would keep all.
   max_descriptor_distance: 0.9
 device: cpu
 threads: 1                     # torch threads: batch-1 inference does not gain from more

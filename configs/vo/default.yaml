@@ -12,6 +12,11 @@ features:
   grid_rows: 6
   pole_mask_lat_deg: 65.0
   bottom_mask_lat_deg: -45.0   # hides the carrier's body
+  # Median filter (3 or 5 px) before corner detection, descriptors still on the frame:
+  # falling snow's flakes stop taking keypoints (eval/bench_vo.py, snow: keyframes 312 ->
+  # ~210, 13.5 -> 20 fps per CPU s) but fine ground texture goes too (RPE %/10 m sunny_noon
+  # 1.25 -> 1.08, overcast 1.02 -> 0.88, snow 1.36 -> 1.54, winter 1.21 -> 2.71). Off.
+  median_blur_px: 0
 quality:                  # frames rejected before tracking (reported LOST with the reason)
   min_contrast: 3.0       # std of grey levels: black, white and fogged-out frames fall below
   min_sharpness: 1.2      # mean |Laplacian|: heavy blur falls below

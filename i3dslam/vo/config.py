@@ -9,6 +9,7 @@ config works from 256 x 128 to 2048 x 1024.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -28,6 +29,9 @@ class FeatureConfig(StrictModel):
     pole_mask_lat_deg: float = Field(65.0, gt=0, le=90, description="keep |lat| <= this")
     bottom_mask_lat_deg: float = Field(
         -45.0, ge=-90, le=90, description="keep lat >= this (hides the carrier's body)"
+    )
+    median_blur_px: Literal[0, 3, 5] = Field(
+        0, description="median filter before detection (0: none); removes specks (snowflakes)"
     )
 
 

@@ -78,8 +78,10 @@ class OrbExtractor:
         grid_rows: int = 6,
         pole_mask_lat_deg: float = 65.0,
         bottom_mask_lat_deg: float = -45.0,
+        median_blur_px: int = 0,
     ) -> None:
         self.width, self.height = width, height
+        self.median_blur_px = median_blur_px
         self.work_w = max(16, round(width * image_scale))
         self.work_h = max(8, round(height * image_scale))
         self.n_features = n_features
@@ -105,7 +107,9 @@ class OrbExtractor:
             grey = cv2.resize(grey, (self.work_w, self.work_h), interpolation=cv2.INTER_AREA)
         contrast, sharpness = self._quality(grey)
         padded = np.pad(grey, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), mode="wrap")
-        keypoints = self._spread(self.orb.detect(padded, self.mask))
+        # corners are found on the median-filtered frame (no specks), described on the frame
+        detect_on = cv2.medianBlur(padded, self.median_blur_px) if self.median_blur_px else padded
+        keypoints = self._spread(self.orb.detect(detect_on, self.mask))
         keypoints, desc = self.orb.compute(padded, keypoints)
         if desc is None or len(keypoints) == 0:
             empty = np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 32), np.uint8)
