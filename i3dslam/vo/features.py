@@ -211,14 +211,10 @@ def match_epipolar(
     if len(idx1) == 0 or len(idx2) < 2:
         return np.zeros(0, int), np.zeros(0, int)
     k = min(k, len(idx2))
-    knn = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(
-        frame1.descriptors[idx1], frame2.descriptors[idx2], k=k
-    )
-    train = np.full((len(idx1), k), -1)
-    dist = np.full((len(idx1), k), 1 << 20)
-    for q, ms in enumerate(knn):
-        for j, m in enumerate(ms):
-            train[q, j], dist[q, j] = m.trainIdx, m.distance
+    # what BFMatcher.knnMatch computes, as arrays: no DMatch objects to unpack in Python
+    dist, train = cv2.batchDistance(frame1.descriptors[idx1], frame2.descriptors[idx2],
+                                    cv2.CV_32S, normType=cv2.NORM_HAMMING, K=k)  # fmt: skip
+    dist, train = dist.astype(np.int64), train.astype(np.int64)
     valid = train >= 0
     b2 = frame2.bearings[idx2][np.maximum(train, 0)]  # [M, k, 3]
     normals = np.cross(T_2_1[:3, 3], frame1.bearings[idx1] @ T_2_1[:3, :3].T)  # [M, 3]
