@@ -71,6 +71,12 @@ class TraversalPlan(StrictModel):
 
     train: list[str]
     eval: list[str]
+    first_index: int = Field(
+        0,
+        ge=0,
+        description="traversal index (path, motion and render seeds) of the first traversal: "
+        "another value gives new traversals of the same world and map",
+    )
 
 
 class WorldPreset(StrictModel):

@@ -86,3 +86,21 @@ def test_unknown_condition(tiny_config, tmp_path):
 def test_derived_seeds_are_independent():
     seeds = {derive_seed(0, s, i) for s in range(5) for i in range(20)}
     assert len(seeds) == 100
+
+
+def test_first_index_gives_new_traversals_of_the_same_world(tiny_campus, tiny_config, tmp_path):
+    """traversals.first_index: same world and map, traversals from that index on (here
+    index 2, which the tiny preset renders as its eval traversal: the same frames)."""
+    campus = tiny_config.worlds["campus"]
+    plan = campus.traversals.model_copy(update={"train": [], "eval": ["night"], "first_index": 2})
+    worlds = {"campus": campus.model_copy(update={"traversals": plan})}
+    config = tiny_config.model_copy(update={"worlds": worlds, "max_frames_per_traversal": 3})
+    extra = simulate("campus", config, 0, tmp_path / "extra")
+    assert digest(extra)["map/map.pcd"] == digest(tiny_campus)["map/map.pcd"]
+    (seq,) = Dataset.open(extra, load_map=False).split("eval")
+    (original,) = Dataset.open(tiny_campus, load_map=False).split("eval")
+    assert seq.meta.notes["traversal_index"] == original.meta.notes["traversal_index"] == 2
+    assert seq.meta.seed == original.meta.seed
+    assert np.array_equal(seq.load_image(2), original.load_image(2))
+    first = Dataset.open(tiny_campus, load_map=False).split("train")[0]  # index 0
+    assert not np.allclose(seq.poses_gt.positions_xyz[:3], first.poses_gt.positions_xyz[:3])

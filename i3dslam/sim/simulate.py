@@ -178,7 +178,7 @@ def simulate(
     build_map(world, config, seed, writer, progress)
 
     names: dict[str, list[str]] = {"train": [], "eval": []}
-    traversal_index = 0
+    traversal_index = preset.traversals.first_index
     for split in ("train", "eval"):
         for k, condition_name in enumerate(getattr(preset.traversals, split)):
             name = f"{split}_{k:02d}_{condition_name}"
