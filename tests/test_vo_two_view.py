@@ -107,12 +107,31 @@ def test_median_blur_keeps_specks_from_taking_the_keypoints():
     specks = grey.copy()
     rows, cols = rng.integers(0, 256, 3000), rng.integers(0, 512, 3000)
     specks[rows, cols] = 255
-    plain = OrbExtractor(W, H, n_features=3000)
-    filtered = OrbExtractor(W, H, n_features=3000, median_blur_px=3)
+    plain = OrbExtractor(W, H, n_features=3000, speck_min_contrast=0)
+    filtered = OrbExtractor(W, H, n_features=3000, median_blur_px=3, speck_min_contrast=0)
     n_structure = len(plain.extract(grey))
     assert len(plain.extract(specks)) > 2 * n_structure  # the dots take keypoints
     n_filtered = len(filtered.extract(specks))
     assert 0.5 * n_structure < n_filtered < 1.5 * n_structure
+
+
+def test_speck_filter_drops_isolated_bright_dots_but_keeps_bright_corners():
+    """speck_min_contrast drops keypoints brighter than their whole 3-4 px ring (flakes);
+    the corners of bright blocks (part of the ring as bright) all stay."""
+    rng = np.random.default_rng(1)
+    W, H = 1024, 512
+    blocks = (rng.uniform(0, 255, (16, 32)) > 128).astype(np.uint8) * 120 + 60
+    grey = np.kron(blocks, np.ones((16, 16), np.uint8))  # working size 512 x 256
+    specks = grey.copy()
+    rows, cols = rng.integers(0, 256, 600), rng.integers(0, 512, 600)  # a snowfall's density
+    specks[rows, cols] = 255
+    plain = OrbExtractor(W, H, n_features=3000, speck_min_contrast=0)
+    filtered = OrbExtractor(W, H, n_features=3000, speck_min_contrast=30)
+    n_structure = len(plain.extract(grey))
+    assert len(filtered.extract(grey)) == n_structure  # no specks: no corner lost
+    assert len(plain.extract(specks)) > 3 * n_structure
+    # what is left: dots within 4 px of another dot (a ring cannot tell them apart)
+    assert n_structure <= len(filtered.extract(specks)) < 1.5 * n_structure
 
 
 def observations(T_cam_vo, points, seed=0, noise_rad=0.0):

@@ -33,6 +33,13 @@ class FeatureConfig(StrictModel):
     median_blur_px: Literal[0, 3, 5] = Field(
         0, description="median filter before detection (0: none); removes specks (snowflakes)"
     )
+    speck_min_contrast: int = Field(
+        30,
+        ge=0,
+        le=255,
+        description="drop keypoints on isolated bright spots (snowflakes): the keypoint's grey "
+        "level exceeds every pixel 3-4 px around it by more than this (0: keep all)",
+    )
 
 
 class MatchConfig(StrictModel):

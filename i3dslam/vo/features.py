@@ -18,6 +18,17 @@ from .config import FeatureConfig
 _SEAM_PAD_PX = 32  # wrap-around padding so that corners on the seam u = 0 = W are found
 
 
+def _ring_kernel(r_in: float, r_out: float) -> np.ndarray:
+    """``uint8`` structuring element: the pixels at distance ``[r_in, r_out]`` from the centre."""
+    n = int(np.ceil(r_out))
+    yy, xx = np.mgrid[-n : n + 1, -n : n + 1]
+    dist = np.hypot(xx, yy)
+    return ((dist >= r_in) & (dist <= r_out)).astype(np.uint8)
+
+
+_SPECK_RING = _ring_kernel(3.0, 4.0)
+
+
 @dataclass
 class Features:
     """Keypoints of one frame.
@@ -79,9 +90,11 @@ class OrbExtractor:
         pole_mask_lat_deg: float = 65.0,
         bottom_mask_lat_deg: float = -45.0,
         median_blur_px: int = 0,
+        speck_min_contrast: int = 30,
     ) -> None:
         self.width, self.height = width, height
         self.median_blur_px = median_blur_px
+        self.speck_min_contrast = speck_min_contrast
         self.work_w = max(16, round(width * image_scale))
         self.work_h = max(8, round(height * image_scale))
         self.n_features = n_features
@@ -109,7 +122,10 @@ class OrbExtractor:
         padded = np.pad(grey, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), mode="wrap")
         # corners are found on the median-filtered frame (no specks), described on the frame
         detect_on = cv2.medianBlur(padded, self.median_blur_px) if self.median_blur_px else padded
-        keypoints = self._spread(self.orb.detect(detect_on, self.mask))
+        keypoints = self.orb.detect(detect_on, self.mask)
+        if self.speck_min_contrast:
+            keypoints = self._drop_specks(padded, keypoints)
+        keypoints = self._spread(keypoints)
         keypoints, desc = self.orb.compute(padded, keypoints)
         if desc is None or len(keypoints) == 0:
             empty = np.zeros((0, 2)), np.zeros((0, 3)), np.zeros((0, 32), np.uint8)
@@ -127,6 +143,22 @@ class OrbExtractor:
         _, std = cv2.meanStdDev(band)
         lap = cv2.Laplacian(band, cv2.CV_16S, ksize=1)
         return float(std[0, 0]), float(cv2.mean(cv2.convertScaleAbs(lap))[0])
+
+    def _drop_specks(self, grey: np.ndarray, keypoints: list) -> list:
+        """Keypoints that are not on an isolated bright spot: a falling flake is brighter
+        than all of its surroundings (the ring 3-4 px around it), while any real corner,
+        even a bright convex one, has part of that ring as bright as itself."""
+        if not keypoints:
+            return keypoints
+        # pyramid keypoints land up to a pixel off the spot: its peak is the 3x3 maximum
+        peak = cv2.dilate(grey, np.ones((3, 3), np.uint8))
+        ring_max = cv2.dilate(grey, _SPECK_RING)
+        uv = np.rint(cv2.KeyPoint_convert(keypoints)).astype(int)
+        u = np.clip(uv[:, 0], 0, grey.shape[1] - 1)
+        v = np.clip(uv[:, 1], 0, grey.shape[0] - 1)
+        excess = peak[v, u].astype(np.int16) - ring_max[v, u]
+        keep = np.flatnonzero(excess <= self.speck_min_contrast)
+        return [keypoints[i] for i in keep.tolist()]
 
     def _spread(self, keypoints: list) -> list:
         """Keep the strongest ``n_features``, at most a fair share per grid cell first."""
