@@ -33,10 +33,12 @@ def test_map_build_and_recall(tiny_campus, ckpt, tmp_path):
     assert result.exit_code == 0, result.output
     assert (tmp_path / "db.npz").is_file() and "keyframes (i3dloc)" in result.output
     result = runner.invoke(app, ["recall", "--data", str(tiny_campus), "--ckpt", str(ckpt),
-                                 "--out", str(tmp_path / "rec")])  # fmt: skip
+                                 "--out", str(tmp_path / "rec"),
+                                 "--rerank-weight", "3"])  # fmt: skip
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "rec" / "recall.json").read_text())
     assert report["method"] == "i3dloc" and "eval_00_night" in report["per_sequence"]
+    assert report["reranked"] == {"top_k": 10, "weight": 3.0}
     assert "recall@1%" in result.output
 
 

@@ -99,6 +99,9 @@ def recall(
     rerank_k: int = typer.Option(
         10, help="re-rank this many top candidates by range NCC (0: descriptor only, as the paper)"
     ),
+    rerank_weight: float = typer.Option(
+        2.0, help="re-ranking score: descriptor distance - this x NCC", min=0.0
+    ),
 ):
     """Place-recognition recall@1 / recall@1% of camera frames against the map database."""
     from ..dataset import Dataset
@@ -112,8 +115,8 @@ def recall(
         progress = RichProgress(bar)
         db = build_map_database(dataset, model, progress=progress,
                                 meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
+        rerank = RerankConfig(top_k=rerank_k, weight=rerank_weight)
         result = evaluate_recall(dataset, model, out, query_spacing, progress, database=db,
-                                 method=method or config.name,
-                                 rerank=RerankConfig(top_k=rerank_k))  # fmt: skip
+                                 method=method or config.name, rerank=rerank)  # fmt: skip
     console.print(recall_markdown(result), highlight=False)
     console.print(f"written to [bold]{out}[/bold]")
