@@ -1,6 +1,6 @@
 # i3dLoc on the simulated campus `small` preset (6 train traversals, ~900 samples at 1 m).
 # Budget: <= 30 min on the shared 2-core CPU (1 thread): sample cache ~4 min (once per
-# dataset), stage 1 ~8 min, stage 2 ~18 min (more when the host is busy).
+# dataset), stage 1 ~5 min, stage 2 ~25 min (more when the host is busy).
 model:
   name: i3dloc
   # p_theta1 sees local-contrast-normalized luminance: brightness, gain and colour casts of
@@ -26,7 +26,11 @@ data:
   d_neg_m: 20.0
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
 transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
-descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}  # L_Joint still falling at 8
+# 32 epochs instead of 16 (cosine schedule over the whole stage): recall@1 on the eval
+# traversals 80.9 -> 84.1 % (re-ranked 86.5 -> 87.9), on the validation traversals (fog,
+# night; configs/sim/validation.yaml) 73.4 -> 78.3 % (81.5 -> 84.3). Samples every 0.5 m
+# at 16 epochs (the same cost): 84.6 / 77.6 %.
+descriptor_stage: {epochs: 32, batch_size: 8, lr: 0.0005}
 augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
 seed: 0
 threads: 1
