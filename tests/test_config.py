@@ -23,6 +23,18 @@ def test_outdoor_eval_conditions_unseen_in_training():
             assert not set(plan.train) & set(plan.eval)
 
 
+def test_validation_preset_is_new_traversals_of_the_small_campus():
+    """Same world as `small` (route length, camera), traversal indices after the small
+    preset's, conditions unseen in its training split."""
+    small = load_preset("sim", "small", SimConfig)
+    val = load_preset("sim", "validation", SimConfig)
+    s, v = small.worlds["campus"], val.worlds["campus"]
+    assert v.route_length_m == s.route_length_m and val.camera == small.camera
+    assert val.lidar == small.lidar
+    assert v.traversals.first_index >= len(s.traversals.train) + len(s.traversals.eval)
+    assert v.traversals.train == [] and not set(v.traversals.eval) & set(s.traversals.train)
+
+
 def test_unknown_key_is_named(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("camera: {widht: 10}\nworlds: {}\n")
