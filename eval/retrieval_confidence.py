@@ -27,6 +27,7 @@ from i3dslam.dataset import Dataset
 from i3dslam.loc.config import RerankConfig
 from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.map_build import describe_sequence_images_and_ranges
+from i3dslam.loc.recall import can_rerank
 from i3dslam.loc.rerank import rerank
 from i3dslam.models import load_checkpoint
 from i3dslam.models.checkpoint import shipped_checkpoint
@@ -44,7 +45,7 @@ def query_rows(
     frames = np.arange(0, len(seq), every)
     desc, range_pred = describe_sequence_images_and_ranges(seq, model, frames)
     p_true = seq.poses_gt.positions_xyz[frames]
-    use_rerank = reranking.enabled and range_pred is not None and db.range_db is not None
+    use_rerank = can_rerank(db, range_pred, reranking)
     out = {}
     for mode, centers in (("global", None), ("gated", p_true + GATE_OFFSET_M)):
         radius = None if centers is None else GATE_RADIUS_M
