@@ -10,6 +10,7 @@ from i3dslam.train.augment import (
     empty_above_horizon,
     invert_structure,
     randomize_sky,
+    relight,
 )
 from i3dslam.train.config import AugmentConfig
 
@@ -70,3 +71,21 @@ def test_augmentation_is_seeded_and_in_range():
     assert a.dtype == np.float32 and a.shape == x.shape
     assert np.array_equal(a, b) and 0.0 <= a.min() and a.max() <= 1.0
     assert not np.array_equal(a, augment_images(x, ranges, cfg, np.random.default_rng(4)))
+
+
+def test_relighting_is_a_smooth_field_that_only_darkens():
+    x, _ = _batch(B=8, H=32, W=64)
+    cfg = AugmentConfig(relight_probability=1.0, max_pools=1)
+    out = relight(x, cfg, np.random.default_rng(6))
+    field = out / x  # the same field multiplies every channel
+    assert np.allclose(field[:, 0], field[:, 2], atol=1e-5)
+    assert field.min() >= 0.05 - 1e-6 and field.max() <= 1.0 + 1e-6
+    assert np.all(field.reshape(8, -1).std(axis=1) > 0.01)  # varies across the image
+    # smooth, across the seam too: no step between neighbouring columns, or between column
+    # 0 and W - 1, above the steepest slope of one pool (amplitude 1.5, sigma H / 20)
+    steepest = 1.5 / (32 / 20 * np.sqrt(np.e))
+    assert np.abs(np.diff(field[:, 0], axis=2)).max() <= steepest
+    assert np.abs(field[:, 0, :, 0] - field[:, 0, :, -1]).max() <= steepest
+    rng = np.random.default_rng(7)
+    assert relight(x, AugmentConfig(), rng) is x
+    assert rng.uniform() == np.random.default_rng(7).uniform()  # off: nothing drawn

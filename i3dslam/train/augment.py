@@ -3,6 +3,7 @@
     x = randomize_sky(x, empty, cfg, rng)    # what the map cannot see gets a random look
     x = invert_structure(x, empty, cfg, rng) # facades: dark panes by day, lit ones at night
     x = add_point_lights(x, empty, cfg, rng) # lit windows, lamp heads: bright specks
+    x = relight(x, cfg, rng)                 # lamp pools, shadows: light that varies in space
     x = photometric_jitter(x, cfg, rng)      # brightness, gamma, colour gain, contrast, noise
 
 The sky (and whatever lies beyond the projection's cut-off range) has no counterpart in a
@@ -11,6 +12,11 @@ sun the descriptor may latch onto. At night it is flat and dark and the skyline 
 flips sign. ``randomize_sky`` replaces the pixels above the horizon that have no return in
 the paired projection with a random flat or graded level, darker or brighter than the scene,
 so that only the silhouette is left to learn from.
+
+The fixed local-contrast normalization in front of the image encoder removes brightness that
+is uniform over a few pixels, but not light that changes across the image: at night the
+ground is bright under the lamps and black between them, by a low sun half a facade lies in
+shadow. ``relight`` multiplies an image by a random smooth field of such pools.
 """
 
 from __future__ import annotations
@@ -84,6 +90,31 @@ def add_point_lights(
     return out
 
 
+def relight(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
+    """Images ``[B, 3, H, W]`` in [0, 1]: with ``cfg.relight_probability`` per image, times
+    ``ambient + sum_k a_k exp(-d_k^2 / 2 s_k^2)`` (clipped to [0, 1]): 1 to
+    ``cfg.max_pools`` Gaussian pools of light, ``d_k`` the pixel distance to pool ``k``'s
+    centre, wrapping across the seam; ambient in [0.05, 0.6], a_k in [0.5, 1.5], s_k in
+    [H / 20, H / 4]. Draws nothing from ``rng`` when the probability is 0."""
+    if cfg.relight_probability <= 0:
+        return x
+    B, _, H, W = x.shape
+    on = rng.uniform(size=B) < cfg.relight_probability
+    K = cfg.max_pools
+    ambient = rng.uniform(0.05, 0.6, B)
+    active = np.arange(K)[None, :] < rng.integers(1, K + 1, B)[:, None]  # [B, K]
+    amp = np.where(active, rng.uniform(0.5, 1.5, (B, K)), 0.0)
+    sigma = rng.uniform(H / 20, H / 4, (B, K))
+    rows, cols = rng.uniform(0, H, (B, K)), rng.uniform(0, W, (B, K))
+    dv = np.arange(H)[None, None, :, None] - rows[:, :, None, None]  # [B, K, H, 1]
+    du = np.arange(W)[None, None, None, :] - cols[:, :, None, None]  # [B, K, 1, W]
+    du = (du + W / 2) % W - W / 2  # the seam: column 0 neighbours column W - 1
+    pools = amp[:, :, None, None] * np.exp(-(dv**2 + du**2) / (2 * sigma[:, :, None, None] ** 2))
+    field = np.clip(ambient[:, None, None] + pools.sum(axis=1), 0.0, 1.0)  # [B, H, W]
+    field = np.where(on[:, None, None], field, 1.0)
+    return (x * field[:, None]).astype(np.float32)
+
+
 def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
     """Jitter images ``[B, 3, H, W]`` float32 in [0, 1] (see ``AugmentConfig``)."""
     B = len(x)
@@ -110,4 +141,5 @@ def augment_images(
     x = randomize_sky(x, empty, cfg, rng)
     x = invert_structure(x, empty, cfg, rng)
     x = add_point_lights(x, empty, cfg, rng)
+    x = relight(x, cfg, rng)
     return photometric_jitter(x, cfg, rng)

@@ -76,7 +76,8 @@ class StageConfig(StrictModel):
 
 class AugmentConfig(StrictModel):
     """Appearance augmentation of training images (so that unseen conditions, e.g. night,
-    are less far from the training ones): random sky, point lights, then photometric jitter
+    are less far from the training ones): random sky, point lights, pools of light and
+    shadow, then photometric jitter
     ``x' = clip(b g_c mix(x, c)^gamma + noise)`` (``i3dslam/train/augment.py``)."""
 
     enabled: bool = False
@@ -98,6 +99,10 @@ class AugmentConfig(StrictModel):
     )
     lights_probability: float = Field(0.0, ge=0, le=1, description="share given bright specks")
     max_lights: int = Field(24, ge=1, description="at most this many specks per image")
+    relight_probability: float = Field(
+        0.0, ge=0, le=1, description="share multiplied by a smooth field of light pools"
+    )
+    max_pools: int = Field(4, ge=1, description="at most this many pools of light per image")
 
 
 class TrainConfig(StrictModel):
