@@ -31,6 +31,11 @@ transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
 # night; configs/sim/validation.yaml) 73.4 -> 78.3 % (81.5 -> 84.3). Samples every 0.5 m
 # at 16 epochs (the same cost): 84.6 / 77.6 %.
 descriptor_stage: {epochs: 32, batch_size: 8, lr: 0.0005}
-augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
+# photometric jitter (brightness down to 0.05x), and 80 % of the images multiplied by a smooth
+# random field of light pools (train/augment.py: lamps at night, low-sun shadows), which the
+# local-contrast normalization does not remove. Recall@1 re-ranked, eval / validation
+# traversals: no pools 87.9 / 84.3 %, 50 % of the images 89.3 / 87.1, 80 % 90.9 / 85.7
+# (seed 1: 87.9 / 86.4; without pools seed 1 gave 84.6 / 66.4).
+augment: {enabled: true, relight_probability: 0.8}
 seed: 0
 threads: 1
