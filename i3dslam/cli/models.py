@@ -11,11 +11,14 @@ from pathlib import Path
 import typer
 
 from ..errors import ConfigError
+from ..loc.config import RerankConfig
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
 # The same names as i3dslam.models.checkpoint.SHIPPED_METHODS (not imported: keeps torch
 # out of CLI start-up).
 SHIPPED_METHODS = ("i3dloc", "netvlad", "twobranch", "i3dnet")
+
+_RERANK_DEFAULT = RerankConfig()  # the CLI's defaults are the config's
 
 map_app = typer.Typer(no_args_is_help=True, help="Map database commands.")
 app.add_typer(map_app, name="map")
@@ -97,15 +100,15 @@ def recall(
     query_spacing: float = typer.Option(1.0, help="one query per this much walking (m)"),
     device: str = typer.Option("cpu", help="cpu or cuda"),
     rerank_k: int = typer.Option(
-        10, help="re-rank this many top candidates by range NCC (0: descriptor only, as the paper)"
+        _RERANK_DEFAULT.top_k,
+        help="re-rank this many top candidates by range NCC (0: descriptor only, as the paper)",
     ),
     rerank_weight: float = typer.Option(
-        2.0, help="re-ranking score: descriptor distance - this x NCC", min=0.0
+        _RERANK_DEFAULT.weight, help="re-ranking score: descriptor distance - this x NCC", min=0.0
     ),
 ):
     """Place-recognition recall@1 / recall@1% of camera frames against the map database."""
     from ..dataset import Dataset
-    from ..loc.config import RerankConfig
     from ..loc.map_build import build_map_database
     from ..loc.recall_eval import evaluate_recall, recall_markdown
 
