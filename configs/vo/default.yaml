@@ -19,9 +19,10 @@ features:
   median_blur_px: 0
   # Keypoints on an isolated bright spot (brighter by this many grey levels than every pixel
   # 3-4 px around it: a falling flake; a real corner, even a bright one, has part of that
-  # ring as bright) are dropped before the grid spread. Snow: keyframes 312 -> 241, RPE
-  # 1.36 -> 1.07 %/10 m; < 1 % of the keypoints of the other conditions go; mean RPE over
-  # the nine campus_small traversals 1.54 -> 1.50 % (eval/bench_vo.py, session 5). 0: off.
+  # ring as bright) are dropped before the grid spread. Snow: keyframes 314 -> 241, RPE
+  # 1.13 -> 1.07 %/10 m; < 1 % of the keypoints of the other conditions go; mean RPE over
+  # the nine campus_small traversals 1.58 -> 1.50 % (eval/bench_vo.py, session 5, off -> on
+  # on the same code). 0: off.
   speck_min_contrast: 30
 quality:                  # frames rejected before tracking (reported LOST with the reason)
   min_contrast: 3.0       # std of grey levels: black, white and fogged-out frames fall below
