@@ -7,7 +7,7 @@ import pytest
 from i3dslam.geometry import invert_pose, make_pose, transform_points
 from i3dslam.vo.config import KeyframeConfig, RefineConfig
 from i3dslam.vo.features import Features
-from i3dslam.vo.keyframes import KeyframeInserter
+from i3dslam.vo.keyframes import KeyframeInserter, _lowest_layer
 from i3dslam.vo.local_map import LocalMap, MapKeyframe
 from i3dslam.vo.results import Keyframe
 
@@ -83,3 +83,16 @@ def test_two_view_points_stay_out_of_the_ba_and_observation_counts_follow():
     assert np.array_equal(local_map.positions_vo[young], before)
     assert (local_map.n_obs[30:35] == len(local_map.keyframes) - 1).all()
     assert (local_map.n_obs[35 : len(points)] == len(local_map.keyframes)).all()
+
+
+def test_lowest_layer_finds_the_ground_below_points_on_low_objects():
+    """Heights of 'ground' points (camera 1.6 above the ground): 60 % true ground (noise
+    2 %), 40 % on benches, hedges and wall feet 0.2-0.8 m above it. Their median sits
+    above the ground; the layer estimate lands on the ground itself."""
+    rng = np.random.default_rng(3)
+    ground = 1.6 * (1 + 0.02 * rng.standard_normal(600))
+    objects = 1.6 - rng.uniform(0.2, 0.8, 400)
+    heights = np.r_[ground, objects]
+    assert abs(np.median(heights) - 1.6) > 0.015 * 1.6
+    assert _lowest_layer(heights, 0.1) == pytest.approx(1.6, rel=0.005)
+    assert _lowest_layer(ground, 0.1) == pytest.approx(1.6, rel=0.005)

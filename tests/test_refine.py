@@ -57,14 +57,11 @@ def test_bundle_adjust_accepts_shuffled_observations_and_reports_them_in_order()
     assert np.allclose(free, free.T) and np.linalg.eigvalsh(free).min() > 0
 
 
-def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
-    """Cameras 1.6 m above ground points (VO frame z up) walking along x; with one camera
-    fixed the bearings leave the scale free. Everything but the fixed camera scaled by 1.2
-    about it fits the bearings exactly; the camera-height residuals bring it back."""
-    rng = np.random.default_rng(4)
-    ground = np.c_[rng.uniform(-10, 15, (300, 2)), np.zeros(300)]
-    walls = np.c_[rng.uniform(-10, 15, 200), rng.choice([-8.0, 8.0], 200), rng.uniform(0, 6, 200)]
-    points = np.r_[ground, walls]
+def scaled_walk(points):
+    """Six upright cameras 1.6 m above the ground (VO frame z up) 1 m apart along x, seeing
+    ``points`` ``[N, 3]``; returns the start state ``(T0, X0)``, the scene scaled 1.2 times
+    about camera 0 (held fixed), which fits the bearings exactly, the BA arguments after it,
+    and the observations' point ids."""
     # COLMAP camera frame (x right, y down, z forward) looking along +x, upright: up = -y
     R_cam_vo = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
     T = np.stack([make_pose(R_cam_vo, -R_cam_vo @ [x, 0.0, 1.6]) for x in np.arange(6.0)])
@@ -76,7 +73,20 @@ def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
     T0[0] = T[0]
     T0[0, :3, 3] = -R_cam_vo @ [0.0, 0.0, 1.2 * 1.6]  # ...camera 0 included (held fixed)
     fixed = np.arange(len(T)) == 0
-    args = (cams, pids, bearings, fixed, 0.02, 0.005, 10)
+    return T0, X0, (cams, pids, bearings, fixed, 0.02, 0.005, 10), pids
+
+
+def walls(rng, n=200):
+    return np.c_[rng.uniform(-10, 15, n), rng.choice([-8.0, 8.0], n), rng.uniform(0, 6, n)]
+
+
+def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
+    """Cameras 1.6 m above ground points (VO frame z up) walking along x; with one camera
+    fixed the bearings leave the scale free. Everything but the fixed camera scaled by 1.2
+    about it fits the bearings exactly; the camera-height residuals bring it back."""
+    rng = np.random.default_rng(4)
+    ground = np.c_[rng.uniform(-10, 15, (300, 2)), np.zeros(300)]
+    T0, X0, args, pids = scaled_walk(np.r_[ground, walls(rng)])
     free = bundle_adjust(T0, X0, *args)
     c = np.stack([-Tk[:3, :3].T @ Tk[:3, 3] for Tk in free.T_cam_vo])
     assert np.allclose(c[:, 0], 1.2 * np.arange(6.0), atol=1e-3)  # the bearings are content
@@ -92,3 +102,24 @@ def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
     c = np.stack([-Tk[:3, :3].T @ Tk[:3, 3] for Tk in fixed_scale.T_cam_vo])
     steps = np.diff(c[1:, 0])
     assert np.allclose(steps, 1.0, atol=0.02), steps
+
+
+def test_ground_gate_ignores_points_on_low_objects():
+    """As above, but a third of the 'ground' points lie on objects 0.5 m high (benches,
+    hedges: below the horizon, above the ground). Held at the median of that mixed set the
+    scale comes out too large; with the gate 1 sigma above the ground they drop out."""
+    rng = np.random.default_rng(5)
+    ground = np.c_[rng.uniform(-10, 15, (300, 2)), np.zeros(300)]
+    benches = np.c_[rng.uniform(-10, 15, (150, 2)), np.full(150, 0.5)]
+    T0, X0, args, pids = scaled_walk(np.r_[ground, benches, walls(rng)])
+    is_ground = pids < len(ground) + len(benches)
+    up = np.array([0.0, 0.0, 1.0])
+
+    def steps(gate_above):
+        height = GroundConstraint(is_ground, up, 1.6, 0.16, 1e-4, gate_above)
+        result = bundle_adjust(T0, X0, *args, ground=height)
+        c = np.stack([-Tk[:3, :3].T @ Tk[:3, 3] for Tk in result.T_cam_vo])
+        return np.diff(c[1:, 0])
+
+    assert np.all(steps(4.0) > 1.01)  # the benches pull the ground up: scale too large
+    assert np.allclose(steps(1.0), 1.0, atol=0.003)

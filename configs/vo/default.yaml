@@ -73,3 +73,10 @@ refine:                   # local bundle adjustment, on keyframes only
   ground_height_sigma: 0.1      # per ground point, relative to the height
   ground_min_depression_deg: 8  # points this far below the horizon count as ground
   ground_start_keyframes: 10    # keyframes whose ground points fix the segment's height
+  # 'Ground' points more than this many sigma above the ground are on low objects (kerbs,
+  # benches, hedges, wall feet below the horizon) and are left out; the height is that of
+  # the lowest dense layer. RPE %/10 m over the nine campus_small traversals and four
+  # held-out day ones (data/campus_vo_val, seed 1), 4 (off) -> 1: mean 1.49 -> 1.44, worst
+  # 2.28 -> 1.95 (sunny_morning 2.11 -> 1.21); 0.75: mean 1.47, worst 2.04 (autumn); 1.5
+  # put sunny_morning at 3.91 %. Single traversals still move by ~0.5 under such changes.
+  ground_gate_above_sigma: 1.0

@@ -125,7 +125,9 @@ class RefineConfig(StrictModel):
 
     # A camera carried upright at a constant height over locally flat ground: the BA holds
     # its height above the ground points it sees (below ground_min_depression_deg) at the
-    # value measured over the segment's first ground_start_keyframes keyframes.
+    # value measured over the segment's first ground_start_keyframes keyframes. Points
+    # more than ground_gate_above_sigma sigma above that ground (on low objects) are left
+    # out, there and in every BA after.
     ground_height_sigma: float | None = Field(
         0.1, gt=0, description="per ground point, relative to the height (null: no constraint)"
     )
@@ -134,6 +136,9 @@ class RefineConfig(StrictModel):
     )
     ground_start_keyframes: int = Field(
         10, ge=3, description="keyframes whose ground points fix the segment's height"
+    )
+    ground_gate_above_sigma: float = Field(
+        1.0, gt=0, description="'ground' points this many sigma above the ground are ignored"
     )
 
     @model_validator(mode="after")

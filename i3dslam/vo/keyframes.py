@@ -43,6 +43,7 @@ class KeyframeInserter:
         self.ground_sigma = refine.ground_height_sigma
         self.ground_sin = np.sin(np.radians(refine.ground_min_depression_deg))
         self.ground_start = refine.ground_start_keyframes
+        self.ground_gate_above = refine.ground_gate_above_sigma
         self.max_error_rad, self.huber_rad = max_error_rad, huber_rad
 
     def insert(self, local_map: LocalMap, kf: MapKeyframe, keyframes: list[Keyframe]) -> None:
@@ -155,7 +156,8 @@ class KeyframeInserter:
     def _ground(self, local_map: LocalMap, cameras, cams, pids, bearings):
         """The camera-height constraint of this BA (None while the segment's height is not
         known yet, or when disabled): observations ``[O]`` looking at least the configured
-        angle below the horizon, the cameras' mean up axis as the VO frame's up."""
+        angle below the horizon, the cameras' mean up axis as the VO frame's up. The height
+        is that of the lowest dense layer of those points: the ground under the low objects."""
         if self.ground_sigma is None or len(cameras) < 3:
             return None
         R = np.stack([kf.T_cam_vo[:3, :3] for kf in cameras])  # R_cam_vo
@@ -171,7 +173,22 @@ class KeyframeInserter:
             h = h[h > 0]
             if len(h) < 50:
                 return None
-            local_map.ground_height = float(np.median(h))
+            local_map.ground_height = _lowest_layer(h, self.ground_gate_above * self.ground_sigma)
             log.debug("segment camera height: %.3f VO units", local_map.ground_height)
         h = local_map.ground_height
-        return GroundConstraint(is_ground, up_vo, h, self.ground_sigma * h, self.huber_rad**2)
+        return GroundConstraint(
+            is_ground, up_vo, h, self.ground_sigma * h, self.huber_rad**2, self.ground_gate_above
+        )
+
+
+def _lowest_layer(heights: np.ndarray, rel_width: float, rounds: int = 8) -> float:
+    """The height of the lowest dense layer of 'ground' points ``heights`` ``[N]`` (> 0),
+    the mode of ground points below points on low objects: from the upper quartile, the
+    median of those within ``rel_width`` of the current value, repeated (a mean shift)."""
+    layer = float(np.quantile(heights, 0.75))
+    for _ in range(rounds):
+        near = np.abs(heights - layer) < rel_width * layer
+        if near.sum() < 10:
+            break
+        layer = float(np.median(heights[near]))
+    return layer

@@ -143,14 +143,17 @@ def refine_pose(
 class GroundConstraint:
     """Ground observations ``is_ground`` ``[O]`` (bool, in the BA's observation order), the
     VO frame's unit ``up_vo`` ``[3]``, the camera ``height`` above them (VO units) and its
-    per-observation ``sigma`` (VO units); residuals beyond ``4 sigma`` (kerbs, benches, car
-    roofs) are ignored, and ``weight`` scales them into the angular residuals' units."""
+    per-observation ``sigma`` (VO units); residuals beyond ``4 sigma`` are ignored, and so
+    are points more than ``gate_above`` sigma *above* the ground (on kerbs, benches, hedges,
+    wall feet: below the horizon, not ground; the ground is the lowest surface, so nothing
+    real lies far below it). ``weight`` scales the residuals into the angular ones' units."""
 
     is_ground: np.ndarray
     up_vo: np.ndarray
     height: float
     sigma: float
     weight: float
+    gate_above: float = 4.0
 
 
 @dataclass
@@ -298,14 +301,15 @@ def bundle_adjust(
 
 def _ground_terms(ground: GroundConstraint | None, g_obs, R, p_cam):
     """Ground residuals ``[G]``, the up axis in each observing camera ``u = R_k up`` ``[G, 3]``
-    and IRLS weights ``[G]`` (Huber at 2 sigma, zero beyond 4 sigma); None without ground."""
+    and IRLS weights ``[G]`` (Huber at 2 sigma, zero beyond 4 sigma or ``gate_above`` sigma
+    above the ground); None without ground."""
     if ground is None or not len(g_obs):
         return None
     u = np.einsum("nij,j->ni", R[g_obs], ground.up_vo)
     r_g = -np.einsum("ni,ni->n", u, p_cam[g_obs]) - ground.height  # up . (c - X) - h
     n = np.abs(r_g) / ground.sigma
     w_g = ground.weight / ground.sigma**2 * np.where(n <= 2.0, 1.0, 2.0 / np.maximum(n, 1e-12))
-    return r_g, u, w_g * (n < 4.0)
+    return r_g, u, w_g * (n < 4.0) * (r_g > -ground.gate_above * ground.sigma)
 
 
 def _csr_pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
