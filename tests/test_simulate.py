@@ -1,11 +1,17 @@
 import hashlib
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from i3dslam.config import save_config
 from i3dslam.dataset import Dataset
 from i3dslam.errors import DataError, SimulationError
 from i3dslam.sim.simulate import derive_seed, simulate
+
+I3DSLAM = Path(sys.executable).parent / "i3dslam"
 
 
 def digest(root):
@@ -38,6 +44,29 @@ def test_traversals_go_both_ways(tiny_campus):
 def test_same_seed_same_bytes(tiny_campus, tiny_config, tmp_path):
     again = simulate("campus", tiny_config, 0, tmp_path / "again")
     assert digest(again) == digest(tiny_campus)
+
+
+def test_render_workers_give_the_same_bytes_and_exit_quietly(tiny_config, tmp_path):
+    """Two render processes write what one writes; when they are done they exit without
+    the stack trace pycolmap's signal handler prints if the pool kills them (the CLI
+    imports pycolmap, so its workers do too)."""
+    campus = tiny_config.worlds["campus"]
+    one_traversal = campus.traversals.model_copy(update={"train": [], "eval": ["overcast"]})
+    config = tiny_config.model_copy(
+        update={
+            "max_frames_per_traversal": 4,
+            "worlds": {"campus": campus.model_copy(update={"traversals": one_traversal})},
+        }
+    )
+    one = digest(simulate("campus", config, 0, tmp_path / "one"))
+    save_config(config.model_copy(update={"workers": 2}), tmp_path / "two.yaml")
+    cmd = [str(I3DSLAM), "sim", "--world", "campus", "--preset", str(tmp_path / "two.yaml")]
+    run = subprocess.run([*cmd, "--out", str(tmp_path / "two")], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert "SIGTERM" not in run.stderr and "Aborted" not in run.stderr
+    two = digest(tmp_path / "two")
+    two.pop("sim_config.yaml"), one.pop("sim_config.yaml")  # they differ in `workers`
+    assert two == one
 
 
 def test_other_seed_other_world(tiny_config, tmp_path):

@@ -154,6 +154,10 @@ def render_traversal(
         with ctx.Pool(workers, initializer=_init_worker, initargs=init_args) as pool:
             for _ in pool.imap_unordered(_render_frame, range(len(traj)), chunksize=4):
                 advance(1)
+            # Let the workers exit on their own: the pool's exit would SIGTERM them, and
+            # pycolmap's signal handler (imported with the package) prints a stack trace.
+            pool.close()
+            pool.join()
     return traj
 
 
