@@ -35,6 +35,18 @@ def test_validation_preset_is_new_traversals_of_the_small_campus():
     assert v.traversals.train == [] and not set(v.traversals.eval) & set(s.traversals.train)
 
 
+def test_vo_validation_preset_is_the_small_campus_setup_in_daylight():
+    """Held-out VO traversals: the small preset's camera, LiDAR and route length (with
+    another seed, another world), day conditions only (the VO target's)."""
+    small = load_preset("sim", "small", SimConfig)
+    vo_val = load_preset("sim", "vo_validation", SimConfig)
+    assert vo_val.camera == small.camera and vo_val.lidar == small.lidar
+    campus = vo_val.worlds["campus"]
+    assert campus.route_length_m == small.worlds["campus"].route_length_m
+    conditions = campus.traversals.train + campus.traversals.eval
+    assert conditions and not {"night", "fog"} & set(conditions)
+
+
 def test_unknown_key_is_named(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("camera: {widht: 10}\nworlds: {}\n")
