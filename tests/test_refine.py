@@ -60,8 +60,8 @@ def test_bundle_adjust_accepts_shuffled_observations_and_reports_them_in_order()
 def scaled_walk(points):
     """Six upright cameras 1.6 m above the ground (VO frame z up) 1 m apart along x, seeing
     ``points`` ``[N, 3]``; returns the start state ``(T0, X0)``, the scene scaled 1.2 times
-    about camera 0 (held fixed), which fits the bearings exactly, the BA arguments after it,
-    and the observations' point ids."""
+    about camera 0 (held fixed), which fits the bearings exactly, and the BA arguments after
+    it (the observations' point ids second)."""
     # COLMAP camera frame (x right, y down, z forward) looking along +x, upright: up = -y
     R_cam_vo = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
     T = np.stack([make_pose(R_cam_vo, -R_cam_vo @ [x, 0.0, 1.6]) for x in np.arange(6.0)])
@@ -73,7 +73,7 @@ def scaled_walk(points):
     T0[0] = T[0]
     T0[0, :3, 3] = -R_cam_vo @ [0.0, 0.0, 1.2 * 1.6]  # ...camera 0 included (held fixed)
     fixed = np.arange(len(T)) == 0
-    return T0, X0, (cams, pids, bearings, fixed, 0.02, 0.005, 10), pids
+    return T0, X0, (cams, pids, bearings, fixed, 0.02, 0.005, 10)
 
 
 def walls(rng, n=200):
@@ -86,7 +86,8 @@ def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
     about it fits the bearings exactly; the camera-height residuals bring it back."""
     rng = np.random.default_rng(4)
     ground = np.c_[rng.uniform(-10, 15, (300, 2)), np.zeros(300)]
-    T0, X0, args, pids = scaled_walk(np.r_[ground, walls(rng)])
+    T0, X0, args = scaled_walk(np.r_[ground, walls(rng)])
+    pids = args[1]
     free = bundle_adjust(T0, X0, *args)
     c = np.stack([-Tk[:3, :3].T @ Tk[:3, 3] for Tk in free.T_cam_vo])
     assert np.allclose(c[:, 0], 1.2 * np.arange(6.0), atol=1e-3)  # the bearings are content
@@ -106,13 +107,13 @@ def test_ground_constraint_restores_a_scale_the_bearings_cannot_see():
 
 def test_ground_gate_ignores_points_on_low_objects():
     """As above, but a third of the 'ground' points lie on objects 0.5 m high (benches,
-    hedges: below the horizon, above the ground). Held at the median of that mixed set the
-    scale comes out too large; with the gate 1 sigma above the ground they drop out."""
+    hedges: below the horizon, above the ground). Held to that mixed set (Huber, 4 sigma
+    cut) the scale comes out too large; with the gate 1 sigma above the ground they drop out."""
     rng = np.random.default_rng(5)
     ground = np.c_[rng.uniform(-10, 15, (300, 2)), np.zeros(300)]
     benches = np.c_[rng.uniform(-10, 15, (150, 2)), np.full(150, 0.5)]
-    T0, X0, args, pids = scaled_walk(np.r_[ground, benches, walls(rng)])
-    is_ground = pids < len(ground) + len(benches)
+    T0, X0, args = scaled_walk(np.r_[ground, benches, walls(rng)])
+    is_ground = args[1] < len(ground) + len(benches)
     up = np.array([0.0, 0.0, 1.0])
 
     def steps(gate_above):
