@@ -2,13 +2,15 @@
 # Large-scale 8 (6 / 2), Multistory 8 (6 / 2). Eval conditions are unseen in training
 # outdoors; indoors only day and night exist, so both appear in both splits.
 camera:
-  width: 1024
-  height: 512
-  rate_hz: 10.0
+  width: 1024                 # equirect image width (px)
+  height: 512                 # image height (px), width / 2
+  rate_hz: 10.0               # camera frame rate
 lidar:
-  scan_spacing_m: 1.0
-  voxel_size_m: 0.1
-workers: 2
+  scan_spacing_m: 1.0         # one LiDAR scan accumulated per this much of the mapping route
+  voxel_size_m: 0.1           # voxel size of map/map.pcd
+workers: 2                    # render processes
+# per world: route length (m) and the conditions of its train / eval traversals,
+# one traversal per entry
 worlds:
   campus:
     route_length_m: 300

@@ -1,14 +1,16 @@
 # Seconds-scale worlds for tests and CI: low resolution, short routes, few frames.
 camera:
-  width: 256
-  height: 128
-  rate_hz: 5.0
+  width: 256                  # equirect image width (px)
+  height: 128                 # image height (px), width / 2
+  rate_hz: 5.0                # camera frame rate
 lidar:
-  azimuth_resolution_deg: 0.4
-  scan_spacing_m: 2.0
-  voxel_size_m: 0.2
-max_frames_per_traversal: 40
-workers: 1
+  azimuth_resolution_deg: 0.4  # LiDAR horizontal step
+  scan_spacing_m: 2.0         # one LiDAR scan accumulated per this much of the mapping route
+  voxel_size_m: 0.2           # voxel size of map/map.pcd
+max_frames_per_traversal: 40  # cut each traversal to this many frames
+workers: 1                    # render processes
+# per world: route length (m) and the conditions of its train / eval traversals,
+# one traversal per entry
 worlds:
   campus:
     route_length_m: 40
