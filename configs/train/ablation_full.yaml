@@ -1,29 +1,27 @@
-# Ablation of i3dLoc (transfer terms: the full L_Transfer = L_Recon + L_GAN + L_M + condition CE,
-# as the paper) on the simulated campus `small` preset (6 train traversals, ~900 samples at 1 m).
-# Budget: <= 30 min on the shared 2-core CPU (1 thread): sample cache ~4 min (once per
-# dataset), stage 1 ~8 min, stage 2 ~18 min (more when the host is busy).
+# Ablation of i3dLoc on the campus `small` preset: the full L_Transfer (L_Recon + L_GAN +
+# L_M + condition CE, as the paper); otherwise as i3dloc_small.yaml, but with 16 descriptor
+# epochs and no relighting. About 20 min on 2 CPU cores (1 thread).
+# Measurements: docs/experiments.md.
 model:
   name: i3dloc
-  # p_theta1 sees local-contrast-normalized luminance: brightness, gain and colour casts of
-  # unseen conditions are gone before the network (64x64 NCC to sunny_noon, same poses:
-  # winter 0.26 -> 0.84, dusk 0.27 -> 0.80, night 0.58 -> 0.70 raw -> normalized)
+  # the image encoder sees luminance divided by its local standard deviation
   transfer: {input_norm: local_contrast}  # as i3dloc_small: only the transfer terms differ
   # transfer, spherical CNN (8/16/32 channels, lmax 24/16/8) and NetVLAD (16 clusters,
   # D = 512): the ModelConfig defaults
 loss:
-  transfer_terms: full
-  # pix2pix-like balance: with weight_gan 1 the LSGAN term swamped the L1 range term
-  # (range L1 stuck at 0.10 vs 0.04 in 300-400 steps on 2 campus traversals)
-  weight_recon_range: 5.0
-  weight_gan: 0.02
+  transfer_terms: full           # L_Transfer terms: L_Recon + L_GAN + L_M + condition CE
+  weight_recon_range: 5.0        # weight of the supervised range L1 |y_hat - y|
+  weight_gan: 0.02               # weight of the LSGAN term (pix2pix-like balance)
 data:
-  sample_spacing_m: 1.0
-  rotation_step_deg: 30
-  d_pos_m: 5.0
-  d_neg_m: 20.0
+  sample_spacing_m: 1.0          # one training sample per this much walking
+  rotation_step_deg: 30          # yaw rotations of each sample cached, in this step
+  d_pos_m: 5.0                   # positives: other traversals within this distance
+  d_neg_m: 20.0                  # negatives: samples farther than this
+# per tuple: rotated anchors, positives, negatives; hard mining draws half the negatives
+# from the hard_pool nearest in descriptor space
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10}
-transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}
-descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}  # L_Joint still falling at 8
-augment: {enabled: true}  # photometric jitter (brightness down to 0.05x): helps night and snow
-seed: 0
-threads: 1
+transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}  # stage 1
+descriptor_stage: {epochs: 16, batch_size: 8, lr: 0.0005}  # stage 2, cosine lr schedule
+augment: {enabled: true}         # photometric jitter (brightness down to 0.05x)
+seed: 0                          # model initialization and sampling
+threads: 1                       # torch CPU threads
