@@ -22,9 +22,10 @@ WorldName = Literal["campus", "largescale", "multistory"]
 
 
 class StrictModel(BaseModel):
-    """Base of all config models: unknown keys are errors, values are immutable."""
+    """Base of all config models: unknown keys are errors, values are immutable, and every
+    float is finite (``.nan`` / ``.inf`` never reach a computation or a file)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # --------------------------------------------------------------------------- simulator
@@ -118,19 +119,45 @@ def load_config(path: str | Path, model: type[ConfigT]) -> ConfigT:
     if not path.is_file():
         raise ConfigError(f"{path}: config file not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        raise ConfigError(f"{path}: not valid YAML ({yaml_error_text(exc)})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of keys at the top level")
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(p) for p in err["loc"]) or "<root>"
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
-        more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-        raise ConfigError(f"{path}: {key}: {msg}{more}") from None
+        raise ConfigError(f"{path}: {validation_error_text(exc)}") from None
+
+
+def yaml_error_text(exc: yaml.YAMLError) -> str:
+    """One line for a YAML error: the problem and its line/column (PyYAML spans lines)."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return f"{where}{problem}"
+
+
+def validation_error_text(exc: ValidationError, flags: dict[str, str] | None = None) -> str:
+    """``key: message`` of a pydantic error's first entry (``flags`` renames top-level keys,
+    e.g. to the command-line option that set them), with the count of further entries."""
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"]) or "<root>"
+    key = (flags or {}).get(key, key)
+    msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"]
+    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    return f"{key}: {msg}{more}"
+
+
+def config_from_options(model: type[ConfigT], flags: dict[str, str], **values) -> ConfigT:
+    """``model(**values)`` for values given on the command line; a bad one is a
+    ``ConfigError`` naming its option (``flags``: field name -> option, e.g. ``--rerank-k``)."""
+    try:
+        return model(**values)
+    except ValidationError as exc:
+        raise ConfigError(validation_error_text(exc, flags)) from None
 
 
 def load_preset(stage: str, name_or_path: str | Path, model: type[ConfigT]) -> ConfigT:

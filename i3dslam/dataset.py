@@ -75,7 +75,7 @@ def _read_yaml(path: Path, model: type[StrictModel]) -> Any:
     try:
         data = yaml.safe_load(path.read_text())
         return model.model_validate(data if data is not None else {})
-    except yaml.YAMLError as exc:
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: not valid YAML ({exc})") from None
     except ValidationError as exc:
         err = exc.errors()[0]

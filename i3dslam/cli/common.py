@@ -13,6 +13,7 @@ from collections.abc import Callable
 import typer
 from rich.console import Console
 from rich.logging import RichHandler
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeRemainingColumn
 from rich.progress import Progress as RichProgressBar
 
@@ -49,16 +50,30 @@ def progress_bar() -> RichProgressBar:
     )
 
 
+def one_line(text: str) -> str:
+    """Lines of a message joined into one (messages of libraries may span several)."""
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _fail(message: str) -> typer.Exit:
+    err_console.print(f"[bold red]error:[/bold red] {one_line(message)}", highlight=False,
+                      markup=True, soft_wrap=True)  # fmt: skip
+    return typer.Exit(1)
+
+
 def handle_errors(command: Callable) -> Callable:
-    """Known errors -> one line and exit code 1; Ctrl-C -> exit code 130."""
+    """Known errors, and files that cannot be read or written -> one line and exit code 1;
+    Ctrl-C -> exit code 130."""
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
         try:
             return command(*args, **kwargs)
         except I3dslamError as exc:
-            err_console.print(f"[bold red]error:[/bold red] {exc}", highlight=False)
-            raise typer.Exit(1) from None
+            raise _fail(escape(str(exc))) from None
+        except OSError as exc:  # disk full, permissions, a path that vanished mid-run
+            where = f"{exc.filename}: " if exc.filename else ""
+            raise _fail(escape(f"{where}{exc.strerror or exc}")) from None
         except KeyboardInterrupt:
             err_console.print("[yellow]interrupted[/yellow]")
             raise typer.Exit(130) from None

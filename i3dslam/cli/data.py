@@ -43,12 +43,13 @@ def sim(
         raise typer.BadParameter("--world and --out are required (or --list-conditions)")
     if world not in WORLD_NAMES:
         raise typer.BadParameter(f"unknown world '{world}' (choose {', '.join(WORLD_NAMES)})")
+    from ..run_folder import run_folder
     from ..sim.simulate import simulate
 
-    config = load_preset("sim", preset, SimConfig)
-    with progress_bar() as bar:
-        path = simulate(world, config, seed, out, overwrite=overwrite, progress=RichProgress(bar))
-    console.print(f"dataset written to [bold]{path}[/bold]")
+    with run_folder(out, overwrite) as tmp_dir, progress_bar() as bar:
+        config = load_preset("sim", preset, SimConfig)
+        simulate(world, config, seed, tmp_dir, overwrite=True, progress=RichProgress(bar))
+    console.print(f"dataset written to [bold]{out}[/bold]")
 
 
 # --------------------------------------------------------------------------- inspect / preview

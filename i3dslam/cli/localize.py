@@ -32,6 +32,10 @@ def localize(
     config: Path = typer.Option(DEFAULT_LOCALIZE_CONFIG, help="localize config YAML"),
     gt: str = typer.Option("auto", help="ground truth: auto (SEQ/poses_gt.tum), a TUM path, none"),
     max_frames: int = typer.Option(None, min=1, help="localize only the first frames"),
+    overwrite: bool = typer.Option(False, help="replace an earlier run in --out"),
+    other_ckpt: bool = typer.Option(
+        False, "--allow-other-ckpt", help="use a database built with another checkpoint"
+    ),
 ):
     """Localize a 360-degree sequence in a prior map online: VO + i3dLoc retrieval + iSAM2."""
     from ..dataset import Sequence
@@ -40,7 +44,9 @@ def localize(
     from ..loc.database import MapDatabase
     from ..loc.localize_run import localize as run_localize
     from ..models import load_checkpoint
+    from ..run_folder import check_output_folder, run_folder
 
+    check_output_folder(out, overwrite)
     loc_config = load_config(config, LocalizeConfig)
     seq = Sequence.open(sequence)
     if gt == "none":
@@ -55,13 +61,14 @@ def localize(
         ckpt = shipped_checkpoint("i3dloc")
     database = MapDatabase.load(db)
     model, _, _ = load_checkpoint(ckpt, loc_config.device)
+    database.check_checkpoint(ckpt, allow_other=other_ckpt)
     n = len(seq) if max_frames is None else min(max_frames, len(seq))
-    with progress_bar() as bar:
+    with run_folder(out, overwrite) as tmp_dir, progress_bar() as bar:
         task = bar.add_task(f"localize {seq.name}", total=n)
         on_frame = _running_error_text(bar, task, seq.name, with_gt=traj_gt is not None)
-        run_dir = run_localize(seq, database, model, loc_config, out, gt=traj_gt,
-                               on_frame=on_frame, max_frames=max_frames)  # fmt: skip
-    _print_localize_summary(run_dir)
+        run_localize(seq, database, model, loc_config, tmp_dir, gt=traj_gt,
+                     on_frame=on_frame, max_frames=max_frames)  # fmt: skip
+    _print_localize_summary(out)
 
 
 def _running_error_text(bar, task, name: str, with_gt: bool):
@@ -93,7 +100,7 @@ def _print_localize_summary(run_dir: Path) -> None:
     )
     console.print(line)
     if "eval" in m:
-        _print_eval_table(m["eval"])
+        _print_eval_table({**m["eval"], "run_dir": str(run_dir)})  # written before the rename
     console.print(f"run folder: [bold]{run_dir}[/bold]")
 
 
@@ -116,11 +123,13 @@ def fuse(
     from ..backend import BackendConfig, read_priors
     from ..backend import fuse as run_fuse
     from ..geometry import read_tum, write_tum
+    from ..run_folder import check_output_file, output_file
 
     if odometry_scale not in ("metric", "unknown"):
         raise typer.BadParameter(
             f"--odometry-scale must be metric or unknown, not {odometry_scale}"
         )
+    check_output_file(out)
     backend_config = load_config(config, BackendConfig)
     traj = read_tum(odometry)
     prior_set = read_priors(priors)
@@ -128,7 +137,8 @@ def fuse(
     with progress_bar() as bar:
         result = run_fuse(traj, prior_set, backend_config, odometry_scale, RichProgress(bar),
                           segment_ids)  # fmt: skip
-    write_tum(out, result.trajectory)
+    with output_file(out) as tmp_path:
+        write_tum(tmp_path, result.trajectory)
     s = result.summary()
     scales = ", ".join(f"segment {k}: {v:.4g}" for k, v in sorted(s["scale_per_segment"].items()))
     console.print(

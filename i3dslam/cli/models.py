@@ -10,6 +10,7 @@ from pathlib import Path
 
 import typer
 
+from ..config import config_from_options
 from ..errors import ConfigError
 from ..loc.config import RerankConfig
 from .common import RichProgress, app, console, handle_errors, progress_bar
@@ -50,9 +51,11 @@ def train(
     resume: bool = typer.Option(True, help="continue from <out>.state when it exists"),
 ):
     """Train a descriptor model (stage 1 transfer, stage 2 descriptors), resumably."""
+    from ..run_folder import check_output_file
     from ..train import load_train_config
     from ..train import train as train_model
 
+    check_output_file(out)
     cfg = load_train_config(config)
     if device is not None:
         cfg = cfg.model_copy(update={"device": device})
@@ -78,15 +81,21 @@ def map_build(
 ):
     """Describe the map's range projections at keyframes; write a searchable database."""
     from ..dataset import Dataset
-    from ..loc.map_build import build_map_database
+    from ..loc.database import checkpoint_fingerprint
+    from ..loc.map_build import build_map_database, check_build_options
+    from ..run_folder import check_output_file, output_file
 
+    check_output_file(out)
+    check_build_options(spacing, height_offset)
     dataset = Dataset.open(data)
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
         db = build_map_database(dataset, model, spacing, progress=RichProgress(bar),
-                                meta={"model_name": config.name, "ckpt": str(path)},
+                                meta={"model_name": config.name, "ckpt": str(path),
+                                      "ckpt_sha256": checkpoint_fingerprint(path)},
                                 height_offset_m=height_offset)  # fmt: skip
-    db.save(out)
+    with output_file(out) as tmp_path:
+        db.save(tmp_path)
     console.print(f"{len(db)} keyframes ({config.name}) written to [bold]{out}[/bold]")
 
 
@@ -111,14 +120,17 @@ def recall(
     from ..dataset import Dataset
     from ..loc.map_build import build_map_database
     from ..loc.recall_eval import evaluate_recall, recall_markdown
+    from ..run_folder import check_output_folder
 
+    flags = {"top_k": "--rerank-k", "weight": "--rerank-weight"}
+    rerank = config_from_options(RerankConfig, flags, top_k=rerank_k, weight=rerank_weight)
+    check_output_folder(out, overwrite=True)  # recall.json / recall.md are replaced
     dataset = Dataset.open(data)
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
         progress = RichProgress(bar)
         db = build_map_database(dataset, model, progress=progress,
                                 meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
-        rerank = RerankConfig(top_k=rerank_k, weight=rerank_weight)
         result = evaluate_recall(dataset, model, out, query_spacing, progress, database=db,
                                  method=method or config.name, rerank=rerank)  # fmt: skip
     console.print(recall_markdown(result), highlight=False)

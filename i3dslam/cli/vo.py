@@ -21,16 +21,18 @@ def vo(
     out: Path = typer.Option(..., help="run folder to write"),
     config: Path = typer.Option(DEFAULT_VO_CONFIG, help="VO config YAML"),
     max_frames: int = typer.Option(None, min=1, help="track only the first frames"),
+    overwrite: bool = typer.Option(False, help="replace an earlier run in --out"),
 ):
     """Monocular visual odometry on an equirect sequence -> vo.tum + keyframes in a run folder."""
     from ..dataset import Sequence
+    from ..run_folder import run_folder
     from ..vo.config import VOConfig
     from ..vo.run import run_vo
 
-    vo_config = load_config(config, VOConfig)
-    seq = Sequence.open(sequence)
-    with progress_bar() as bar:
-        run_dir = run_vo(seq, vo_config, out, RichProgress(bar), max_frames=max_frames)
+    with run_folder(out, overwrite) as tmp_dir, progress_bar() as bar:
+        vo_config, seq = load_config(config, VOConfig), Sequence.open(sequence)
+        run_vo(seq, vo_config, tmp_dir, RichProgress(bar), max_frames=max_frames)
+    run_dir = out
     stats = json.loads((run_dir / "vo_stats.json").read_text())
     console.print(
         f"{stats['tracked_frames']}/{stats['frames']} frames tracked in {stats['segments']} "

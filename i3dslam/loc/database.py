@@ -12,6 +12,8 @@ written without it still load, and are then searched by descriptor alone.
 
 from __future__ import annotations
 
+import hashlib
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +21,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import DataError
+
+logger = logging.getLogger(__name__)
 
 FORMAT_VERSION = 1
 
@@ -72,6 +76,8 @@ class MapDatabase:
             )
         if len(T_world_key) != len(desc_db):
             raise DataError(f"{len(desc_db)} descriptors but {len(T_world_key)} keyframe poses")
+        _check_finite(desc_db, "descriptors")
+        _check_finite(np.asarray(T_world_key, dtype=np.float64), "keyframe poses")
         if range_db is not None:
             range_db = np.asarray(range_db, dtype=np.float16)
             if range_db.ndim != 3 or len(range_db) != len(desc_db):
@@ -83,6 +89,7 @@ class MapDatabase:
         self.desc_db = desc_db
         self.T_world_key = np.asarray(T_world_key, dtype=np.float64)
         self.meta = dict(meta or {})
+        self.source: Path | None = None  # the file it was loaded from
         self._index = faiss.IndexFlatIP(desc_db.shape[1])
         self._index.add(desc_db)
         self._tree = cKDTree(self.positions_xyz[:, :2])
@@ -146,9 +153,12 @@ class MapDatabase:
         tmp = path.with_name(path.name + ".tmp.npz")
         meta = json.dumps({"format_version": FORMAT_VERSION, **self.meta})
         ranges = {} if self.range_db is None else {"range_db": self.range_db}
-        np.savez(tmp, desc_db=self.desc_db, T_world_key=self.T_world_key, meta=np.array(meta),
-                 **ranges)  # fmt: skip
-        tmp.replace(path)
+        try:
+            np.savez(tmp, desc_db=self.desc_db, T_world_key=self.T_world_key,
+                     meta=np.array(meta), **ranges)  # fmt: skip
+            tmp.replace(path)
+        finally:
+            tmp.unlink(missing_ok=True)  # no orphan when the write or the rename failed
         return path
 
     @staticmethod
@@ -163,9 +173,46 @@ class MapDatabase:
             with np.load(path, allow_pickle=False) as data:
                 desc, T, meta = data["desc_db"], data["T_world_key"], json.loads(str(data["meta"]))
                 range_db = data["range_db"] if "range_db" in data.files else None
+        except EOFError:
+            raise DataError(f"{path}: not a readable map database (empty file)") from None
         except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
             raise DataError(f"{path}: not a readable map database ({exc})") from None
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise DataError(f"{path}: map database format {meta.get('format_version')} "
+        if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
+            version = meta.get("format_version") if isinstance(meta, dict) else None
+            raise DataError(f"{path}: map database format {version} "
                             f"(expected {FORMAT_VERSION})")  # fmt: skip
-        return MapDatabase(desc, T, meta, range_db)
+        try:
+            database = MapDatabase(desc, T, meta, range_db)
+        except DataError as exc:
+            raise DataError(f"{path}: {exc}") from None
+        database.source = path
+        return database
+
+    def check_checkpoint(self, ckpt: str | Path, allow_other: bool = False) -> None:
+        """Compare the checkpoint the database was built with (``meta['ckpt_sha256']``, or
+        the file at ``meta['ckpt']``) with ``ckpt``, the one in use: a ``DataError`` when
+        they differ, a warning instead with ``allow_other``; silent when nothing is known."""
+        recorded = self.meta.get("ckpt_sha256")
+        recorded_path = self.meta.get("ckpt")
+        if recorded is None and recorded_path and Path(recorded_path).is_file():
+            recorded = checkpoint_fingerprint(recorded_path)
+        if recorded is None or recorded == checkpoint_fingerprint(ckpt):
+            return
+        where = self.source or "map database"
+        message = (f"{where}: built with checkpoint {recorded_path} (sha256 {recorded[:12]}), "
+                   f"not with {ckpt}")  # fmt: skip
+        if not allow_other:
+            raise DataError(f"{message} (pass --allow-other-ckpt to use it anyway)")
+        logger.warning("%s; used anyway (--allow-other-ckpt)", message)
+
+
+def checkpoint_fingerprint(path: str | Path) -> str:
+    """SHA-256 (hex) of a checkpoint file: what ``meta['ckpt_sha256']`` records."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _check_finite(values: np.ndarray, what: str) -> None:
+    bad = ~np.isfinite(values).reshape(len(values), -1).all(axis=1)
+    if bad.any():
+        raise DataError(f"{bad.sum()} of {len(values)} map keyframes have non-finite {what} "
+                        f"(first: keyframe {int(np.flatnonzero(bad)[0])})")  # fmt: skip

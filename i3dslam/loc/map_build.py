@@ -11,12 +11,14 @@ describes them with ``DescriptorModel.describe_ranges`` in batches and returns a
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Iterable
 
 import numpy as np
 import torch
 
 from ..dataset import Dataset, Sequence
+from ..errors import ConfigError, DataError
 from ..models.base import DescriptorModel
 from ..models.errors import ModelError
 from ..progress import NoProgress, Progress
@@ -74,6 +76,16 @@ def describe_ranges_at(
         )
 
 
+def check_build_options(spacing_m: float, height_offset_m: float | None) -> None:
+    """``ConfigError`` unless the keyframe spacing is positive and the height offset (when
+    given) a finite number; raised before any work."""
+    if not (math.isfinite(spacing_m) and spacing_m > 0):
+        raise ConfigError(f"--spacing must be a positive number of metres, got {spacing_m}")
+    if height_offset_m is not None and not math.isfinite(height_offset_m):
+        raise ConfigError(f"--height-offset must be a finite number of metres, "
+                          f"got {height_offset_m}")  # fmt: skip
+
+
 def build_map_database(
     dataset: Dataset,
     model: DescriptorModel,
@@ -99,16 +111,25 @@ def build_map_database(
         ``range_db [K, H, W]`` for re-ranking).
     """
     model.eval()
+    check_build_options(spacing_m, height_offset_m)
+    source = "the height offset"
     if height_offset_m is None:
         height_offset_m = dataset.rig.camera_height_above_lidar_m
+        source = f"{dataset.root / 'map' / 'rig.yaml'}: camera_height_above_lidar_m"
     if height_offset_m is None:
         train = [s.poses_gt for s in dataset.split("train")]
         height_offset_m = camera_height_offset_m(dataset.lidar_poses, train)
+        source = f"{dataset.root}: the train cameras' height above the LiDAR"
+    if not math.isfinite(height_offset_m):
+        raise DataError(f"{source} is {height_offset_m}, not a finite number of metres")
     T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
     projector = MapProjector(dataset.map_points())
     advance = (progress or NoProgress()).task("describe map keyframes", len(T_world_key))
     desc_db, range_db = describe_ranges_at(projector, T_world_key, model, max_range_m,
                                            batch_size, advance)  # fmt: skip
+    if range_db is not None and not np.any(range_db > 0):
+        raise DataError(f"{dataset.root}: every map projection is empty (keyframes outside the "
+                        "map? check the height offset and map/map.pcd)")  # fmt: skip
     info = {
         "model": type(model).__name__,
         "dataset": str(dataset.root),

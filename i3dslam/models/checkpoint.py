@@ -65,9 +65,7 @@ def load_checkpoint(
     try:
         payload = torch.load(path, map_location=device, weights_only=True)
     except Exception as exc:  # torch raises many kinds (pickle, zip, EOF, Runtime) on bad files
-        raise ModelError(
-            f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})"
-        ) from None
+        raise ModelError(f"{path}: not a readable checkpoint ({_short_load_error(exc)})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ModelError(f"{path}: not an i3dslam model checkpoint (no format '{FORMAT}')")
     if payload.get("version") != VERSION:
@@ -78,6 +76,8 @@ def load_checkpoint(
         state_dict, extra = payload["state_dict"], payload["extra"]
     except (KeyError, TypeError, AttributeError, ValidationError) as exc:
         raise ModelError(f"{path}: checkpoint config or fields invalid ({exc})") from None
+    if not isinstance(dtype, torch.dtype):
+        raise ModelError(f"{path}: checkpoint dtype '{payload['dtype']}' is not a torch dtype")
     model = get_model(config, device=device, dtype=dtype)
     try:
         model.load_state_dict(state_dict, strict=True)
@@ -87,6 +87,19 @@ def load_checkpoint(
         ) from None
     logger.info("loaded %s model from %s", config.name, path)
     return model.eval(), config, extra
+
+
+def _short_load_error(exc: Exception) -> str:
+    """What ``torch.load`` objected to, in one line, without its advice to load the file
+    with ``weights_only=False`` (never to be taken for a file of unknown origin)."""
+    text = str(exc)
+    if "WeightsUnpickler error:" in text:
+        detail = text.split("WeightsUnpickler error:", 1)[1].strip().split(". ")[0]
+        return f"refused by the safe loader: {' '.join(detail.split())}"
+    if isinstance(exc, EOFError):
+        return "file is empty or truncated"
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return f"{type(exc).__name__}: {lines[0][:200] if lines else 'unreadable'}"
 
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
