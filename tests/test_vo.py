@@ -99,14 +99,17 @@ def test_tracks_a_rendered_walk_with_bounded_error(sequence, tmp_path):
     assert len((tmp_path / "vo.tum").read_text().splitlines()) == len(kfs)
 
 
-def test_black_frames_lose_tracking_and_start_a_new_segment(sequence):
+def test_black_frames_are_skipped_and_blank_ones_lose_tracking(sequence):
     images, _ = sequence
-    black = np.zeros_like(images[0])
-    frames = images[:10] + [black] * 3 + images[12:]
+    black, white = np.zeros_like(images[0]), np.full_like(images[0], 200)
+    frames = images[:10] + [black] * 3 + images[12:16] + [white] + images[17:]
     vo = get_visual_odometry(small_config(), W, H)
     results = [vo.track(img, 0.1 * k) for k, img in enumerate(frames)]
+    skipped = [r for r in results if r.status is TrackingStatus.SKIPPED]
+    assert [r.frame_index for r in skipped] == [10, 11, 12]
+    assert all(r.T_vo_cam is None and "black" in r.lost_reason for r in skipped)
     lost = [r for r in results if r.status is TrackingStatus.LOST]
-    assert [r.frame_index for r in lost] == [10, 11, 12] and all(r.T_vo_cam is None for r in lost)
-    assert "blank" in lost[0].lost_reason
+    assert [r.frame_index for r in lost] == [17] and "blank" in lost[0].lost_reason
     assert results[-1].status is TrackingStatus.TRACKING and results[-1].segment_id == 1
     assert [k.segment_id for k in vo.keyframes if k.new_segment] == [0, 1]
+    assert vo.frame_check.summary()["black"] == 3

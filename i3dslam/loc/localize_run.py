@@ -187,6 +187,7 @@ def _run_stats(sequence: Sequence, steps: list[StepResult], loc: Localizer, timi
         "n_localized": n_loc,
         "localized_fraction": n_loc / max(len(steps), 1),
         "n_keyframes": len(loc.vo.keyframes),
+        "n_skipped_frames": loc.vo.frame_check.summary(),  # frozen / black / bad timestamp
         "n_queries": {
             "global": sum(q.mode == "global" for q in queries),
             "gated": sum(q.mode == "gated" for q in queries),

@@ -19,6 +19,7 @@ class TrackingStatus(StrEnum):
     INITIALIZING = "initializing"  # no map yet: looking for a two-view initialization
     TRACKING = "tracking"
     LOST = "lost"  # this frame could not be tracked; the next ones re-initialize
+    SKIPPED = "skipped"  # a frozen / black frame or a bad timestamp (frame_check): no pose
 
 
 @dataclass

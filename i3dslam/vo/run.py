@@ -78,6 +78,7 @@ def run_vo(
         "tracked_frames": sum(len(t) for t in segments.values()),
         "lost_frames": status.count(TrackingStatus.LOST),
         "initializing_frames": status.count(TrackingStatus.INITIALIZING),
+        "skipped_frames": vo.frame_check.summary(),  # frozen / black / bad timestamp
         "keyframes": len(vo.keyframes),
         "segments": sum(len(t) > 0 for t in segments.values()),
         "fps": n / max(track_sec, 1e-9),

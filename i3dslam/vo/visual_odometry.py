@@ -28,6 +28,7 @@ from .config import (
     adapt_to_width,
 )
 from .features import Features, OrbExtractor, get_orb_extractor, match_guided
+from .frame_check import FrameCheck
 from .keyframes import KeyframeInserter
 from .local_map import LocalMap, MapKeyframe
 from .refine import orthonormalize, refine_pose
@@ -58,6 +59,7 @@ class VisualOdometry:
             keyframes, refine, np.radians(tracking.max_error_deg), np.radians(tracking.huber_deg)
         )
         self.keyframes: list[Keyframe] = []
+        self.frame_check = FrameCheck()  # input faults, skipped before tracking
         self.segment_id = -1
         self.map: LocalMap | None = None
         self._reference: tuple[Features, int, float] | None = None
@@ -72,6 +74,9 @@ class VisualOdometry:
         """Process one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec`` (or its ``[h, w]``
         uint8 grey version, e.g. decoded at the extractor's working size)."""
         self._frame_index += 1
+        if (fault := self.frame_check.check(image_rgb, t_sec, self._frame_index)) is not None:
+            return FrameResult(self._frame_index, t_sec, TrackingStatus.SKIPPED, -1, 0, 0,
+                               lost_reason=fault)  # frozen / black / bad timestamp: no pose
         features = self.extractor.extract(image_rgb)
         if features.contrast < self.quality.min_contrast:
             return self._lose(
