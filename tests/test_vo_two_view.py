@@ -16,7 +16,7 @@ from i3dslam.geometry import (
 from i3dslam.vo.config import InitConfig, MatchConfig
 from i3dslam.vo.features import Features, OrbExtractor, feature_mask, hamming
 from i3dslam.vo.refine import bundle_adjust, refine_pose, relative_covariance
-from i3dslam.vo.two_view import initialize, relative_pose, triangulate
+from i3dslam.vo.two_view import absolute_pose, initialize, relative_pose, triangulate
 
 
 def two_cameras(n=400, seed=0):
@@ -166,3 +166,17 @@ def test_pose_refinement_and_window_bundle_adjustment_converge():
     assert cov.shape == (6, 6) and np.allclose(cov, cov.T)
     assert np.linalg.eigvalsh(cov).min() >= -1e-15
     assert np.allclose(invert_pose(invert_pose(T[4])), T[4])
+
+
+def test_two_view_poses_need_the_minimum_inlier_count():
+    """Few correspondences among outliers give no pose, not a random one."""
+    points, T_c2_c1 = two_cameras(n=200, seed=4)
+    b1, b2 = unit(points), unit(transform_points(T_c2_c1, points))
+    rng = np.random.default_rng(4)
+    b2_bad = b2.copy()
+    b2_bad[12:] = unit(rng.normal(size=(188, 3)))  # 12 consistent matches, 188 random
+    assert relative_pose(b1, b2, np.radians(0.1), min_inliers=150) is not None
+    assert relative_pose(b1, b2_bad, np.radians(0.1)) is None  # default minimum (30)
+    assert absolute_pose(b2, transform_points(T_c2_c1, points), np.radians(0.1)) is not None
+    assert absolute_pose(b2_bad, transform_points(T_c2_c1, points), np.radians(0.1)) is None
+    assert relative_pose(b1[:20], b2[:20], np.radians(0.1), min_inliers=21) is None

@@ -6,6 +6,7 @@ All inputs are unit bearings in camera frames; pycolmap sees them as pixels of i
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,8 @@ import pycolmap
 
 from ..geometry import bearing_to_pixel, make_pose
 from .features import match_guided
+
+log = logging.getLogger(__name__)
 
 # Working size of the pycolmap camera; thresholds are converted with it (px per radian).
 _CAM_W, _CAM_H = 2048, 1024
@@ -44,11 +47,28 @@ class RelativePose:
     inlier: np.ndarray
 
 
+# Fewest RANSAC inliers a pose is returned from. With 6-9 inliers among wide-baseline
+# indoor panoramas the essential matrix was random (yaw errors up to 178 deg).
+MIN_RELATIVE_INLIERS = 30
+MIN_ABSOLUTE_INLIERS = 15
+
+
+def _enough(inlier: np.ndarray, min_inliers: int, what: str) -> bool:
+    if inlier.sum() >= min_inliers:
+        return True
+    log.debug("%s rejected: %d inliers < %d", what, inlier.sum(), min_inliers)
+    return False
+
+
 def relative_pose(
-    bearings1: np.ndarray, bearings2: np.ndarray, max_error_rad: float
+    bearings1: np.ndarray,
+    bearings2: np.ndarray,
+    max_error_rad: float,
+    min_inliers: int = MIN_RELATIVE_INLIERS,
 ) -> RelativePose | None:
-    """Essential-matrix RANSAC on matched unit bearings ``[N, 3]`` of two cameras."""
-    if len(bearings1) < 8:
+    """Essential-matrix RANSAC on matched unit bearings ``[N, 3]`` of two cameras; None
+    unless at least ``min_inliers`` (>= 8) matches agree with the pose."""
+    if len(bearings1) < max(8, min_inliers):
         return None
     cam = equirect_camera()
     p1 = bearing_to_pixel(bearings1, _CAM_W, _CAM_H)
@@ -59,15 +79,19 @@ def relative_pose(
     rigid = est["cam2_from_cam1"]
     t = np.asarray(rigid.translation, dtype=np.float64)
     T = make_pose(np.asarray(rigid.rotation.matrix()), t / max(np.linalg.norm(t), 1e-12))
-    return RelativePose(T, np.asarray(est["inlier_mask"], bool).reshape(-1))
+    inlier = np.asarray(est["inlier_mask"], bool).reshape(-1)
+    return RelativePose(T, inlier) if _enough(inlier, min_inliers, "relative pose") else None
 
 
 def absolute_pose(
-    bearings: np.ndarray, points_vo: np.ndarray, max_error_rad: float
+    bearings: np.ndarray,
+    points_vo: np.ndarray,
+    max_error_rad: float,
+    min_inliers: int = MIN_ABSOLUTE_INLIERS,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """PnP RANSAC + refinement: unit bearings ``[N, 3]`` of points ``[N, 3]`` ->
-    ``(T_cam_vo [4, 4], inlier [N])``, or None."""
-    if len(bearings) < 6:
+    ``(T_cam_vo [4, 4], inlier [N])``, or None unless ``min_inliers`` (>= 6) agree."""
+    if len(bearings) < max(6, min_inliers):
         return None
     options = pycolmap.AbsolutePoseEstimationOptions(ransac=_ransac(max_error_rad, 0.1))
     pixels = bearing_to_pixel(bearings, _CAM_W, _CAM_H)
@@ -76,7 +100,8 @@ def absolute_pose(
         return None
     rigid = est["cam_from_world"]
     T = make_pose(np.asarray(rigid.rotation.matrix()), np.asarray(rigid.translation))
-    return T, np.asarray(est["inlier_mask"], bool).reshape(-1)
+    inlier = np.asarray(est["inlier_mask"], bool).reshape(-1)
+    return (T, inlier) if _enough(inlier, min_inliers, "absolute pose") else None
 
 
 def triangulate(
@@ -152,8 +177,8 @@ def initialize(ref, cur, init, matching) -> Initialization | None:
     if np.median(flow) < np.radians(init.min_flow_deg):
         return None
     max_error = np.radians(init.ransac_max_error_deg)
-    rel = relative_pose(b_ref, b_cur, max_error)
-    if rel is None or rel.inlier.sum() < init.min_inliers:
+    rel = relative_pose(b_ref, b_cur, max_error, min_inliers=init.min_inliers)
+    if rel is None:
         return None
     parallax = parallax_rad(rel.T_c2_c1, b_ref, b_cur)[rel.inlier]
     if np.median(parallax) < np.radians(init.min_parallax_deg):

@@ -75,8 +75,9 @@ class VisualOdometry:
         uint8 grey version, e.g. decoded at the extractor's working size)."""
         self._frame_index += 1
         if (fault := self.frame_check.check(image_rgb, t_sec, self._frame_index)) is not None:
-            return FrameResult(self._frame_index, t_sec, TrackingStatus.SKIPPED, -1, 0, 0,
-                               lost_reason=fault)  # frozen / black / bad timestamp: no pose
+            return FrameResult(
+                self._frame_index, t_sec, TrackingStatus.SKIPPED, -1, 0, 0, lost_reason=fault
+            )  # frozen / black / bad timestamp: no pose
         features = self.extractor.extract(image_rgb)
         if features.contrast < self.quality.min_contrast:
             return self._lose(
@@ -244,7 +245,10 @@ class VisualOdometry:
                                               np.radians(3 * m.wide_search_radius_deg),
                                               2 * m.max_candidates)  # fmt: skip
         est = absolute_pose(
-            features.bearings[i_frame], X[i_map], np.radians(self.tracking.pnp_ransac_max_error_deg)
+            features.bearings[i_frame],
+            X[i_map],
+            np.radians(self.tracking.pnp_ransac_max_error_deg),
+            min_inliers=self.tracking.min_inliers,
         )
         if est is None:
             return None
