@@ -122,6 +122,7 @@ def fuse(
     """Fuse any odometry with map-frame position priors (robust iSAM2 Sim(3) graph)."""
     from ..backend import BackendConfig, read_priors
     from ..backend import fuse as run_fuse
+    from ..backend.gravity import require_gravity
     from ..geometry import read_tum, write_tum
     from ..run_folder import check_output_file, output_file
 
@@ -134,6 +135,7 @@ def fuse(
     traj = read_tum(odometry)
     prior_set = read_priors(priors)
     segment_ids = None if segments is None else read_segment_ids(segments, len(traj))
+    require_gravity(traj, prior_set, backend_config.up_axis_cam, priors)  # z-up map?
     with progress_bar() as bar:
         result = run_fuse(traj, prior_set, backend_config, odometry_scale, RichProgress(bar),
                           segment_ids)  # fmt: skip
