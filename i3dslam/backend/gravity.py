@@ -69,8 +69,10 @@ def check_gravity(
         map_tilt = _angle_deg(normal, np.array([0.0, 0.0, 1.0]))
         if map_tilt > MAX_TILT_DEG:
             axis = "xyz"[int(np.argmax(np.abs(normal)))]
-            problems.append(f"the priors spread in a plane whose normal is {map_tilt:.0f} deg "
-                            f"from map z (nearest axis: {axis}): the map frame is not z-up")  # fmt: skip
+            problems.append(
+                f"the priors spread in a plane whose normal is {map_tilt:.0f} deg from map z "
+                f"(nearest axis: {axis}): the map frame is not z-up"
+            )
     body_tilt = None
     positions = odometry.positions_xyz
     extent = float(np.linalg.norm(np.ptp(positions, axis=0))) if len(positions) else 0.0
@@ -79,8 +81,10 @@ def check_gravity(
         up_odom = (odometry.T_world_cam[:, :3, :3] @ np.asarray(up_axis_cam, float)).mean(axis=0)
         body_tilt = _angle_deg(normal, up_odom)
         if body_tilt > MAX_TILT_DEG:
-            problems.append(f"the odometry moves in a plane whose normal is {body_tilt:.0f} deg "
-                            f"from the body's up axis {tuple(up_axis_cam)}")  # fmt: skip
+            problems.append(
+                f"the odometry moves in a plane whose normal is {body_tilt:.0f} deg from the "
+                f"body's up axis {tuple(up_axis_cam)}"
+            )
     return GravityCheck(map_tilt, body_tilt, problems)
 
 
