@@ -32,12 +32,13 @@ def day_run(day, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def blanked(day, tmp_path_factory):
-    """The day sequence with black frames ``BLANK`` in the middle."""
+    """The day sequence with blank frames ``BLANK`` (uniform grey, as in dense fog; not black
+    and not repeated, which the input check skips instead) in the middle."""
     root = tmp_path_factory.mktemp("blank") / day.name
     shutil.copytree(day.root, root)
-    black = np.zeros((day.meta.camera.height, day.meta.camera.width, 3), np.uint8)
-    for i in BLANK:
-        cv2.imwrite(str(root / "images" / f"{i:06d}.png"), black)
+    shape = (day.meta.camera.height, day.meta.camera.width, 3)
+    for k, i in enumerate(BLANK):
+        cv2.imwrite(str(root / "images" / f"{i:06d}.png"), np.full(shape, 120 + 20 * k, np.uint8))
     return Sequence.open(root)
 
 
