@@ -85,7 +85,8 @@ def faulty_sequence(clean: Path, out: Path, fault: str, rng: np.random.Generator
     for j, i in enumerate(kept):
         dst = out / "images" / image_name(j)
         if i in black:
-            cv2.imwrite(str(dst), np.zeros((seq.meta.camera.height, seq.meta.camera.width, 3)))
+            cam = seq.meta.camera
+            cv2.imwrite(str(dst), np.zeros((cam.height, cam.width, 3), np.uint8))
         else:
             shutil.copy(seq.image_path(source[i]), dst)
     if fault == "corrupt frame":
