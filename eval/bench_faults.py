@@ -11,8 +11,12 @@ codes, the fraction of frames with a fused pose, fused APE (no alignment) and it
 clean run, the VO-only APE with a Sim(3) alignment over its first 30 m (the do-no-harm bar)
 and the fused error after the fault. Prints a markdown table, writes ``bench_faults.{md,json}``.
 
-    .venv/bin/python eval/bench_faults.py --out /work/runs/bench_faults \
-        [--dataset DIR --sequence NAME]   # default: simulates the tiny campus, 150 frames
+    .venv/bin/python eval/bench_faults.py --out /work/runs/bench_faults --frames 400 \
+        [--dataset DIR --sequence NAME]   # default: simulates the tiny campus (256 x 128)
+
+On the tiny preset 150 frames (30 s at 5 Hz) take about 7 minutes on 2 busy cores, 400
+frames (80 s, about 100 m) about 12; with 150 the VO segments around a black-out are too
+short (9 s) for the back end to align them, so the black-out rows localize nothing.
 """
 
 from __future__ import annotations
