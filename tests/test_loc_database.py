@@ -65,3 +65,44 @@ def test_inputs():
     assert x.shape == (3, 64, 64) and x.dtype == np.float32 and np.allclose(x, 1.0)
     y = range_input(np.array([[0.0, 15.0, 45.0]]))
     assert np.allclose(y, [[[0.0, 0.5, 1.0]]])
+
+
+def test_non_finite_descriptors_or_poses_are_rejected(tmp_path):
+    db = toy_db(n=10)
+    desc, T = db.desc_db.copy(), db.T_world_key.copy()
+    desc[4, 2] = np.nan
+    with pytest.raises(DataError, match="1 of 10 map keyframes have non-finite descriptors"):
+        MapDatabase(desc, T)
+    T[7, 1, 3] = np.inf
+    with pytest.raises(DataError, match="non-finite keyframe poses .first: keyframe 7"):
+        MapDatabase(db.desc_db, T)
+    (tmp_path / "empty.npz").write_bytes(b"")
+    with pytest.raises(DataError, match="empty.npz: not a readable map database .empty file"):
+        MapDatabase.load(tmp_path / "empty.npz")
+
+
+def test_save_into_a_folder_leaves_no_temporary_file(tmp_path):
+    (tmp_path / "db.npz").mkdir()
+    with pytest.raises(OSError):
+        toy_db(n=5).save(tmp_path / "db.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["db.npz"]
+
+
+def test_recorded_checkpoint_is_compared_with_the_one_in_use(tmp_path, caplog):
+    from i3dslam.loc.database import checkpoint_fingerprint
+
+    used, other = tmp_path / "a.pt", tmp_path / "b.pt"
+    used.write_bytes(b"weights a")
+    other.write_bytes(b"weights b")
+    meta = {"ckpt": str(used), "ckpt_sha256": checkpoint_fingerprint(used)}
+    db = MapDatabase.load(MapDatabase(toy_db(5).desc_db, toy_db(5).T_world_key, meta).save(
+        tmp_path / "db.npz"))  # fmt: skip
+    db.check_checkpoint(used)
+    with pytest.raises(DataError, match="db.npz: built with checkpoint .*--allow-other-ckpt"):
+        db.check_checkpoint(other)
+    db.check_checkpoint(other, allow_other=True)
+    assert "used anyway" in caplog.text
+    by_path = MapDatabase(db.desc_db, db.T_world_key, {"ckpt": str(used)})  # older databases
+    with pytest.raises(DataError, match="not with"):
+        by_path.check_checkpoint(other)
+    toy_db(5).check_checkpoint(other)  # nothing recorded: nothing to compare
