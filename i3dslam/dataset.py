@@ -8,13 +8,22 @@
       map/lidar_poses.tum             poses T_world_lidar of the mapping traversal
       map/rig.yaml                    optional: camera_height_above_lidar_m (query camera's
                                       carrying height minus the mapping LiDAR's, metres)
-      sequences/<name>/images/000000.png   equirect RGB frames, 6-digit index from 0
-      sequences/<name>/poses_gt.tum   T_world_cam, one line per frame, in frame order
+      sequences/<name>/images/000000.png   equirect RGB frames, 6-digit index from 0; a frame
+                                      may be 000000.jpg instead (kept as recorded)
+      sequences/<name>/timestamps.txt frame times, seconds, one per line, in frame order
+      sequences/<name>/poses_gt.tum   optional: T_world_cam, one line per frame, same times
       sequences/<name>/meta.yaml      world, condition, camera model/resolution, seed
+      sequences/<name>/scans/         optional: LiDAR scans (see ``i3dslam.io.scans``)
+
+Datasets written before ``timestamps.txt`` existed keep their frame times in
+``poses_gt.tum`` only; they still open. A recording usually has no ground truth:
+``Sequence.poses_gt`` is then ``None`` and ``Sequence.require_gt`` raises ``DataError``
+naming the missing file for the code that needs it (evaluation, training).
 
 ``Dataset.open`` validates all of it (missing images, bad pose lines with their line
-number, an empty map, splits naming unknown sequences) and raises ``DataError`` naming the
-file and the problem. Images are decoded lazily, one at a time.
+number, times that disagree, an empty map, splits naming unknown sequences or a sequence in
+both splits) and raises ``DataError`` naming the file and the problem. Images are decoded
+lazily, one at a time.
 """
 
 from __future__ import annotations
@@ -31,9 +40,12 @@ from pydantic import Field, ValidationError
 
 from .config import StrictModel
 from .errors import DataError
-from .geometry import Trajectory, read_tum, write_tum
+from .geometry import Trajectory, read_numeric_rows, read_tum, write_tum
 
 IMAGE_NAME_DIGITS = 6
+IMAGE_SUFFIXES = (".png", ".jpg")
+# timestamps.txt keeps 9 decimals, poses_gt.tum 6: times agree when within this
+_TIME_TOLERANCE_SEC = 2e-6
 
 
 class CameraMeta(StrictModel):
@@ -65,11 +77,27 @@ class Splits(StrictModel):
     eval: list[str]
 
 
-def image_name(index: int) -> str:
-    return f"{index:0{IMAGE_NAME_DIGITS}d}.png"
+def image_name(index: int, suffix: str = ".png") -> str:
+    return f"{index:0{IMAGE_NAME_DIGITS}d}{suffix}"
 
 
-def _read_yaml(path: Path, model: type[StrictModel]) -> Any:
+def read_timestamps(path: Path) -> np.ndarray:
+    """``timestamps.txt`` -> ``[N]`` float64 seconds, strictly increasing (checked per line)."""
+    rows, line_numbers = read_numeric_rows(path, 1, "timestamps", what="timestamps")
+    t_sec = rows[:, 0]
+    bad = np.flatnonzero(np.diff(t_sec) <= 0.0)
+    if len(bad):
+        raise DataError(f"{path}:{line_numbers[bad[0] + 1]}: timestamp {t_sec[bad[0] + 1]} "
+                        f"does not increase (previous {t_sec[bad[0]]})")  # fmt: skip
+    return t_sec
+
+
+def write_timestamps(path: Path, t_sec: np.ndarray) -> Path:
+    _write_atomic(path, "".join(f"{t:.9f}\n" for t in np.asarray(t_sec, float)).encode())
+    return path
+
+
+def read_yaml(path: Path, model: type[StrictModel]) -> Any:
     if not path.is_file():
         raise DataError(f"{path}: file not found")
     try:
@@ -96,18 +124,29 @@ def _write_atomic(path: Path, data: bytes) -> None:
 
 @dataclass
 class Sequence:
-    """One traversal: ``len(seq)`` frames, their ground-truth poses and metadata."""
+    """One traversal: ``len(seq)`` frames at times ``t_sec`` ``[N]``, metadata, and the
+    ground-truth poses ``T_world_cam`` when the recording has them (else ``None``)."""
 
     name: str
     root: Path
     meta: SequenceMeta
-    poses_gt: Trajectory
+    t_sec: np.ndarray
+    poses_gt: Trajectory | None
+    image_files: list[str] = field(default_factory=list, repr=False)
 
     def __len__(self) -> int:
-        return len(self.poses_gt)
+        return len(self.t_sec)
+
+    def require_gt(self, purpose: str = "this command") -> Trajectory:
+        """The ground truth, or a ``DataError`` naming the missing file."""
+        if self.poses_gt is None:
+            raise DataError(f"{self.root / 'poses_gt.tum'}: {purpose} needs ground truth, "
+                            "but this sequence has none")  # fmt: skip
+        return self.poses_gt
 
     def image_path(self, index: int) -> Path:
-        return self.root / "images" / image_name(index)
+        name = self.image_files[index] if self.image_files else image_name(index)
+        return self.root / "images" / name
 
     def load_image(self, index: int) -> np.ndarray:
         """Frame ``index`` as ``[H, W, 3]`` uint8 RGB; unreadable or mis-sized -> DataError."""
@@ -125,22 +164,52 @@ class Sequence:
 
     @staticmethod
     def open(root: Path) -> Sequence:
-        meta = _read_yaml(root / "meta.yaml", SequenceMeta)
-        poses = read_tum(root / "poses_gt.tum")
-        image_dir = root / "images"
-        if not image_dir.is_dir():
-            raise DataError(f"{image_dir}: image folder not found")
-        present = {p.name for p in image_dir.glob("*.png")}
-        for i in range(len(poses)):
-            if image_name(i) not in present:
-                raise DataError(
-                    f"{image_dir / image_name(i)}: missing image (poses_gt.tum has "
-                    f"{len(poses)} poses)"
-                )
-        extra = len(present) - len(poses)
-        if extra > 0:
-            raise DataError(f"{image_dir}: {extra} more images than poses in poses_gt.tum")
-        return Sequence(root.name, root, meta, poses)
+        root = Path(root)
+        meta = read_yaml(root / "meta.yaml", SequenceMeta)
+        times_path, gt_path = root / "timestamps.txt", root / "poses_gt.tum"
+        poses = read_tum(gt_path) if gt_path.is_file() else None
+        if times_path.is_file():
+            t_sec = read_timestamps(times_path)
+            if poses is not None:
+                _check_same_times(gt_path, poses.t_sec, times_path, t_sec)
+        elif poses is not None:
+            t_sec = poses.t_sec
+        else:
+            raise DataError(f"{times_path}: frame timestamps not found (nor poses_gt.tum)")
+        image_files = _list_images(root / "images", len(t_sec), times_path.name
+                                   if times_path.is_file() else gt_path.name)  # fmt: skip
+        return Sequence(root.name, root, meta, t_sec, poses, image_files)
+
+
+def _check_same_times(gt_path: Path, t_gt: np.ndarray, times_path: Path, t_sec: np.ndarray):
+    if len(t_gt) != len(t_sec):
+        raise DataError(f"{gt_path}: {len(t_gt)} poses but {len(t_sec)} frames in "
+                        f"{times_path.name}")  # fmt: skip
+    bad = np.flatnonzero(np.abs(t_gt - t_sec) > _TIME_TOLERANCE_SEC)
+    if len(bad):
+        raise DataError(f"{gt_path}: pose {bad[0]} at t={t_gt[bad[0]]:.6f} s, but frame "
+                        f"{bad[0]} of {times_path.name} at t={t_sec[bad[0]]:.6f} s")  # fmt: skip
+
+
+def _list_images(image_dir: Path, n_frames: int, times_name: str) -> list[str]:
+    """File names of frames ``0..n_frames-1`` (``.png`` or ``.jpg``); gaps, doubles and extra
+    images -> DataError."""
+    if not image_dir.is_dir():
+        raise DataError(f"{image_dir}: image folder not found")
+    present = {p.name for p in image_dir.iterdir() if p.suffix in IMAGE_SUFFIXES}
+    names = []
+    for i in range(n_frames):
+        found = [image_name(i, sfx) for sfx in IMAGE_SUFFIXES if image_name(i, sfx) in present]
+        if not found:
+            raise DataError(f"{image_dir / image_name(i)}: missing image ({times_name} has "
+                            f"{n_frames} frames)")  # fmt: skip
+        if len(found) > 1:
+            raise DataError(f"{image_dir / found[0]}: frame {i} is there as {' and '.join(found)}")
+        names.append(found[0])
+    extra = len(present) - n_frames
+    if extra > 0:
+        raise DataError(f"{image_dir}: {extra} more images than frames in {times_name}")
+    return names
 
 
 @dataclass
@@ -175,7 +244,11 @@ class Dataset:
         root = Path(root)
         if not root.is_dir():
             raise DataError(f"{root}: dataset folder not found")
-        splits = _read_yaml(root / "splits.yaml", Splits)
+        splits = read_yaml(root / "splits.yaml", Splits)
+        both = sorted(set(splits.train) & set(splits.eval))
+        if both:
+            raise DataError(f"{root / 'splits.yaml'}: sequence '{both[0]}' is in both train "
+                            "and eval (evaluation would score frames it trained on)")  # fmt: skip
         seq_root = root / "sequences"
         sequences = {}
         for name in [*splits.train, *splits.eval]:
@@ -185,7 +258,7 @@ class Dataset:
         if not (root / "map" / "map.pcd").is_file():
             raise DataError(f"{root / 'map' / 'map.pcd'}: map file not found")
         rig_path = root / "map" / "rig.yaml"
-        rig = _read_yaml(rig_path, RigMeta) if rig_path.is_file() else RigMeta()
+        rig = read_yaml(rig_path, RigMeta) if rig_path.is_file() else RigMeta()
         dataset = Dataset(root, splits, sequences, read_tum(root / "map" / "lidar_poses.tum"),
                           rig)  # fmt: skip
         if load_map:
@@ -222,8 +295,24 @@ class SequenceWriter:
         _write_atomic(path, buf.tobytes())
         return path
 
-    def finish(self, poses_gt: Trajectory) -> Path:
-        write_tum(self.root / "poses_gt.tum", poses_gt)
+    def write_encoded(self, index: int, data: bytes, suffix: str) -> Path:
+        """Write frame ``index`` as the PNG or JPEG bytes it was recorded in (no re-encoding)."""
+        if suffix not in IMAGE_SUFFIXES:
+            raise ValueError(f"frame {index}: image suffix must be one of {IMAGE_SUFFIXES}")
+        path = self.root / "images" / image_name(index, suffix)
+        _write_atomic(path, bytes(data))
+        return path
+
+    def finish(self, poses_gt: Trajectory | None = None, t_sec: np.ndarray | None = None) -> Path:
+        """Write ``timestamps.txt`` (``t_sec``, else the poses' times), ``poses_gt.tum`` when
+        there is ground truth, then ``meta.yaml``."""
+        if t_sec is None:
+            if poses_gt is None:
+                raise ValueError("finish needs frame times: t_sec or poses_gt")
+            t_sec = poses_gt.t_sec
+        write_timestamps(self.root / "timestamps.txt", t_sec)
+        if poses_gt is not None:
+            write_tum(self.root / "poses_gt.tum", poses_gt)
         meta = yaml.safe_dump(self.meta.model_dump(mode="json"), sort_keys=False)
         _write_atomic(self.root / "meta.yaml", meta.encode())
         return self.root

@@ -58,7 +58,7 @@ def test_extra_images(tmp_path):
     root = make_dataset(tmp_path / "ds")
     img = root / "sequences/train_00_a/images"
     (img / "000004.png").write_bytes((img / "000000.png").read_bytes())
-    with pytest.raises(DataError, match="1 more images than poses"):
+    with pytest.raises(DataError, match="1 more images than frames"):
         Dataset.open(root)
 
 

@@ -83,13 +83,13 @@ def localize(
     localizer = get_localizer(config, model, db, cam.width, cam.height)
     n = len(sequence) if max_frames is None else min(max_frames, len(sequence))
     advance = (progress or NoProgress()).task(f"localize {sequence.name}", n)
-    gt_index = None if gt is None else nearest_in_time(gt.t_sec, sequence.poses_gt.t_sec[:n])
+    gt_index = None if gt is None else nearest_in_time(gt.t_sec, sequence.t_sec[:n])
     steps: list[StepResult] = []
     cpu_ms = np.zeros(n)
     prefetcher = Prefetcher(sequence.load_image, range(n))
     for i, image in prefetcher:  # decoded ahead, on the other core
         cpu_start, loader_start = time.process_time(), prefetcher.loader_cpu_sec
-        step = localizer.step(image, float(sequence.poses_gt.t_sec[i]))
+        step = localizer.step(image, float(sequence.t_sec[i]))
         cpu_ms[i] = 1000.0 * (time.process_time() - cpu_start
                               - (prefetcher.loader_cpu_sec - loader_start))  # fmt: skip
         steps.append(step)

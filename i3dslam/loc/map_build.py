@@ -102,7 +102,7 @@ def build_map_database(
     if height_offset_m is None:
         height_offset_m = dataset.rig.camera_height_above_lidar_m
     if height_offset_m is None:
-        train = [s.poses_gt for s in dataset.split("train")]
+        train = [s.poses_gt for s in dataset.split("train") if s.poses_gt is not None]
         height_offset_m = camera_height_offset_m(dataset.lidar_poses, train)
     T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
     projector = MapProjector(dataset.map_points())

@@ -62,7 +62,7 @@ def run_vo(
     prefetcher = Prefetcher(load, range(n))
     for i, image in prefetcher:  # decoded ahead, on the other core
         t0, c0, l0 = time.perf_counter(), time.process_time(), prefetcher.loader_cpu_sec
-        frames.append(vo.track(image, float(sequence.poses_gt.t_sec[i])))
+        frames.append(vo.track(image, float(sequence.t_sec[i])))
         track_sec += time.perf_counter() - t0
         track_cpu_sec += time.process_time() - c0 - (prefetcher.loader_cpu_sec - l0)
         advance(1)

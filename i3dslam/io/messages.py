@@ -1,0 +1,148 @@
+"""ROS message <-> array conversions shared by the bag importer and exporter.
+
+Message objects are the ``rosbags`` typestore dataclasses (ROS 1 and ROS 2 alike: both
+stores name types ``pkg/msg/Type``). Times are float seconds; stamps ``(sec, nanosec)``.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+POSE_COV_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
+ODOMETRY = "nav_msgs/msg/Odometry"
+POSE_TYPES = (POSE_STAMPED, POSE_COV_STAMPED, ODOMETRY)
+
+# ROS Bayer names the top-left 2x2 tile; OpenCV names the second row's (as in cv_bridge)
+_BAYER_TO_RGB = {
+    "bayer_rggb8": cv2.COLOR_BayerBG2RGB,
+    "bayer_bggr8": cv2.COLOR_BayerRG2RGB,
+    "bayer_gbrg8": cv2.COLOR_BayerGR2RGB,
+    "bayer_grbg8": cv2.COLOR_BayerGB2RGB,
+}
+RAW_ENCODINGS = ("rgb8", "bgr8", "mono8", *_BAYER_TO_RGB)
+# PointField datatype codes -> numpy types
+_FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
+class MessageError(ValueError):
+    """A message this module cannot convert; the caller adds the file and topic."""
+
+
+def stamp_sec(header) -> float:
+    stamp = header.stamp
+    return stamp.sec + 1e-9 * (stamp.nanosec if hasattr(stamp, "nanosec") else stamp.nsec)
+
+
+def stamp_ns(t_sec: float) -> int:
+    return int(round(t_sec * 1e9))
+
+
+# --------------------------------------------------------------------------- images
+
+
+def raw_image_to_rgb(msg) -> np.ndarray:
+    """``sensor_msgs/Image`` -> ``[H, W, 3]`` uint8 RGB (rgb8, bgr8, mono8, bayer_*8)."""
+    enc = msg.encoding.lower()
+    if enc not in RAW_ENCODINGS:
+        raise MessageError(f"image encoding '{msg.encoding}' is not supported "
+                           f"(supported: {', '.join(RAW_ENCODINGS)})")  # fmt: skip
+    channels = 3 if enc in ("rgb8", "bgr8") else 1
+    data = np.frombuffer(msg.data, dtype=np.uint8)
+    if msg.step < msg.width * channels or len(data) < msg.step * msg.height:
+        raise MessageError(f"image data holds {len(data)} bytes, too few for "
+                           f"{msg.width}x{msg.height} {enc} (step {msg.step})")  # fmt: skip
+    rows = data[: msg.step * msg.height].reshape(msg.height, msg.step)
+    pixels = rows[:, : msg.width * channels].reshape(msg.height, msg.width, channels)
+    if enc == "rgb8":
+        return np.ascontiguousarray(pixels)
+    if enc == "bgr8":
+        return np.ascontiguousarray(pixels[:, :, ::-1])
+    if enc == "mono8":
+        return np.repeat(pixels, 3, axis=2)
+    return cv2.cvtColor(np.ascontiguousarray(pixels[:, :, 0]), _BAYER_TO_RGB[enc])
+
+
+def encoded_suffix(data: bytes) -> str | None:
+    """``.png`` / ``.jpg`` from the payload's magic bytes (the ``format`` string varies)."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return ".png"
+    if data[:3] == b"\xff\xd8\xff":
+        return ".jpg"
+    return None
+
+
+def encoded_size(data: bytes) -> tuple[int, int]:
+    """``(width, height)`` of PNG / JPEG bytes from their header, without decoding pixels."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return struct.unpack(">II", data[16:24])
+    pos = 2
+    while pos + 9 < len(data):
+        if data[pos] != 0xFF:
+            pos += 1
+            continue
+        marker = data[pos + 1]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7 or marker == 0xFF:
+            pos += 1 if marker == 0xFF else 2
+            continue
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):  # start of frame
+            height, width = struct.unpack(">HH", data[pos + 5 : pos + 9])
+            return width, height
+        pos += 2 + struct.unpack(">H", data[pos + 2 : pos + 4])[0]
+    raise MessageError("JPEG without a frame header (truncated?)")
+
+
+# --------------------------------------------------------------------------- poses
+
+
+def pose_msg_to_T(msg, msgtype: str) -> np.ndarray:
+    """PoseStamped / PoseWithCovarianceStamped / Odometry -> ``T_frame_child`` ``[4, 4]``."""
+    pose = msg.pose if msgtype == POSE_STAMPED else msg.pose.pose
+    q = pose.orientation
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    T[:3, 3] = [pose.position.x, pose.position.y, pose.position.z]
+    return T
+
+
+# --------------------------------------------------------------------------- point clouds
+
+
+def pointcloud2_to_xyzi(msg) -> np.ndarray:
+    """``sensor_msgs/PointCloud2`` -> ``[N, 4]`` float32 x, y, z, intensity (NaN when the
+    cloud has no intensity field); points with a non-finite coordinate are dropped."""
+    fields = {f.name: f for f in msg.fields}
+    if not {"x", "y", "z"} <= fields.keys():
+        raise MessageError(f"PointCloud2 without x, y, z fields (has {', '.join(fields)})")
+    names = [n for n in ("x", "y", "z", "intensity") if n in fields]
+    for n in names:
+        if fields[n].datatype not in _FIELD_DTYPES:
+            raise MessageError(f"PointCloud2 field '{n}' has unknown datatype {fields[n].datatype}")
+    order = ">" if msg.is_bigendian else "<"
+    dtype = np.dtype({"names": names,
+                      "formats": [order + _FIELD_DTYPES[fields[n].datatype] for n in names],
+                      "offsets": [fields[n].offset for n in names],
+                      "itemsize": msg.point_step})  # fmt: skip
+    n_points = msg.width * msg.height
+    data = np.frombuffer(msg.data, dtype=np.uint8)
+    if msg.row_step * msg.height > len(data) or msg.point_step * msg.width > msg.row_step:
+        raise MessageError(f"PointCloud2 data holds {len(data)} bytes, too few for "
+                           f"{n_points} points")  # fmt: skip
+    rows = data[: msg.row_step * msg.height].reshape(msg.height, msg.row_step)
+    packed = np.ascontiguousarray(rows[:, : msg.point_step * msg.width]).reshape(-1)
+    cloud = packed.view(dtype)
+    out = np.full((n_points, 4), np.nan, dtype=np.float32)
+    for k, n in enumerate(names):
+        out[:, k] = cloud[n]
+    return out[np.isfinite(out[:, :3]).all(axis=1)]
+
+
+XYZI_FIELDS = (("x", 0), ("y", 4), ("z", 8), ("intensity", 12))
+XYZI_POINT_STEP = 16

@@ -1,0 +1,217 @@
+"""ROS 1 / ROS 2 bags in: an equirect image topic (+ LiDAR, + poses) -> one dataset sequence.
+
+::
+
+    bag(s) --AnyReader--> image topic   -> images/NNNNNN.{png,jpg} + timestamps.txt
+                          pose topic    -> poses_gt.tum (interpolated at the frame times)
+                          lidar topic   -> scans/ (``i3dslam.io.scans``)
+
+``CompressedImage`` payloads are written byte for byte (no second lossy encoding);
+``Image`` messages (rgb8, bgr8, mono8, bayer) become PNG. Every time is the message
+header's stamp. A pose topic gives ground truth only where it covers every frame; otherwise
+its poses go to ``poses_recorded.tum`` and the sequence has no ground truth.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from ..errors import DataError
+from ..geometry import Trajectory, write_tum
+from ..progress import NoProgress, Progress
+from . import messages as m
+from .scans import SCAN_DIR, ScanWriter
+from .target import add_to_eval_split, check_equirect, sequence_meta, sequence_writer
+
+log = logging.getLogger(__name__)
+
+IMAGE_TYPES = (m.IMAGE, m.COMPRESSED_IMAGE)
+
+
+@contextmanager
+def open_bags(bags: list[Path]):
+    """An open ``rosbags.highlevel.AnyReader``; unreadable bags -> ``DataError`` naming them."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    for bag in bags:
+        if not bag.exists():
+            raise DataError(f"{bag}: bag not found")
+    reader = AnyReader(bags)
+    try:
+        reader.open()
+    except (AnyReaderError, *_reader_errors()) as exc:
+        raise DataError(f"{_names(bags)}: not a readable ROS bag ({exc})") from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _reader_errors() -> tuple[type[Exception], ...]:
+    from rosbags.rosbag1 import ReaderError as Ros1Error
+    from rosbags.rosbag2 import ReaderError as Ros2Error
+
+    return Ros1Error, Ros2Error, EOFError, OSError
+
+
+def _names(bags: list[Path]) -> str:
+    return ", ".join(str(b) for b in bags)
+
+
+def topic_connections(reader, bags: list[Path], topic: str, allowed: tuple[str, ...]) -> list:
+    """The connections of ``topic``; a missing topic or wrong type lists what the bag has."""
+    conns = [c for c in reader.connections if c.topic == topic]
+    if not conns:
+        listing = ", ".join(f"{t} ({info.msgtype})" for t, info in sorted(reader.topics.items()))
+        raise DataError(f"{_names(bags)}: no topic '{topic}'; the bag has: {listing or 'none'}")
+    if conns[0].msgtype not in allowed:
+        raise DataError(f"{_names(bags)}: topic '{topic}' is {conns[0].msgtype}, expected "
+                        f"{' or '.join(allowed)}")  # fmt: skip
+    return conns
+
+
+def interpolate_poses(t_ref: np.ndarray, T_ref: np.ndarray, t_query: np.ndarray) -> np.ndarray:
+    """Poses ``[M, 4, 4]`` at ``t_query`` ``[M]`` (inside ``t_ref``'s span): linear in
+    position, slerp in rotation; a query time equal to a reference time copies its pose."""
+    idx = np.clip(np.searchsorted(t_ref, t_query), 0, len(t_ref) - 1)
+    exact = np.abs(t_ref[idx] - t_query) < 1e-9
+    out = T_ref[idx].copy()
+    todo = np.flatnonzero(~exact)
+    if len(todo):
+        rots = Slerp(t_ref, Rotation.from_matrix(T_ref[:, :3, :3]))(t_query[todo])
+        out[todo, :3, :3] = rots.as_matrix()
+        for k in range(3):
+            out[todo, k, 3] = np.interp(t_query[todo], t_ref, T_ref[:, k, 3])
+    return out
+
+
+class _FrameSink:
+    """Writes image messages as frames: compressed bytes as they are, raw pixels as PNG."""
+
+    def __init__(self, writer, source: str) -> None:
+        self.writer, self.source = writer, source
+        self.t_sec: list[float] = []
+        self.size: tuple[int, int] | None = None
+
+    def add(self, msg, msgtype: str) -> None:
+        index = len(self.t_sec)
+        if msgtype == m.COMPRESSED_IMAGE:
+            data = msg.data.tobytes()
+            suffix = m.encoded_suffix(data)
+            if suffix is None:
+                raise m.MessageError(f"compressed image format '{msg.format}' is not JPEG or "
+                                     "PNG")  # fmt: skip
+            self._check_size(m.encoded_size(data))
+            self.writer.write_encoded(index, data, suffix)
+        else:
+            self._check_size((msg.width, msg.height))
+            self.writer.write_image(index, m.raw_image_to_rgb(msg))
+        self.t_sec.append(m.stamp_sec(msg.header))
+
+    def _check_size(self, size: tuple[int, int]) -> None:
+        if self.size is None:
+            check_equirect(Path(self.source), *size)
+            self.size = size
+            self.writer.meta = sequence_meta(self.source, *size, np.zeros(1), {})
+        elif size != self.size:
+            raise m.MessageError(f"frame {len(self.t_sec)} is {size[0]}x{size[1]}, frame 0 "
+                                 f"{self.size[0]}x{self.size[1]}")  # fmt: skip
+
+
+def _messages(reader, conns: list, start_sec: float | None, duration_sec: float | None
+              ) -> Iterator[tuple[object, int, bytes]]:  # fmt: skip
+    start_ns = reader.start_time + (0 if start_sec is None else int(start_sec * 1e9))
+    stop_ns = None if duration_sec is None else start_ns + int(duration_sec * 1e9)
+    yield from reader.messages(connections=conns, start=start_ns, stop=stop_ns)
+
+
+def import_rosbag(
+    bags: list[Path],
+    out_dir: Path,
+    image_topic: str,
+    lidar_topic: str | None = None,
+    pose_topic: str | None = None,
+    start_sec: float | None = None,
+    duration_sec: float | None = None,
+    name: str | None = None,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+) -> Path:
+    """Import one traversal from ``bags`` into dataset ``out_dir`` -> the sequence folder.
+
+    ``start_sec`` counts from the bag's first message; ``duration_sec`` bounds the window.
+    The sequence joins the dataset's eval split (``splits.yaml`` is created if needed).
+    """
+    bags = [Path(b) for b in bags]
+    name = name or bags[0].stem
+    source = _names(bags)
+    with open_bags(bags) as reader:
+        roles = {image_topic: IMAGE_TYPES, lidar_topic: (m.POINT_CLOUD2,),
+                 pose_topic: m.POSE_TYPES}  # fmt: skip
+        conns = [c for topic, allowed in roles.items() if topic is not None
+                 for c in topic_connections(reader, bags, topic, allowed)]  # fmt: skip
+        writer = sequence_writer(out_dir, name, overwrite)
+        frames = _FrameSink(writer, source)
+        scans = ScanWriter(writer.root / SCAN_DIR) if lidar_topic else None
+        pose_t, pose_T = [], []
+        total = sum(c.msgcount for c in conns)
+        advance = (progress or NoProgress()).task(f"import {name}", total)
+        try:
+            for conn, _, raw in _messages(reader, conns, start_sec, duration_sec):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == image_topic:
+                    frames.add(msg, conn.msgtype)
+                elif conn.topic == lidar_topic:
+                    scans.write(m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg))
+                else:
+                    pose_t.append(m.stamp_sec(msg.header))
+                    pose_T.append(m.pose_msg_to_T(msg, conn.msgtype))
+                advance(1)
+        except m.MessageError as exc:
+            raise DataError(f"{source}: {conn.topic}: {exc}") from None
+        except _reader_errors() as exc:
+            raise DataError(f"{source}: bag is truncated or corrupt ({exc})") from None
+    if not frames.t_sec:
+        raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
+    t_sec = _check_increasing(source, image_topic, np.asarray(frames.t_sec))
+    writer.meta = sequence_meta(f"rosbag:{source}", *frames.size, t_sec,
+                                {"image_topic": image_topic, "lidar_topic": lidar_topic,
+                                 "pose_topic": pose_topic})  # fmt: skip
+    poses_gt = _ground_truth(writer.root, pose_topic, pose_t, pose_T, t_sec)
+    if scans is not None:
+        scans.finish()
+    writer.finish(poses_gt, t_sec)
+    add_to_eval_split(out_dir, name)
+    log.info("imported %d frames of %s into %s", len(t_sec), source, writer.root)
+    return writer.root
+
+
+def _check_increasing(source: str, topic: str, t_sec: np.ndarray) -> np.ndarray:
+    bad = np.flatnonzero(np.diff(t_sec) <= 0)
+    if len(bad):
+        raise DataError(f"{source}: {topic}: frame {bad[0] + 1}'s header stamp "
+                        f"{t_sec[bad[0] + 1]:.6f} does not increase")  # fmt: skip
+    return t_sec
+
+
+def _ground_truth(seq_dir: Path, topic, pose_t, pose_T, t_sec) -> Trajectory | None:
+    if not pose_t:
+        if topic is not None:
+            log.warning("%s: no pose messages in the window: no ground truth", topic)
+        return None
+    order = np.argsort(pose_t, kind="stable")
+    t_ref, T_ref = np.asarray(pose_t)[order], np.asarray(pose_T)[order]
+    keep = np.concatenate([[True], np.diff(t_ref) > 0])
+    t_ref, T_ref = t_ref[keep], T_ref[keep]
+    if t_sec[0] < t_ref[0] - 1e-9 or t_sec[-1] > t_ref[-1] + 1e-9:
+        path = write_tum(seq_dir / "poses_recorded.tum", Trajectory(t_ref, T_ref))
+        log.warning("%s covers %.3f..%.3f s, frames %.3f..%.3f s: no ground truth; poses kept "
+                    "in %s", topic, t_ref[0], t_ref[-1], t_sec[0], t_sec[-1], path)  # fmt: skip
+        return None
+    return Trajectory(t_sec, interpolate_poses(t_ref, T_ref, t_sec))

@@ -1,0 +1,67 @@
+"""Where an importer writes: a new or existing dataset folder, one new sequence in it.
+
+An imported traversal joins the ``eval`` split (a recording is something to localize, not
+to train on); an existing sequence of the same name is replaced only with ``overwrite``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..dataset import CameraMeta, DatasetWriter, SequenceMeta, SequenceWriter, Splits, read_yaml
+from ..errors import DataError
+
+EQUIRECT_ASPECT = 2.0
+
+
+def check_equirect(source: Path, width: int, height: int) -> None:
+    """Equirectangular frames are twice as wide as high; anything else -> ``DataError``."""
+    if width != EQUIRECT_ASPECT * height:
+        raise DataError(f"{source}: frames are {width}x{height}, not a 2:1 equirectangular "
+                        "360-degree image")  # fmt: skip
+
+
+def rate_hz_of(t_sec: np.ndarray) -> float:
+    """Median frame rate of times ``[N]`` (1 Hz for a single frame)."""
+    dt = np.diff(np.asarray(t_sec, dtype=np.float64))
+    return float(1.0 / np.median(dt)) if len(dt) else 1.0
+
+
+def sequence_meta(source: str, width: int, height: int, t_sec: np.ndarray,
+                  notes: dict) -> SequenceMeta:  # fmt: skip
+    camera = CameraMeta(width=width, height=height, rate_hz=rate_hz_of(t_sec))
+    return SequenceMeta(world="recorded", condition="unknown", camera=camera, source=source,
+                        notes=notes)  # fmt: skip
+
+
+def sequence_writer(out_dir: Path, name: str, overwrite: bool) -> SequenceWriter:
+    """A writer for sequence ``name`` of dataset ``out_dir`` (created when needed).
+
+    Its metadata is filled in by the importer once the first frame is known.
+    """
+    out_dir = Path(out_dir)
+    seq_dir = out_dir / "sequences" / name
+    if seq_dir.exists():
+        if not overwrite:
+            raise DataError(f"{seq_dir}: sequence exists already (pass --overwrite to replace)")
+        shutil.rmtree(seq_dir)
+    DatasetWriter(out_dir)
+    placeholder = SequenceMeta(world="recorded", condition="unknown",
+                               camera=CameraMeta(width=2, height=1, rate_hz=1.0))  # fmt: skip
+    return SequenceWriter(seq_dir, placeholder)
+
+
+def add_to_eval_split(out_dir: Path, name: str) -> Path:
+    """Add ``name`` to ``splits.yaml``'s eval list (creating the file)."""
+    path = Path(out_dir) / "splits.yaml"
+    splits = read_yaml(path, Splits) if path.is_file() else Splits(train=[], eval=[])
+    if name in splits.train:
+        raise DataError(f"{path}: '{name}' is a train sequence; import it under another name")
+    eval_names = splits.eval if name in splits.eval else [*splits.eval, name]
+    text = yaml.safe_dump({"train": splits.train, "eval": eval_names}, sort_keys=False)
+    path.write_text(text)
+    return path
