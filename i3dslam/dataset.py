@@ -29,6 +29,7 @@ lazily, one at a time.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -161,6 +162,14 @@ class Sequence:
             raise DataError(f"{path}: image is {bgr.shape[1]}x{bgr.shape[0]}, meta.yaml says "
                             f"{want[1]}x{want[0]}")  # fmt: skip
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+    def verify_images(self, advance: Callable[[int], None] | None = None) -> None:
+        """Decode every frame (a corrupt PNG/JPEG is found before a long run) -> DataError
+        naming the first bad file. ``advance(1)`` is called per frame."""
+        for i in range(len(self)):
+            self.load_image(i)
+            if advance is not None:
+                advance(1)
 
     @staticmethod
     def open(root: Path) -> Sequence:

@@ -115,3 +115,89 @@ def test_rig_file_is_optional_and_validated(tmp_path):
     (root / "map" / "rig.yaml").write_text("camera_height_above_lidar_m: high\n")
     with pytest.raises(DataError, match=r"rig.yaml: camera_height_above_lidar_m"):
         Dataset.open(root)
+
+
+# --------------------------------------------------------------------------- recordings
+
+
+def _seq_dir(root, name="eval_00_b"):
+    return root / "sequences" / name
+
+
+def test_sequence_without_ground_truth_opens(tmp_path):
+    from i3dslam.dataset import Sequence
+
+    root = make_dataset(tmp_path / "ds")
+    seq_dir = _seq_dir(root)
+    (seq_dir / "poses_gt.tum").unlink()
+    seq = Dataset.open(root).sequences["eval_00_b"]
+    assert seq.poses_gt is None and len(seq) == 4
+    assert np.allclose(seq.t_sec, toy_trajectory(4).t_sec)
+    with pytest.raises(DataError, match=r"eval_00_b/poses_gt.tum: evaluation needs ground truth"):
+        seq.require_gt("evaluation")
+    (seq_dir / "timestamps.txt").unlink()
+    with pytest.raises(DataError, match=r"timestamps.txt: frame timestamps not found"):
+        Sequence.open(seq_dir)
+
+
+def test_old_dataset_takes_times_from_poses(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    (_seq_dir(root) / "timestamps.txt").unlink()
+    seq = Dataset.open(root).sequences["eval_00_b"]
+    assert np.array_equal(seq.t_sec, seq.poses_gt.t_sec) and len(seq) == 4
+
+
+def test_times_must_agree_and_increase(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    times = _seq_dir(root) / "timestamps.txt"
+    times.write_text("0.0\n0.1\n0.25\n0.3\n")
+    with pytest.raises(DataError, match=r"poses_gt.tum: pose 2 at t=0.200000 s, but frame 2"):
+        Dataset.open(root)
+    times.write_text("0.0\n0.1\n0.2\n")
+    with pytest.raises(DataError, match=r"poses_gt.tum: 4 poses but 3 frames"):
+        Dataset.open(root)
+    times.write_text("0.0\n0.1\n0.1\n0.3\n")
+    with pytest.raises(DataError, match=r"timestamps.txt:3: timestamp 0.1 does not increase"):
+        Dataset.open(root)
+
+
+def test_jpeg_frames_beside_png(tmp_path):
+    import cv2
+
+    root = make_dataset(tmp_path / "ds")
+    images = _seq_dir(root) / "images"
+    rgb = np.full((H, W, 3), (200, 40, 10), np.uint8)
+    jpeg = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])[1].tobytes()
+    (images / "000001.png").unlink()
+    (images / "000001.jpg").write_bytes(jpeg)
+    seq = Dataset.open(root).sequences["eval_00_b"]
+    assert seq.image_path(1).name == "000001.jpg" and seq.image_path(2).name == "000002.png"
+    assert np.abs(seq.load_image(1).astype(int) - rgb).max() <= 8
+    seq.verify_images()
+    (images / "000002.jpg").write_bytes(jpeg[: len(jpeg) // 3])
+    with pytest.raises(DataError, match=r"frame 2 is there as 000002.png and 000002.jpg"):
+        Dataset.open(root)
+    (images / "000002.png").unlink()
+    with pytest.raises(DataError, match=r"000002.jpg: missing or unreadable image"):
+        Dataset.open(root).sequences["eval_00_b"].verify_images()
+
+
+def test_overlapping_splits_are_rejected(tmp_path):
+    root = make_dataset(tmp_path / "ds")
+    (root / "splits.yaml").write_text("train: [train_00_a, eval_00_b]\neval: [eval_00_b]\n")
+    with pytest.raises(DataError, match=r"splits.yaml: sequence 'eval_00_b' is in both"):
+        Dataset.open(root)
+
+
+def test_writer_without_ground_truth(tmp_path):
+    from i3dslam.dataset import Sequence
+
+    meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=W, height=H, rate_hz=1))
+    seq_writer = DatasetWriter(tmp_path).sequence("s", meta)
+    seq_writer.write_image(0, np.zeros((H, W, 3), np.uint8))
+    seq_writer.write_encoded(1, (tmp_path / "sequences/s/images/000000.png").read_bytes(), ".png")
+    t_sec = np.array([1.7e9 + 0.123456789, 1.7e9 + 0.223456789])
+    seq_writer.finish(t_sec=t_sec)
+    seq = Sequence.open(tmp_path / "sequences" / "s")
+    assert seq.poses_gt is None and np.abs(seq.t_sec - t_sec).max() < 1e-6
+    assert not (tmp_path / "sequences/s/poses_gt.tum").exists()

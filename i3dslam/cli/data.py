@@ -54,22 +54,42 @@ def sim(
 # --------------------------------------------------------------------------- inspect / preview
 
 
+def _sequence_row(seq, split: str) -> tuple[str, ...]:
+    cam = seq.meta.camera
+    length = "-" if seq.poses_gt is None else f"{seq.poses_gt.path_length_m():.1f}"
+    duration = f"{seq.t_sec[-1] - seq.t_sec[0]:.1f}"
+    kinds = sorted({Path(n).suffix for n in seq.image_files})
+    scans = seq.root / "scans" / "timestamps.txt"
+    n_scans = str(sum(1 for _ in scans.open())) if scans.is_file() else "-"
+    return (seq.name, split, seq.meta.source, seq.meta.condition, str(len(seq)), duration,
+            length, f"{cam.width}x{cam.height} {'/'.join(kinds)}", n_scans)  # fmt: skip
+
+
 @app.command()
 @handle_errors
-def inspect(dataset: Path = typer.Argument(..., help="dataset folder")):
-    """Validate a dataset folder and summarize its map and traversals."""
-    from ..dataset import Dataset
+def inspect(
+    dataset: Path = typer.Argument(..., help="dataset folder, or one sequence folder"),
+    decode: bool = typer.Option(True, help="decode every image (finds corrupt files)"),
+):
+    """Validate a dataset (or one imported sequence), decode its images, summarize it."""
+    from ..dataset import Dataset, Sequence
 
-    ds = Dataset.open(dataset)
-    table = Table(title=f"{dataset}  (map: {len(ds.map_points())} points)")
-    for col in ("sequence", "split", "world", "condition", "frames", "length (m)", "resolution"):
+    if (dataset / "meta.yaml").is_file():
+        rows, title = [(Sequence.open(dataset), "-")], f"{dataset}"
+    else:
+        ds = Dataset.open(dataset)
+        rows = [(seq, split) for split in ("train", "eval") for seq in ds.split(split)]
+        title = f"{dataset}  (map: {len(ds.map_points())} points)"
+    if decode:
+        with progress_bar() as bar:
+            for seq, _ in rows:
+                seq.verify_images(RichProgress(bar).task(f"decode {seq.name}", len(seq)))
+    table = Table(title=title)
+    for col in ("sequence", "split", "source", "condition", "frames", "duration (s)",
+                "gt length (m)", "images", "scans"):  # fmt: skip
         table.add_column(col)
-    for split in ("train", "eval"):
-        for seq in ds.split(split):
-            cam = seq.meta.camera
-            length = f"{seq.poses_gt.path_length_m():.1f}"
-            row = (seq.name, split, seq.meta.world, seq.meta.condition, str(len(seq)), length)
-            table.add_row(*row, f"{cam.width}x{cam.height}")
+    for seq, split in rows:
+        table.add_row(*_sequence_row(seq, split))
     console.print(table)
 
 

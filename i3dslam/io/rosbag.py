@@ -27,7 +27,7 @@ from ..geometry import Trajectory, write_tum
 from ..progress import NoProgress, Progress
 from . import messages as m
 from .scans import SCAN_DIR, ScanWriter
-from .target import add_to_eval_split, check_equirect, sequence_meta, sequence_writer
+from .target import check_equirect, new_sequence, sequence_meta
 
 log = logging.getLogger(__name__)
 
@@ -151,17 +151,16 @@ def import_rosbag(
     bags = [Path(b) for b in bags]
     name = name or bags[0].stem
     source = _names(bags)
-    with open_bags(bags) as reader:
+    with open_bags(bags) as reader, new_sequence(out_dir, name, overwrite) as writer:
         roles = {image_topic: IMAGE_TYPES, lidar_topic: (m.POINT_CLOUD2,),
                  pose_topic: m.POSE_TYPES}  # fmt: skip
         conns = [c for topic, allowed in roles.items() if topic is not None
                  for c in topic_connections(reader, bags, topic, allowed)]  # fmt: skip
-        writer = sequence_writer(out_dir, name, overwrite)
         frames = _FrameSink(writer, source)
         scans = ScanWriter(writer.root / SCAN_DIR) if lidar_topic else None
         pose_t, pose_T = [], []
-        total = sum(c.msgcount for c in conns)
-        advance = (progress or NoProgress()).task(f"import {name}", total)
+        advance = (progress or NoProgress()).task(f"import {name}",
+                                                  sum(c.msgcount for c in conns))  # fmt: skip
         try:
             for conn, _, raw in _messages(reader, conns, start_sec, duration_sec):
                 msg = reader.deserialize(raw, conn.msgtype)
@@ -177,17 +176,17 @@ def import_rosbag(
             raise DataError(f"{source}: {conn.topic}: {exc}") from None
         except _reader_errors() as exc:
             raise DataError(f"{source}: bag is truncated or corrupt ({exc})") from None
-    if not frames.t_sec:
-        raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
-    t_sec = _check_increasing(source, image_topic, np.asarray(frames.t_sec))
-    writer.meta = sequence_meta(f"rosbag:{source}", *frames.size, t_sec,
-                                {"image_topic": image_topic, "lidar_topic": lidar_topic,
-                                 "pose_topic": pose_topic})  # fmt: skip
-    poses_gt = _ground_truth(writer.root, pose_topic, pose_t, pose_T, t_sec)
-    if scans is not None:
-        scans.finish()
-    writer.finish(poses_gt, t_sec)
-    add_to_eval_split(out_dir, name)
+        if not frames.t_sec:
+            raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
+        t_sec = _check_increasing(source, image_topic, np.asarray(frames.t_sec))
+        bag_names = ", ".join(b.name for b in bags)
+        writer.meta = sequence_meta(f"rosbag:{bag_names}", *frames.size, t_sec,
+                                    {"image_topic": image_topic, "lidar_topic": lidar_topic,
+                                     "pose_topic": pose_topic})  # fmt: skip
+        poses_gt = _ground_truth(writer.root, pose_topic, pose_t, pose_T, t_sec)
+        if scans is not None:
+            scans.finish()
+        writer.finish(poses_gt, t_sec)
     log.info("imported %d frames of %s into %s", len(t_sec), source, writer.root)
     return writer.root
 

@@ -87,8 +87,8 @@ def export_rosbag(
     scans = ScanFolder.open(scan_dir) if scan_dir.is_dir() else None
     bag = _BagOut(out, ros, storage)
     T = bag.types
-    advance = (progress or NoProgress()).task(f"export {sequence.name}",
-                                              len(sequence) + (len(scans) if scans else 0))  # fmt: skip
+    n_messages = len(sequence) + (len(scans) if scans else 0)
+    advance = (progress or NoProgress()).task(f"export {sequence.name}", n_messages)
     with bag.writer:
         image_conn = bag.connection(IMAGE_TOPIC, m.COMPRESSED_IMAGE)
         pose_conn = bag.connection(POSE_TOPIC, m.POSE_STAMPED) if sequence.poses_gt else None

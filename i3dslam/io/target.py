@@ -7,6 +7,8 @@ to train on); an existing sequence of the same name is replaced only with ``over
 from __future__ import annotations
 
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +40,12 @@ def sequence_meta(source: str, width: int, height: int, t_sec: np.ndarray,
                         notes=notes)  # fmt: skip
 
 
-def sequence_writer(out_dir: Path, name: str, overwrite: bool) -> SequenceWriter:
+@contextmanager
+def new_sequence(out_dir: Path, name: str, overwrite: bool) -> Iterator[SequenceWriter]:
     """A writer for sequence ``name`` of dataset ``out_dir`` (created when needed).
 
-    Its metadata is filled in by the importer once the first frame is known.
+    Its metadata is filled in by the importer once the first frame is known. A failed
+    import leaves nothing behind; a finished one joins the eval split.
     """
     out_dir = Path(out_dir)
     seq_dir = out_dir / "sequences" / name
@@ -52,7 +56,12 @@ def sequence_writer(out_dir: Path, name: str, overwrite: bool) -> SequenceWriter
     DatasetWriter(out_dir)
     placeholder = SequenceMeta(world="recorded", condition="unknown",
                                camera=CameraMeta(width=2, height=1, rate_hz=1.0))  # fmt: skip
-    return SequenceWriter(seq_dir, placeholder)
+    try:
+        yield SequenceWriter(seq_dir, placeholder)
+    except BaseException:
+        shutil.rmtree(seq_dir, ignore_errors=True)
+        raise
+    add_to_eval_split(out_dir, name)
 
 
 def add_to_eval_split(out_dir: Path, name: str) -> Path:

@@ -1,0 +1,102 @@
+"""Recording commands: ``import rosbag``, ``import video``, ``export rosbag``, ``map import``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from .common import RichProgress, app, console, handle_errors, progress_bar
+from .models import map_app
+
+import_app = typer.Typer(no_args_is_help=True, help="Import real recordings into a dataset.")
+export_app = typer.Typer(no_args_is_help=True, help="Export dataset sequences.")
+app.add_typer(import_app, name="import")
+app.add_typer(export_app, name="export")
+
+
+def _print_sequence(seq_dir: Path) -> None:
+    from ..dataset import Sequence
+
+    seq = Sequence.open(seq_dir)
+    cam = seq.meta.camera
+    gt = "with" if seq.poses_gt is not None else "without"
+    console.print(f"{len(seq)} frames {cam.width}x{cam.height} at {cam.rate_hz:.2f} Hz, "
+                  f"{gt} ground truth -> [bold]{seq_dir}[/bold]")  # fmt: skip
+
+
+@import_app.command("rosbag")
+@handle_errors
+def import_rosbag(
+    bags: list[Path] = typer.Argument(..., help="ROS 1 .bag files or ROS 2 bag folders"),
+    image_topic: str = typer.Option(..., help="sensor_msgs/Image or CompressedImage topic"),
+    lidar_topic: str = typer.Option(None, help="sensor_msgs/PointCloud2 topic -> scans/"),
+    pose_topic: str = typer.Option(None, help="PoseStamped / Odometry topic -> poses_gt.tum"),
+    start: float = typer.Option(None, help="seconds after the bag's start"),
+    duration: float = typer.Option(None, help="seconds to import"),
+    out: Path = typer.Option(..., help="dataset folder to write into (created if needed)"),
+    name: str = typer.Option(None, help="sequence name (default: the first bag's name)"),
+    overwrite: bool = typer.Option(False, help="replace a sequence of the same name"),
+):
+    """Import one traversal from ROS bags: 360-degree images, LiDAR scans, poses."""
+    from ..io.rosbag import import_rosbag as run_import
+
+    with progress_bar() as bar:
+        seq_dir = run_import(bags, out, image_topic, lidar_topic, pose_topic, start, duration,
+                             name, overwrite, RichProgress(bar))  # fmt: skip
+    _print_sequence(seq_dir)
+
+
+@import_app.command("video")
+@handle_errors
+def import_video(
+    video: Path = typer.Argument(..., help="equirectangular 360-degree video (MP4, ...)"),
+    timestamps: Path = typer.Option(None, help="frame times, one per video frame (seconds)"),
+    every: int = typer.Option(1, min=1, help="keep every N-th frame"),
+    out: Path = typer.Option(..., help="dataset folder to write into (created if needed)"),
+    name: str = typer.Option(None, help="sequence name (default: the video's name)"),
+    overwrite: bool = typer.Option(False, help="replace a sequence of the same name"),
+):
+    """Import a 360-degree video as one traversal (frame times from the container)."""
+    from ..io.video import import_video as run_import
+
+    with progress_bar() as bar:
+        seq_dir = run_import(video, out, name, timestamps, every, overwrite, RichProgress(bar))
+    _print_sequence(seq_dir)
+
+
+@export_app.command("rosbag")
+@handle_errors
+def export_rosbag(
+    dataset: Path = typer.Argument(..., help="dataset folder"),
+    sequence: str = typer.Argument(..., help="sequence name"),
+    out: Path = typer.Option(..., help="bag to write (.bag file for ROS 1, folder for ROS 2)"),
+    ros2: bool = typer.Option(False, "--ros2/--ros1", help="ROS 2 bag instead of ROS 1"),
+    mcap: bool = typer.Option(False, help="ROS 2 bag in mcap storage instead of sqlite3"),
+):
+    """Write a sequence as a ROS bag: CompressedImage, PoseStamped, PointCloud2."""
+    from ..dataset import Sequence
+    from ..io.rosbag_export import export_rosbag as run_export
+
+    seq = Sequence.open(dataset / "sequences" / sequence)
+    with progress_bar() as bar:
+        path = run_export(seq, out, 2 if ros2 or mcap else 1, "mcap" if mcap else "sqlite3",
+                          RichProgress(bar))  # fmt: skip
+    console.print(f"{len(seq)} frames written to [bold]{path}[/bold]")
+
+
+@map_app.command("import")
+@handle_errors
+def map_import(
+    map_file: Path = typer.Argument(..., help="point cloud: .pcd .ply .xyz .las .laz .e57"),
+    transform: Path = typer.Option(None, help="4x4 T_world_map text file applied to every point"),
+    voxel: float = typer.Option(0.1, min=1e-4, help="voxel size of the stored map (m)"),
+    poses: Path = typer.Option(None, help="TUM trajectory through the map (map keyframes)"),
+    out: Path = typer.Option(..., help="dataset folder to write map/ into"),
+):
+    """Import a LiDAR map (voxelized in chunks) as DATASET/map/map.pcd."""
+    from ..io.pointcloud import import_map
+
+    with progress_bar() as bar:
+        path = import_map(map_file, out, voxel, transform, poses, progress=RichProgress(bar))
+    console.print(f"map written to [bold]{path}[/bold]")

@@ -1,0 +1,166 @@
+"""LiDAR maps in: PCD, PLY, XYZ (open3d), LAS/LAZ (laspy), E57 (pye57) -> ``map/map.pcd``.
+
+::
+
+    MAP.{las,laz} --laspy, chunk by chunk--+
+    MAP.e57       --pye57, scan by scan----+--> T_world_map --> voxel centroids --> map.pcd
+    MAP.{pcd,ply,xyz} --open3d-------------+    (--transform)   (merged per chunk)
+
+Points stream through in chunks of ``chunk_points``: only one chunk and the running voxel
+sums are in memory, so a cloud larger than RAM imports as long as its voxels fit.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from ..dataset import DatasetWriter
+from ..errors import DataError
+from ..geometry import read_tum, transform_points
+from ..map_io import write_map_pcd
+from ..progress import NoProgress, Progress
+from ..sim.lidar import _merge_voxels, _voxel_keys
+
+log = logging.getLogger(__name__)
+
+MAP_SUFFIXES = (".pcd", ".ply", ".xyz", ".las", ".laz", ".e57")
+DEFAULT_CHUNK_POINTS = 5_000_000
+
+
+def read_transform(path: Path) -> np.ndarray:
+    """A rigid ``T_world_map`` ``[4, 4]`` from a text file of 4 rows of 4 numbers."""
+    path = Path(path)
+    try:
+        T = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{path}: not a 4x4 matrix of numbers ({exc})") from None
+    if T.shape != (4, 4):
+        raise DataError(f"{path}: expected a 4x4 matrix, got {T.shape[0]}x{T.shape[1]}")
+    R = T[:3, :3]
+    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
+        raise DataError(f"{path}: not a rigid transform (rotation not orthonormal or last row "
+                        "not 0 0 0 1)")  # fmt: skip
+    return T
+
+
+def iter_point_chunks(path: Path, chunk_points: int = DEFAULT_CHUNK_POINTS
+                      ) -> Iterator[np.ndarray]:  # fmt: skip
+    """Points of a map file as float64 chunks ``[n, 3]`` (file frame)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: map file not found")
+    suffix = path.suffix.lower()
+    if suffix not in MAP_SUFFIXES:
+        raise DataError(f"{path}: unknown map format (supported: {', '.join(MAP_SUFFIXES)})")
+    if suffix in (".las", ".laz"):
+        yield from _las_chunks(path, chunk_points)
+    elif suffix == ".e57":
+        yield from _e57_chunks(path)
+    else:
+        yield from _open3d_chunks(path, chunk_points)
+
+
+def _las_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
+    import laspy
+
+    try:
+        with laspy.open(path) as reader:
+            if reader.header.point_count == 0:
+                raise DataError(f"{path}: LAS file has no points")
+            for chunk in reader.chunk_iterator(chunk_points):
+                yield np.stack([chunk.x, chunk.y, chunk.z], axis=1)
+    except (laspy.LaspyException, OSError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable LAS/LAZ file ({exc})") from None
+
+
+def _e57_chunks(path: Path) -> Iterator[np.ndarray]:
+    import pye57
+
+    try:
+        e57 = pye57.E57(str(path))
+        for scan in range(e57.scan_count):
+            data = e57.read_scan(scan, ignore_missing_fields=True, transform=True)
+            yield np.stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]], axis=1)
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable E57 file with cartesian points ({exc})") from None
+
+
+def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
+    import open3d as o3d
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        cloud = o3d.t.io.read_point_cloud(str(path))
+    if "positions" not in cloud.point or not len(cloud.point.positions):
+        raise DataError(f"{path}: no points (empty, malformed or truncated file)")
+    points = cloud.point.positions.numpy()
+    for start in range(0, len(points), chunk_points):
+        yield points[start : start + chunk_points].astype(np.float64)
+
+
+def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
+                    T_world_map: np.ndarray | None = None,
+                    advance=None) -> tuple[np.ndarray, int]:  # fmt: skip
+    """Voxel centroids ``[M, 3]`` float32 (sorted by x, y, z) of all chunks, and the number of
+    finite input points. Each chunk is merged into the running sums as it comes."""
+    keys = np.zeros(0, dtype=np.int64)
+    sums = np.zeros((0, 3))
+    counts = np.zeros(0)
+    n_points = 0
+    for chunk in chunks:
+        chunk = chunk[np.isfinite(chunk).all(axis=1)]
+        if T_world_map is not None:
+            chunk = transform_points(T_world_map, chunk)
+        try:
+            chunk_keys = _voxel_keys(chunk, voxel_m)
+        except ValueError as exc:
+            raise DataError(f"{source}: {exc}; move the origin near the map with "
+                            "--transform") from None  # fmt: skip
+        ones = np.ones(len(chunk))
+        keys, sums, counts = _merge_voxels(np.concatenate([keys, chunk_keys]),
+                                           np.concatenate([sums, chunk]),
+                                           np.concatenate([counts, ones]))  # fmt: skip
+        n_points += len(chunk)
+        if advance is not None:
+            advance(len(chunk))
+    if not n_points:
+        raise DataError(f"{source}: no finite points")
+    points = (sums / counts[:, None]).astype(np.float32)
+    return points[np.lexsort((points[:, 2], points[:, 1], points[:, 0]))], n_points
+
+
+def import_map(
+    map_file: Path,
+    out_dir: Path,
+    voxel_m: float = 0.1,
+    transform: Path | None = None,
+    lidar_poses: Path | None = None,
+    chunk_points: int = DEFAULT_CHUNK_POINTS,
+    progress: Progress | None = None,
+) -> Path:
+    """Import ``map_file`` as ``out_dir/map/map.pcd`` (voxel centroids of edge ``voxel_m``,
+    moved by ``transform`` = ``T_world_map``) -> the written map path.
+
+    ``lidar_poses`` (TUM, the file's frame) is the traversal map keyframes are rendered
+    along; it is moved by the same transform into ``map/lidar_poses.tum``.
+    """
+    if voxel_m <= 0:
+        raise ValueError(f"voxel_m must be positive, got {voxel_m}")
+    map_file = Path(map_file)
+    T_world_map = None if transform is None else read_transform(transform)
+    traj = None if lidar_poses is None else read_tum(lidar_poses)
+    advance = (progress or NoProgress()).task(f"import {map_file.name}", 0)
+    points, n_points = voxelize_chunks(iter_point_chunks(map_file, chunk_points), voxel_m,
+                                       map_file, T_world_map, advance)  # fmt: skip
+    writer = DatasetWriter(out_dir)
+    if traj is not None:
+        if T_world_map is not None:
+            traj.T_world_cam = T_world_map @ traj.T_world_cam
+        path = writer.write_map(points, traj)
+    else:
+        path = write_map_pcd(Path(out_dir) / "map" / "map.pcd", points)
+    log.info("map %s: %d points -> %d voxels of %.3f m", map_file, n_points, len(points), voxel_m)
+    return path
