@@ -1,0 +1,232 @@
+"""ROS bags in and out: real ROS 1 / ROS 2 bags written with rosbags' own writers."""
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from i3dslam.cli import app
+from i3dslam.dataset import Dataset, Sequence
+from i3dslam.errors import DataError
+from i3dslam.io.rosbag import import_rosbag, interpolate_poses
+from i3dslam.io.rosbag_export import IMAGE_TOPIC, LIDAR_TOPIC, POSE_TOPIC, export_rosbag
+from i3dslam.io.scans import SCAN_DIR, ScanFolder, ScanWriter
+
+runner = CliRunner(env={"COLUMNS": "200"})
+W, H = 16, 8
+
+
+def _bag_writer(path, ros):
+    from rosbags.typesys import Stores, get_typestore
+
+    if ros == 1:
+        from rosbags.rosbag1 import Writer
+
+        store = get_typestore(Stores.ROS1_NOETIC)
+        return Writer(path), store, store.serialize_ros1
+    from rosbags.rosbag2 import Writer
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    return Writer(path, version=9), store, store.serialize_cdr
+
+
+def _header(store, ros, t_sec, frame="camera"):
+    T = store.types
+    sec, nsec = divmod(int(round(t_sec * 1e9)), 10**9)
+    stamp = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
+    extra = {"seq": 0} if ros == 1 else {}
+    return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **extra)
+
+
+def write_raw_image_bag(path, ros, encoding, frames, t0=100.0, odometry=None):
+    """A bag of ``sensor_msgs/Image`` frames (``[H, W, C]`` uint8 each) on /cam/image_raw,
+    plus ``nav_msgs/Odometry`` poses ``[(t, T)]`` on /odom."""
+    writer, store, ser = _bag_writer(path, ros)
+    T = store.types
+    with writer:
+        conn = writer.add_connection("/cam/image_raw", "sensor_msgs/msg/Image", typestore=store)
+        for i, pixels in enumerate(frames):
+            t = t0 + 0.1 * i
+            pixels = pixels.reshape(pixels.shape[0], pixels.shape[1], -1)
+            msg = T["sensor_msgs/msg/Image"](header=_header(store, ros, t), height=pixels.shape[0],
+                                             width=pixels.shape[1], encoding=encoding,
+                                             is_bigendian=0, step=pixels.shape[1] * pixels.shape[2],
+                                             data=pixels.reshape(-1))  # fmt: skip
+            writer.write(conn, int(t * 1e9), ser(msg, conn.msgtype))
+        if odometry is not None:
+            conn = writer.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=store)
+            for t, T_pose in odometry:
+                writer.write(conn, int(t * 1e9), ser(_odometry(store, ros, t, T_pose),
+                                                     conn.msgtype))  # fmt: skip
+    return path
+
+
+def _odometry(store, ros, t, T_pose):
+    from scipy.spatial.transform import Rotation
+
+    T = store.types
+    x, y, z, w = Rotation.from_matrix(T_pose[:3, :3]).as_quat()
+    pose = T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=T_pose[0, 3], y=T_pose[1, 3], z=T_pose[2, 3]),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
+    cov = np.zeros(36)
+    twist = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0),
+                                         angular=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0))
+    return T["nav_msgs/msg/Odometry"](
+        header=_header(store, ros, t, "map"), child_frame_id="base",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov))
+
+
+# --------------------------------------------------------------------------- round trips
+
+
+@pytest.mark.parametrize(("ros", "storage", "suffix"),
+                         [(1, "sqlite3", ".bag"), (2, "sqlite3", ""), (2, "mcap", "")])
+def test_sim_export_import_round_trip(tiny_campus, tmp_path, ros, storage, suffix):
+    (native,) = Dataset.open(tiny_campus, load_map=False).split("eval")
+    assert (native.root / "timestamps.txt").is_file()  # the simulator writes frame times
+    bag = export_rosbag(native, tmp_path / f"trav{suffix}", ros=ros, storage=storage)
+    seq_dir = import_rosbag([bag], tmp_path / "imported", IMAGE_TOPIC, pose_topic=POSE_TOPIC,
+                            name="night")  # fmt: skip
+    seq = Sequence.open(seq_dir)
+    assert len(seq) == len(native) and seq.meta.camera.width == native.meta.camera.width
+    assert np.abs(seq.t_sec - native.t_sec).max() < 1e-6
+    assert np.abs(seq.poses_gt.T_world_cam - native.poses_gt.T_world_cam).max() < 1e-9
+    for i in range(len(seq)):
+        assert seq.image_path(i).read_bytes() == native.image_path(i).read_bytes()
+    assert seq.meta.camera.rate_hz == pytest.approx(native.meta.camera.rate_hz, rel=1e-3)
+
+
+def _tiny_sequence(tmp_path, n=5, with_scans=True):
+    """A 16x8 dataset sequence with ground truth and (optionally) LiDAR scans."""
+    from helpers import toy_trajectory
+
+    from i3dslam.dataset import CameraMeta, DatasetWriter, SequenceMeta
+
+    rng = np.random.default_rng(0)
+    meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=W, height=H, rate_hz=10))
+    writer = DatasetWriter(tmp_path / "ds").sequence("s", meta)
+    for i in range(n):
+        writer.write_image(i, rng.integers(0, 255, (H, W, 3), dtype=np.uint8))
+    writer.finish(toy_trajectory(n))
+    if with_scans:
+        scans = ScanWriter(writer.root / SCAN_DIR)
+        for k in range(3):
+            scans.write(0.15 * k, rng.normal(size=(50 + k, 4)).astype(np.float32))
+        scans.finish()
+    return Sequence.open(writer.root)
+
+
+def test_scans_round_trip_as_pointcloud2(tmp_path):
+    native = _tiny_sequence(tmp_path)
+    bag = export_rosbag(native, tmp_path / "b2", ros=2)
+    seq_dir = import_rosbag([bag], tmp_path / "out", IMAGE_TOPIC, lidar_topic=LIDAR_TOPIC)
+    got, want = ScanFolder.open(seq_dir / SCAN_DIR), ScanFolder.open(native.root / SCAN_DIR)
+    assert np.allclose(got.t_sec, want.t_sec) and len(got) == 3
+    for k in range(3):
+        assert np.array_equal(got.load(k), want.load(k))
+    assert Sequence.open(seq_dir).poses_gt is None  # no pose topic given
+
+
+def test_window_selects_frames(tmp_path):
+    native = _tiny_sequence(tmp_path, n=10, with_scans=False)
+    bag = export_rosbag(native, tmp_path / "b.bag", ros=1)
+    seq = Sequence.open(import_rosbag([bag], tmp_path / "out", IMAGE_TOPIC, pose_topic=POSE_TOPIC,
+                                      start_sec=0.25, duration_sec=0.3))  # fmt: skip
+    assert np.allclose(seq.t_sec, [0.3, 0.4, 0.5])
+    assert np.allclose(seq.poses_gt.T_world_cam, native.poses_gt.T_world_cam[3:6], atol=1e-9)
+
+
+# --------------------------------------------------------------------------- raw images, poses
+
+
+@pytest.mark.parametrize("ros", [1, 2])
+@pytest.mark.parametrize("encoding", ["rgb8", "bgr8", "mono8"])
+def test_raw_images_become_rgb(tmp_path, ros, encoding):
+    rng = np.random.default_rng(1)
+    channels = 1 if encoding == "mono8" else 3
+    frames = [rng.integers(0, 255, (H, W, channels), dtype=np.uint8) for _ in range(3)]
+    bag = write_raw_image_bag(tmp_path / ("raw.bag" if ros == 1 else "raw"), ros, encoding, frames)
+    seq = Sequence.open(import_rosbag([bag], tmp_path / "out", "/cam/image_raw"))
+    assert np.allclose(seq.t_sec, [100.0, 100.1, 100.2])
+    for i, pixels in enumerate(frames):
+        want = {"rgb8": pixels, "bgr8": pixels[:, :, ::-1],
+                "mono8": np.repeat(pixels, 3, axis=2)}[encoding]  # fmt: skip
+        assert np.array_equal(seq.load_image(i), want)
+
+
+def test_bayer_rggb_is_demosaiced(tmp_path):
+    rgb = (200, 90, 30)
+    mosaic = np.zeros((H, W), np.uint8)
+    mosaic[0::2, 0::2], mosaic[0::2, 1::2] = rgb[0], rgb[1]  # R G
+    mosaic[1::2, 0::2], mosaic[1::2, 1::2] = rgb[1], rgb[2]  # G B
+    bag = write_raw_image_bag(tmp_path / "b.bag", 1, "bayer_rggb8", [mosaic[:, :, None]])
+    image = Sequence.open(import_rosbag([bag], tmp_path / "out", "/cam/image_raw")).load_image(0)
+    assert np.abs(image[2:-2, 2:-2].astype(int) - rgb).max() <= 2
+
+
+def test_odometry_is_interpolated_at_frame_times(tmp_path):
+    from helpers import random_poses
+
+    poses = random_poses(3, seed=4)
+    odom = [(99.95, poses[0]), (100.1, poses[1]), (100.3, poses[2])]
+    frames = [np.zeros((H, W, 3), np.uint8)] * 3
+    bag = write_raw_image_bag(tmp_path / "b.bag", 1, "rgb8", frames, odometry=odom)
+    seq = Sequence.open(import_rosbag([bag], tmp_path / "out", "/cam/image_raw",
+                                      pose_topic="/odom"))  # fmt: skip
+    assert np.allclose(seq.poses_gt.T_world_cam[1], poses[1], atol=1e-9)  # exact time: copied
+    mid = interpolate_poses(np.array([100.1, 100.3]), poses[1:], np.array([100.2]))[0]
+    assert np.allclose(seq.poses_gt.T_world_cam[2], mid, atol=1e-9)
+    assert np.allclose(mid[:3, 3], poses[1:, :3, 3].mean(axis=0))
+    # poses that do not cover every frame are kept aside, not passed off as ground truth
+    bag = write_raw_image_bag(tmp_path / "c.bag", 1, "rgb8", frames, odometry=odom[1:])
+    seq_dir = import_rosbag([bag], tmp_path / "out", "/cam/image_raw", pose_topic="/odom")
+    assert Sequence.open(seq_dir).poses_gt is None
+    assert (seq_dir / "poses_recorded.tum").is_file()
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_bad_bags_give_one_clear_error(tmp_path):
+    frames = [np.zeros((H, W, 3), np.uint8)] * 2
+    bag = write_raw_image_bag(tmp_path / "b.bag", 1, "rgb8", frames)
+    with pytest.raises(DataError, match=r"b.bag: no topic '/camera'; the bag has: "
+                                         r"/cam/image_raw \(sensor_msgs/msg/Image\)"):
+        import_rosbag([bag], tmp_path / "out", "/camera")
+    with pytest.raises(DataError, match=r"topic '/cam/image_raw' is sensor_msgs/msg/Image, "
+                                         r"expected geometry_msgs"):
+        import_rosbag([bag], tmp_path / "out", "/cam/image_raw", pose_topic="/cam/image_raw")
+    depth = write_raw_image_bag(tmp_path / "d.bag", 1, "16UC1", [np.zeros((H, W, 2), np.uint8)])
+    with pytest.raises(DataError, match=r"d.bag: /cam/image_raw: image encoding '16UC1' is not"):
+        import_rosbag([depth], tmp_path / "out", "/cam/image_raw")
+    square = write_raw_image_bag(tmp_path / "q.bag", 1, "rgb8", [np.zeros((H, H, 3), np.uint8)])
+    with pytest.raises(DataError, match=r"q.bag: frames are 8x8, not a 2:1 equirectangular"):
+        import_rosbag([square], tmp_path / "out", "/cam/image_raw")
+    assert not (tmp_path / "out" / "sequences" / "q").exists()  # nothing half-written stays
+    truncated = tmp_path / "t.bag"
+    truncated.write_bytes(bag.read_bytes()[: bag.stat().st_size // 2])
+    with pytest.raises(DataError, match=r"t.bag: not a readable ROS bag"):
+        import_rosbag([truncated], tmp_path / "out", "/cam/image_raw")
+    with pytest.raises(DataError, match=r"nope.bag: bag not found"):
+        import_rosbag([tmp_path / "nope.bag"], tmp_path / "out", "/cam/image_raw")
+
+
+def test_cli_import_export_and_errors(tmp_path):
+    native = _tiny_sequence(tmp_path, with_scans=False)
+    bag = tmp_path / "s.bag"
+    result = runner.invoke(app, ["export", "rosbag", str(tmp_path / "ds"), "s", "--out", str(bag)])
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "imported"
+    result = runner.invoke(app, ["import", "rosbag", str(bag), "--image-topic", IMAGE_TOPIC,
+                                 "--pose-topic", POSE_TOPIC, "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "5 frames 16x8 at 10.00 Hz, with ground truth" in result.output
+    assert Sequence.open(out / "sequences" / "s").image_path(0).read_bytes() == \
+        native.image_path(0).read_bytes()  # fmt: skip
+    result = runner.invoke(app, ["inspect", str(out / "sequences" / "s")])
+    assert result.exit_code == 0 and "rosbag:s.bag" in result.output, result.output
+    result = runner.invoke(app, ["import", "rosbag", str(bag), "--image-topic", "/x",
+                                 "--out", str(out), "--name", "t"])  # fmt: skip
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert f"{bag}: no topic '/x'; the bag has: /camera/image/compressed" in result.output
