@@ -230,3 +230,34 @@ def test_cli_import_export_and_errors(tmp_path):
                                  "--out", str(out), "--name", "t"])  # fmt: skip
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert f"{bag}: no topic '/x'; the bag has: /camera/image/compressed" in result.output
+
+
+def test_recording_without_ground_truth_runs_vo_and_localize(tiny_campus, tmp_path):
+    """An imported traversal with no pose topic: ``vo`` and ``localize`` run, and say there
+    is no truth to score against."""
+    import torch
+
+    from i3dslam.loc.map_build import build_map_database
+    from i3dslam.models import get_model, save_checkpoint, tiny_model_config
+
+    (native,) = Dataset.open(tiny_campus, load_map=False).split("eval")
+    bag = export_rosbag(native, tmp_path / "night", ros=2)
+    seq_dir = import_rosbag([bag], tmp_path / "rec", IMAGE_TOPIC, name="night")
+    assert not (seq_dir / "poses_gt.tum").exists()
+    result = runner.invoke(app, ["vo", str(seq_dir), "--out", str(tmp_path / "vo"),
+                                 "--max-frames", "12"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert len((tmp_path / "vo" / "vo.tum").read_text().splitlines()) > 0
+    torch.manual_seed(0)
+    config = tiny_model_config()
+    model = get_model(config)
+    ckpt = save_checkpoint(tmp_path / "tiny.pt", model, config)
+    db = build_map_database(Dataset.open(tiny_campus), model.eval(), spacing_m=4.0)
+    db_path = db.save(tmp_path / "db.npz")
+    out = tmp_path / "loc"
+    result = runner.invoke(app, ["localize", str(seq_dir), "--db", str(db_path), "--ckpt",
+                                 str(ckpt), "--out", str(out), "--max-frames", "12"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert (out / "fused.tum").is_file() and not (out / "poses_gt.tum").exists()
+    result = runner.invoke(app, ["eval", str(out), "--gt", str(seq_dir / "poses_gt.tum")])
+    assert result.exit_code == 1 and "poses_gt.tum" in result.output
