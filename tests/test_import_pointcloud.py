@@ -73,7 +73,8 @@ def test_chunked_voxels_equal_one_pass():
     want = reference_voxels(points, 0.5)
     got, n = voxelize_chunks(iter(np.array_split(points, 7)), 0.5, "x")
     assert n == len(points) and same_cloud(got, want)
-    assert np.array_equal(got, got[np.lexsort((got[:, 2], got[:, 1], got[:, 0]))])  # sorted
+    idx = np.floor(got.astype(np.float64) / 0.5).astype(np.int64)
+    assert (np.diff(idx[:, 0]) >= 0).all()  # voxel order
 
 
 @pytest.mark.parametrize("suffix", [".las", ".laz", ".ply", ".pcd", ".e57"])

@@ -104,8 +104,9 @@ def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
 def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
                     T_world_map: np.ndarray | None = None,
                     advance=None) -> tuple[np.ndarray, int]:  # fmt: skip
-    """Voxel centroids ``[M, 3]`` float32 (sorted by x, y, z) of all chunks, and the number of
-    finite input points. Each chunk is merged into the running sums as it comes."""
+    """Voxel centroids ``[M, 3]`` float32 of all chunks (in voxel order: x, then y, then z
+    voxel index), and the number of finite input points. Each chunk is merged into the
+    running sums as it comes."""
     keys = np.zeros(0, dtype=np.int64)
     sums = np.zeros((0, 3))
     counts = np.zeros(0)
@@ -128,8 +129,7 @@ def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
             advance(len(chunk))
     if not n_points:
         raise DataError(f"{source}: no finite points")
-    points = (sums / counts[:, None]).astype(np.float32)
-    return points[np.lexsort((points[:, 2], points[:, 1], points[:, 0]))], n_points
+    return (sums / counts[:, None]).astype(np.float32), n_points
 
 
 def import_map(
