@@ -100,3 +100,36 @@ def map_import(
     with progress_bar() as bar:
         path = import_map(map_file, out, voxel, transform, poses, progress=RichProgress(bar))
     console.print(f"map written to [bold]{path}[/bold]")
+
+
+@map_app.command("from-scans")
+@handle_errors
+def map_from_scans(
+    bag: list[Path] = typer.Option(None, help="ROS bag(s) with a PointCloud2 topic"),
+    lidar_topic: str = typer.Option(None, help="PointCloud2 topic of --bag"),
+    scans: Path = typer.Option(None, help="a scans/ folder (e.g. DATASET/sequences/S/scans)"),
+    voxel: float = typer.Option(0.1, min=1e-3, help="voxel size of the stored map (m)"),
+    max_range: float = typer.Option(100.0, min=1.0, help="LiDAR points beyond are ignored (m)"),
+    out: Path = typer.Option(..., help="dataset folder to write map/ into"),
+):
+    """LiDAR odometry (kiss-icp) over scans -> DATASET/map/map.pcd + map/lidar_poses.tum."""
+    from ..io.lidar_odometry import LidarOdometryConfig
+    from ..io.lidar_odometry import map_from_scans as run_map
+
+    if (scans is None) == (not bag):
+        raise typer.BadParameter("give either --bag with --lidar-topic, or --scans")
+    if bag:
+        if lidar_topic is None:
+            raise typer.BadParameter("--bag needs --lidar-topic")
+        from ..io.rosbag import bag_scans
+
+        n, stream = bag_scans(bag, lidar_topic)
+    else:
+        from ..io.scans import ScanFolder, folder_scans
+
+        folder = ScanFolder.open(scans)
+        n, stream = len(folder), folder_scans(folder)
+    config = LidarOdometryConfig(map_voxel_m=voxel, max_range_m=max_range)
+    with progress_bar() as bar:
+        path = run_map(stream, n, out, config, RichProgress(bar))
+    console.print(f"map written to [bold]{path}[/bold]")

@@ -214,3 +214,26 @@ def _ground_truth(seq_dir: Path, topic, pose_t, pose_T, t_sec) -> Trajectory | N
                     "in %s", topic, t_ref[0], t_ref[-1], t_sec[0], t_sec[-1], path)  # fmt: skip
         return None
     return Trajectory(t_sec, interpolate_poses(t_ref, T_ref, t_sec))
+
+
+def bag_scans(bags: list[Path], lidar_topic: str) -> tuple[int, Iterator[tuple[float, np.ndarray]]]:
+    """The number of ``lidar_topic`` messages and an iterator of ``(t_sec, [N, 4] x y z
+    intensity)`` scans in time order (header stamps), read one at a time."""
+    bags = [Path(b) for b in bags]
+    with open_bags(bags) as reader:
+        n = sum(c.msgcount for c in topic_connections(reader, bags, lidar_topic,
+                                                      (m.POINT_CLOUD2,)))  # fmt: skip
+
+    def scans() -> Iterator[tuple[float, np.ndarray]]:
+        with open_bags(bags) as reader:
+            conns = topic_connections(reader, bags, lidar_topic, (m.POINT_CLOUD2,))
+            try:
+                for conn, _, raw in reader.messages(connections=conns):
+                    msg = reader.deserialize(raw, conn.msgtype)
+                    yield m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg)
+            except m.MessageError as exc:
+                raise DataError(f"{_names(bags)}: {lidar_topic}: {exc}") from None
+            except _reader_errors() as exc:
+                raise DataError(f"{_names(bags)}: bag is truncated or corrupt ({exc})") from None
+
+    return n, scans()

@@ -75,3 +75,9 @@ class ScanWriter:
 
     def finish(self) -> Path:
         return write_timestamps(self.root / "timestamps.txt", np.asarray(self.t_sec))
+
+
+def folder_scans(folder: ScanFolder):
+    """``(t_sec, [N, 4])`` scans of ``folder`` in order, read one at a time."""
+    for k, t_sec in enumerate(folder.t_sec):
+        yield float(t_sec), folder.load(k)

@@ -1,0 +1,87 @@
+"""LiDAR scans -> trajectory and map with kiss-icp (its pipeline, not our own ICP).
+
+::
+
+    scans (a scans/ folder or a bag's PointCloud2 topic)
+      --KissICP.register_frame--> T_world_lidar per scan (world = the first scan's frame)
+      --transform, voxelize in chunks--> map/map.pcd + map/lidar_poses.tum
+
+Scans are taken as instantaneous (no per-point times are stored, so no deskewing).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from ..config import StrictModel
+from ..dataset import DatasetWriter
+from ..geometry import Trajectory, transform_points
+from ..progress import NoProgress, Progress
+from .pointcloud import voxelize_chunks
+
+log = logging.getLogger(__name__)
+
+
+class LidarOdometryConfig(StrictModel):
+    """kiss-icp settings plus the stored map's voxel size."""
+
+    min_range_m: float = Field(0.5, ge=0)
+    max_range_m: float = Field(100.0, gt=0)
+    icp_voxel_m: float | None = Field(None, gt=0, description="kiss-icp voxel; None: max/100")
+    map_voxel_m: float = Field(0.1, gt=0, description="voxel size of map/map.pcd")
+
+
+def kiss_icp(config: LidarOdometryConfig):
+    """A ``kiss_icp.kiss_icp.KissICP`` built from ``config``."""
+    from kiss_icp.config import KISSConfig
+    from kiss_icp.kiss_icp import KissICP
+
+    kiss = KISSConfig()
+    kiss.data.min_range, kiss.data.max_range = config.min_range_m, config.max_range_m
+    kiss.data.deskew = False
+    kiss.mapping.voxel_size = config.icp_voxel_m or config.max_range_m / 100.0
+    return KissICP(kiss)
+
+
+def lidar_odometry(scans: Iterable[tuple[float, np.ndarray]], config: LidarOdometryConfig,
+                   advance=None) -> tuple[Trajectory, list[np.ndarray]]:  # fmt: skip
+    """Register ``(t_sec, points [N, >=3])`` scans in order -> ``T_world_lidar`` per scan and
+    the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
+    odometry = kiss_icp(config)
+    t_sec, poses, clouds = [], [], []
+    for t, points in scans:
+        xyz = np.ascontiguousarray(points[:, :3], dtype=np.float64)
+        rng = np.linalg.norm(xyz, axis=1)
+        xyz = xyz[(rng >= config.min_range_m) & (rng <= config.max_range_m)]
+        odometry.register_frame(xyz, np.zeros(0))
+        t_sec.append(t)
+        poses.append(odometry.last_pose.copy())
+        clouds.append(xyz)
+        if advance is not None:
+            advance(1)
+    return Trajectory(np.asarray(t_sec), np.asarray(poses)), clouds
+
+
+def _world_chunks(traj: Trajectory, clouds: list[np.ndarray]) -> Iterator[np.ndarray]:
+    for T_world_lidar, xyz in zip(traj.T_world_cam, clouds):
+        yield transform_points(T_world_lidar, xyz)
+
+
+def map_from_scans(scans: Iterable[tuple[float, np.ndarray]], n_scans: int, out_dir: Path,
+                   config: LidarOdometryConfig | None = None,
+                   progress: Progress | None = None) -> Path:  # fmt: skip
+    """kiss-icp over ``scans`` -> ``out_dir/map/map.pcd`` + ``map/lidar_poses.tum`` (the
+    map frame is the first scan's LiDAR frame); returns the map path."""
+    config = config or LidarOdometryConfig()
+    advance = (progress or NoProgress()).task("LiDAR odometry", n_scans)
+    traj, clouds = lidar_odometry(scans, config, advance)
+    points, n_points = voxelize_chunks(_world_chunks(traj, clouds), config.map_voxel_m,
+                                       Path(out_dir))  # fmt: skip
+    log.info("map from %d scans: %d points -> %d voxels, %.1f m travelled", len(traj),
+             n_points, len(points), traj.path_length_m())  # fmt: skip
+    return DatasetWriter(out_dir).write_map(points, traj)

@@ -1,0 +1,103 @@
+"""LiDAR scans -> map with kiss-icp: scans of a box courtyard from the simulator's LiDAR."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from typer.testing import CliRunner
+
+from i3dslam.cli import app
+from i3dslam.geometry import Trajectory, make_pose, read_tum
+from i3dslam.io.lidar_odometry import LidarOdometryConfig, map_from_scans
+from i3dslam.io.scans import ScanWriter
+from i3dslam.map_io import read_map_pcd
+from i3dslam.sim.lidar import SpinningLidar
+
+runner = CliRunner(env={"COLUMNS": "200"})
+
+
+def courtyard():
+    """An open3d raycasting scene: ground, four walls of a 40 m x 30 m yard, thirty pillars."""
+    import open3d as o3d
+
+    rng = np.random.default_rng(0)
+    boxes = [((40, 30, 0.2), (-20, -15, -0.2)), ((40, 0.5, 4), (-20, 15, 0)),
+             ((40, 0.5, 4), (-20, -15.5, 0)), ((0.5, 30, 4), (20, -15, 0)),
+             ((0.5, 30, 4), (-20.5, -15, 0))]  # fmt: skip
+    path_xy = drive().T_world_cam[:, :2, 3]
+    while len(boxes) < 35:  # pillars clear of the drive
+        size, corner = rng.uniform(0.5, 2.0, 2), rng.uniform(-14, 14, 2)
+        if np.linalg.norm(path_xy - (corner + size / 2), axis=1).min() > 3.0:
+            boxes.append(((size[0], size[1], 3.0), (*corner, 0)))
+    scene = o3d.t.geometry.RaycastingScene()
+    for (w, d, h), origin in boxes:
+        box = o3d.geometry.TriangleMesh.create_box(w, d, h).translate(origin)
+        scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(box))
+    return scene
+
+
+def drive(n=30, step_m=0.5):
+    """A curving drive of ``n`` LiDAR poses (x forward, z up) at 1.2 m, ``step_m`` apart."""
+    yaw = np.linspace(0, 0.8, n)
+    xy = np.cumsum(step_m * np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0) - [8, 4]
+    T = np.stack([make_pose(Rotation.from_euler("z", y).as_matrix(), [p[0], p[1], 1.2])
+                  for y, p in zip(yaw, xy)])  # fmt: skip
+    return Trajectory(np.arange(n) * 0.1, T)
+
+
+def scans_of(traj, seed=0):
+    lidar = SpinningLidar(n_beams=32, min_elevation_deg=-10.0, max_elevation_deg=20.0,
+                          azimuth_resolution_deg=0.4, max_range_m=60.0)  # fmt: skip
+    scene = courtyard()
+    rng = np.random.default_rng(seed)
+    for t, T in zip(traj.t_sec, traj.T_world_cam):
+        xyz = lidar.scan(scene, T, rng)
+        yield float(t), np.concatenate([xyz, np.full((len(xyz), 1), np.nan, np.float32)], 1)
+
+
+WARMUP = 6  # kiss-icp starts from zero velocity: its first steps come out short
+
+
+def test_map_from_scans_tracks_and_maps(tmp_path):
+    traj = drive()
+    path = map_from_scans(scans_of(traj), len(traj), tmp_path / "ds",
+                          LidarOdometryConfig(icp_voxel_m=0.5, max_range_m=60.0))  # fmt: skip
+    est = read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")
+    assert len(est) == len(traj) and np.array_equal(est.T_world_cam[0], np.eye(4))
+    # after the warm-up, motion is tracked: drift over the remaining 12 m stays small
+    est_rel = np.linalg.inv(est.T_world_cam[WARMUP]) @ est.T_world_cam[WARMUP:]
+    gt_rel = np.linalg.inv(traj.T_world_cam[WARMUP]) @ traj.T_world_cam[WARMUP:]
+    err_m = np.linalg.norm(est_rel[:, :3, 3] - gt_rel[:, :3, 3], axis=1)
+    assert err_m.max() < 0.15, err_m
+    assert np.linalg.norm(gt_rel[-1, :3, 3]) > 10.0
+    # the map's ground is flat at z = -1.2 in the first scan's frame
+    points = read_map_pcd(path)
+    ground = np.abs(points[:, 2] + 1.2) < 0.3
+    assert ground.mean() > 0.2 and np.median(np.abs(points[ground, 2] + 1.2)) < 0.05
+
+
+@pytest.mark.parametrize("source", ["scans", "bag"])
+def test_cli_map_from_scans(tmp_path, source):
+    traj = drive(n=12)
+    writer = ScanWriter(tmp_path / "scans")
+    for t, points in scans_of(traj):
+        writer.write(t, points)
+    writer.finish()
+    args = ["--scans", str(tmp_path / "scans")]
+    if source == "bag":
+        from i3dslam.dataset import CameraMeta, DatasetWriter, Sequence, SequenceMeta
+        from i3dslam.io.rosbag_export import LIDAR_TOPIC, export_rosbag
+
+        meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=4, height=2,
+                                                                        rate_hz=10))  # fmt: skip
+        seq = DatasetWriter(tmp_path / "d").sequence("s", meta)
+        seq.write_image(0, np.zeros((2, 4, 3), np.uint8))
+        seq.finish(t_sec=np.zeros(1))
+        (tmp_path / "scans").rename(seq.root / "scans")
+        bag = export_rosbag(Sequence.open(seq.root), tmp_path / "s.bag")
+        args = ["--bag", str(bag), "--lidar-topic", LIDAR_TOPIC]
+    result = runner.invoke(app, ["map", "from-scans", *args, "--max-range", "60",
+                                 "--out", str(tmp_path / "ds")])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert len(read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")) == 12
+    result = runner.invoke(app, ["map", "from-scans", "--out", str(tmp_path / "x")])
+    assert result.exit_code == 2
