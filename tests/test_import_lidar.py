@@ -101,3 +101,53 @@ def test_cli_map_from_scans(tmp_path, source):
     assert len(read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")) == 12
     result = runner.invoke(app, ["map", "from-scans", "--out", str(tmp_path / "x")])
     assert result.exit_code == 2
+
+
+def test_gt_from_lidar_recovers_the_camera_trajectory(tmp_path):
+    from i3dslam.dataset import CameraMeta, DatasetWriter, Sequence, SequenceMeta
+    from i3dslam.geometry import invert_pose, transform_points
+    from i3dslam.io.lidar_gt import gt_from_lidar
+    from i3dslam.io.pointcloud import voxelize_chunks
+
+    mapping = drive(n=30)
+    chunks = (transform_points(T, p[:, :3].astype(np.float64))
+              for T, (_, p) in zip(mapping.T_world_cam, scans_of(mapping)))  # fmt: skip
+    map_points, _ = voxelize_chunks(chunks, 0.1, tmp_path)
+    traversal = drive(n=20)
+    traversal.T_world_cam[:, 1, 3] += 1.0  # a metre to the side of the mapping drive
+    R_lidar_cam = np.array([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])  # COLMAP camera on the LiDAR
+    T_lidar_cam = make_pose(R_lidar_cam, [0.1, 0.0, 0.3])
+    t_frames = np.arange(0.05, 1.85, 0.2)
+    meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=4, height=2, rate_hz=5))
+    writer = DatasetWriter(tmp_path / "ds").sequence("walk", meta)
+    for i in range(len(t_frames)):
+        writer.write_image(i, np.zeros((2, 4, 3), np.uint8))
+    writer.finish(t_sec=t_frames)
+    T_guess = traversal.T_world_cam[0] @ make_pose(Rotation.from_euler("z", 2, degrees=True)
+                                                   .as_matrix(), [0.3, -0.2, 0.05])  # fmt: skip
+    traj = gt_from_lidar(Sequence.open(writer.root), scans_of(traversal, seed=1), map_points,
+                         invert_pose(T_lidar_cam), T_guess)  # fmt: skip
+    from i3dslam.io.rosbag import interpolate_poses
+
+    T_true = interpolate_poses(traversal.t_sec, traversal.T_world_cam, t_frames) @ T_lidar_cam
+    err_m = np.linalg.norm(traj.T_world_cam[:, :3, 3] - T_true[:, :3, 3], axis=1)
+    assert np.sqrt(np.mean(err_m**2)) <= 0.05, err_m
+    seq = Sequence.open(writer.root)
+    assert seq.poses_gt is not None and np.allclose(seq.poses_gt.T_world_cam, traj.T_world_cam,
+                                                    atol=1e-6)  # fmt: skip
+
+
+def test_cli_gt_from_lidar_bad_input(tmp_path):
+    from i3dslam.dataset import CameraMeta, DatasetWriter, SequenceMeta
+
+    meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=4, height=2, rate_hz=5))
+    writer = DatasetWriter(tmp_path / "ds").sequence("walk", meta)
+    writer.write_image(0, np.zeros((2, 4, 3), np.uint8))
+    writer.finish(t_sec=np.zeros(1))
+    (tmp_path / "T.txt").write_text("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    eye = str(tmp_path / "T.txt")
+    args = ["gt", "from-lidar", str(tmp_path / "ds"), "walk", "--extrinsic", eye,
+            "--initial-pose", eye]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 1 and "Traceback" not in result.output
+    assert "walk/scans/timestamps.txt: timestamps file not found" in result.output

@@ -133,3 +133,33 @@ def map_from_scans(
     with progress_bar() as bar:
         path = run_map(stream, n, out, config, RichProgress(bar))
     console.print(f"map written to [bold]{path}[/bold]")
+
+
+gt_app = typer.Typer(no_args_is_help=True, help="Ground truth from other sensors.")
+app.add_typer(gt_app, name="gt")
+
+
+@gt_app.command("from-lidar")
+@handle_errors
+def gt_from_lidar(
+    dataset: Path = typer.Argument(..., help="dataset folder with map/map.pcd"),
+    sequence: str = typer.Argument(..., help="sequence name"),
+    scans: Path = typer.Option(None, help="the traversal's scans/ folder (default SEQ/scans)"),
+    extrinsic: Path = typer.Option(..., help="4x4 T_cam_lidar text file"),
+    initial_pose: Path = typer.Option(..., help="4x4 T_world_lidar of the first scan (~1 m)"),
+):
+    """Register the traversal's LiDAR scans to the map -> SEQ/poses_gt.tum of the camera."""
+    from ..dataset import Sequence
+    from ..io.lidar_gt import gt_from_lidar as run_gt
+    from ..io.pointcloud import read_transform
+    from ..io.scans import SCAN_DIR, ScanFolder, folder_scans
+    from ..map_io import read_map_pcd
+
+    seq = Sequence.open(dataset / "sequences" / sequence)
+    folder = ScanFolder.open(scans or seq.root / SCAN_DIR)
+    map_points = read_map_pcd(dataset / "map" / "map.pcd")
+    with progress_bar() as bar:
+        traj = run_gt(seq, folder_scans(folder), map_points, read_transform(extrinsic),
+                      read_transform(initial_pose), progress=RichProgress(bar))  # fmt: skip
+    console.print(f"{len(traj)} camera poses ({traj.path_length_m():.1f} m) -> "
+                  f"[bold]{seq.root / 'poses_gt.tum'}[/bold]")  # fmt: skip
