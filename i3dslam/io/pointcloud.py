@@ -23,7 +23,7 @@ from ..errors import DataError
 from ..geometry import read_tum, transform_points
 from ..map_io import write_map_pcd
 from ..progress import NoProgress, Progress
-from ..sim.lidar import _merge_voxels, _voxel_keys
+from ..sim.lidar import _voxel_keys
 
 log = logging.getLogger(__name__)
 
@@ -101,15 +101,39 @@ def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
         yield points[start : start + chunk_points].astype(np.float64)
 
 
+def _reduce_voxels(keys: np.ndarray, points: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """One chunk -> its sorted unique voxel ``keys`` ``[K]``, point ``sums`` ``[K, 3]`` and
+    ``counts`` ``[K]``."""
+    order = np.argsort(keys)  # deterministic for equal input, so sums are too
+    keys, points = keys[order], points[order]
+    starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
+    counts = np.diff(np.append(starts, len(keys)))
+    return keys[starts], np.add.reduceat(points, starts, axis=0), counts
+
+
+def _merge_sorted(grid, chunk):
+    """Merge a reduced chunk into the running sorted grid ``(keys, sums, counts)``: voxels
+    seen before get the chunk's sums added, new ones are inserted in key order."""
+    keys, sums, counts = grid
+    chunk_keys, chunk_sums, chunk_counts = chunk
+    pos = np.searchsorted(keys, chunk_keys)
+    seen = pos < len(keys)
+    seen[seen] = keys[pos[seen]] == chunk_keys[seen]
+    sums[pos[seen]] += chunk_sums[seen]  # positions are unique: no lost updates
+    counts[pos[seen]] += chunk_counts[seen]
+    new, at = ~seen, pos[~seen]
+    return (np.insert(keys, at, chunk_keys[new]), np.insert(sums, at, chunk_sums[new], axis=0),
+            np.insert(counts, at, chunk_counts[new]))  # fmt: skip
+
+
 def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
                     T_world_map: np.ndarray | None = None,
                     advance=None) -> tuple[np.ndarray, int]:  # fmt: skip
     """Voxel centroids ``[M, 3]`` float32 of all chunks (in voxel order: x, then y, then z
-    voxel index), and the number of finite input points. Each chunk is merged into the
-    running sums as it comes."""
-    keys = np.zeros(0, dtype=np.int64)
-    sums = np.zeros((0, 3))
-    counts = np.zeros(0)
+    voxel index), and the number of finite input points. Each chunk is reduced to its voxels
+    and merged into the running sorted sums as it comes (memory: the voxels plus a chunk)."""
+    grid = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64))
     n_points = 0
     for chunk in chunks:
         chunk = chunk[np.isfinite(chunk).all(axis=1)]
@@ -120,15 +144,14 @@ def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
         except ValueError as exc:
             raise DataError(f"{source}: {exc}; move the origin near the map with "
                             "--transform") from None  # fmt: skip
-        ones = np.ones(len(chunk))
-        keys, sums, counts = _merge_voxels(np.concatenate([keys, chunk_keys]),
-                                           np.concatenate([sums, chunk]),
-                                           np.concatenate([counts, ones]))  # fmt: skip
+        if len(chunk):
+            grid = _merge_sorted(grid, _reduce_voxels(chunk_keys, chunk))
         n_points += len(chunk)
         if advance is not None:
             advance(len(chunk))
     if not n_points:
         raise DataError(f"{source}: no finite points")
+    _, sums, counts = grid
     return (sums / counts[:, None]).astype(np.float32), n_points
 
 
