@@ -45,7 +45,7 @@ def _tile(rgb: np.ndarray, label: str) -> np.ndarray:
 
 def preview_sheet(dataset: Dataset, frame: int | None = None, columns: int = 3) -> np.ndarray:
     """The sheet as ``[H, W, 3]`` uint8 RGB."""
-    sequences = [*dataset.split("train"), *dataset.split("eval")]
+    sequences = [s for s in [*dataset.split("train"), *dataset.split("eval")] if s.poses_gt]
     anchor_seq = sequences[0]
     index = len(anchor_seq) // 2 if frame is None else frame
     if not 0 <= index < len(anchor_seq):

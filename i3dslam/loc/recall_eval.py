@@ -61,7 +61,7 @@ def evaluate_recall(
                                                                    progress=progress)  # fmt: skip
     per_sequence, desc_all, range_all, pos_all = {}, [], [], []
     for seq in dataset.split(split):
-        frames = spaced_frame_indices(seq.poses_gt.positions_xyz, query_spacing_m)
+        frames = spaced_frame_indices(seq.require_gt("recall").positions_xyz, query_spacing_m)
         desc, range_pred = describe_sequence_images_and_ranges(seq, model, frames,
                                                                progress=progress)  # fmt: skip
         pos = seq.poses_gt.positions_xyz[frames]
