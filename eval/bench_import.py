@@ -4,7 +4,7 @@
    bag and a ROS 2 (sqlite3) bag -> ``import_rosbag`` wall time -> frames/s (target >= 100).
 2. A ``--map-points`` LAS file (laspy, written chunk by chunk: a 400 m x 400 m ground with
    building walls) -> ``import_map`` at 0.1 m voxels in a child process -> wall time and
-   the child's peak RSS (targets: 50 M points in <= 2 min, <= 4 GB).
+   the child's CPU seconds and peak RSS (targets: 50 M points in <= 2 min, <= 4 GB).
 
 The machine is shared: the 1-minute load average before each stage is reported beside it.
 
@@ -107,6 +107,11 @@ def write_las(path: Path, n_points: int, chunk: int = 5_000_000) -> Path:
     return path
 
 
+def _child_cpu_sec() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def bench_map(work: Path, n_points: int) -> dict:
     las = work / "map.las"
     if not las.is_file():
@@ -124,6 +129,7 @@ def bench_map(work: Path, n_points: int) -> dict:
     n_voxels = len(read_map_pcd(work / "map_ds" / "map" / "map.pcd"))
     return {"points": n_points, "las_mb": las.stat().st_size / 2**20, "voxel_m": 0.1,
             "voxels": n_voxels, "wall_sec": float(proc.stdout.split()[-1]),
+            "cpu_sec": _child_cpu_sec(),
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
             "load_avg_1min": load}  # fmt: skip
 
