@@ -117,7 +117,7 @@ def build_map_database(
         height_offset_m = dataset.rig.camera_height_above_lidar_m
         source = f"{dataset.root / 'map' / 'rig.yaml'}: camera_height_above_lidar_m"
     if height_offset_m is None:
-        train = [s.poses_gt for s in dataset.split("train")]
+        train = [s.poses_gt for s in dataset.split("train") if s.poses_gt is not None]
         height_offset_m = camera_height_offset_m(dataset.lidar_poses, train)
         source = f"{dataset.root}: the train cameras' height above the LiDAR"
     if not math.isfinite(height_offset_m):
