@@ -147,3 +147,13 @@ def save_config(config: StrictModel, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False))
     return path
+
+
+def reject_renamed_keys(data: object, renamed: dict[str, str]) -> object:
+    """For a ``model_validator(mode="before")``: an old key in ``data`` is an error that names
+    its new key (``renamed``: old -> new), never silently accepted nor silently dropped."""
+    if isinstance(data, dict):
+        for old, new in renamed.items():
+            if old in data:
+                raise ValueError(f"'{old}' was renamed: use {new}")
+    return data

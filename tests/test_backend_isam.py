@@ -95,19 +95,17 @@ def test_recovers_from_failed_update(monkeypatch):
     vo, priors = drifting_vo(gt), noisy_priors(gt)
     backend = get_backend(BackendConfig())
     _feed(backend, vo, priors, 0, 100)
-    failing = backend._isam
+    update, calls = gtsam.ISAM2.update, []
 
-    class Failing:
-        def __getattr__(self, name):
-            return getattr(failing, name)
-
-        def update(self, *args):
+    def fails_once(self, *args):  # iSAM2 throws like this on an indeterminate system
+        calls.append(1)
+        if len(calls) == 1:
             raise RuntimeError("Indeterminate linear system detected while working near variable")
+        return update(self, *args)
 
-    backend._isam = Failing()
+    monkeypatch.setattr(gtsam.ISAM2, "update", fails_once)
     _feed(backend, vo, priors, 100, 120)
     assert backend.stats.n_recoveries == 1
-    assert isinstance(backend._isam, gtsam.ISAM2)
     assert np.linalg.norm(backend.pose(119)[:3, 3] - gt.positions_xyz[119]) < 3.0
 
 

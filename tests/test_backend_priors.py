@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from i3dslam.backend import PriorSet, match_priors, read_priors, sigma_from_retrieval, write_priors
+from i3dslam.backend import PriorSet, match_priors, read_priors, write_priors
 from i3dslam.errors import DataError
 from i3dslam.geometry import read_tum
 
@@ -70,13 +70,3 @@ def test_match_priors_within_tolerance():
         match_priors(np.array([5.0]), np.array([5.01, 6.0]), 0.05), [0, -1]
     )
 
-
-def test_sigma_from_retrieval_monotonic():
-    confident = sigma_from_retrieval(0.2, 0.5)
-    assert sigma_from_retrieval(0.0, 0.5) == pytest.approx(1.0)
-    assert confident < 2.0
-    assert sigma_from_retrieval(0.2, 0.05) > confident  # ambiguous: second place is close
-    assert sigma_from_retrieval(0.9, 0.5) > confident  # far in descriptor space
-    assert sigma_from_retrieval(1.5, 0.0) == pytest.approx(25.0)
-    sigmas = [sigma_from_retrieval(0.3, m) for m in np.linspace(0.0, 0.3, 7)]
-    assert np.all(np.diff(sigmas) <= 0)

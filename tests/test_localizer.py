@@ -11,19 +11,20 @@ import numpy as np
 import pytest
 import torch
 
-from i3dslam.backend import PositionPrediction, read_priors
+from i3dslam.backend import read_priors
 from i3dslam.config import load_config
 from i3dslam.dataset import Dataset
 from i3dslam.errors import DataError
 from i3dslam.evaluation.trajectory_metrics import ape
 from i3dslam.geometry import read_tum
 from i3dslam.loc.config import LocalizeConfig, RetrievalConfig
-from i3dslam.loc.database import MapDatabase, Retrieval
+from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.inputs import image_input
 from i3dslam.loc.localize_run import localize
-from i3dslam.loc.localizer import STAGES, distinct_margin, get_localizer
+from i3dslam.loc.localizer import STAGES, get_localizer
 from i3dslam.loc.map_keyframes import map_keyframe_poses
 from i3dslam.models.base import DescriptorModel
+from i3dslam.pipelines.localize_eval import evaluate_and_plot
 
 # The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it)
 # whatever their spread (pinning the scale to the default 10 % would take most of it).
@@ -86,31 +87,33 @@ def oracle_run(campus, oracle_db, tmp_path_factory):
     out_dir = tmp_path_factory.mktemp("oracle")
     out = localize(seq, db, OracleModel(seq, keys), config, out_dir, gt=seq.poses_gt,
                    on_frame=on_frame)  # fmt: skip
-    return seq, out, steps, errors
+    scores = evaluate_and_plot(out, seq.poses_gt, seq.name)
+    return seq, out, steps, errors, scores
 
 
 def test_oracle_loop_localizes_in_the_map_frame(oracle_run):
-    seq, out, steps, errors = oracle_run
+    seq, out, steps, errors, scores = oracle_run
     metrics = json.loads((out / "metrics.json").read_text())
-    fused_ape = metrics["eval"]["fused"]["ape"]
+    fused_ape = scores["fused"]["ape"]
     assert fused_ape["alignment"] == "none"
     # No alignment at all, yet as good as VO with a free Sim(3) fit to the ground truth.
     assert fused_ape["rmse_m"] < 1.0
-    assert fused_ape["rmse_m"] < 2.0 * metrics["eval"]["vo"]["ape_rmse_m"] + 0.3
+    assert fused_ape["rmse_m"] < 2.0 * scores["vo"]["ape_rmse_m"] + 0.3
     assert metrics["localized_fraction"] >= 0.5
+    assert "eval" not in metrics  # scoring is not the localizer's
     # The running error reported per frame is the online pose's error.
-    online_ape = metrics["eval"]["fused_online"]["ape"]
+    online_ape = scores["fused_online"]["ape"]
     assert np.sqrt(np.mean([e**2 for e in errors if e is not None])) == pytest.approx(
         online_ape["rmse_m"], rel=1e-3
     )
     # Smoothing after the last update re-anchors frames at final keyframe estimates: it
     # covers every online pose and the frames before the alignment, about as accurately.
-    assert metrics["eval"]["fused"]["n_poses"] > online_ape["n_poses"]
+    assert scores["fused"]["n_poses"] > online_ape["n_poses"]
     assert fused_ape["rmse_m"] <= 1.5 * online_ape["rmse_m"]
 
 
 def test_no_pose_before_the_segment_is_aligned(oracle_run):
-    _, out, steps, _ = oracle_run
+    _, out, steps, _, _ = oracle_run
     first = next(i for i, s in enumerate(steps) if s.localized)
     retrievals = [s.retrieval for s in steps if s.retrieval is not None]
     # Alignment needs 4 priors: the keyframes before it and their frames have no pose.
@@ -119,16 +122,16 @@ def test_no_pose_before_the_segment_is_aligned(oracle_run):
     assert all(s.localized == (s.vo_status.value == "tracking") for s in steps[first:])
     assert len(read_tum(out / "fused_online.tum")) == sum(s.localized for s in steps)
     assert sum(s.localized for s in steps) <= len(read_tum(out / "fused.tum")) <= len(steps)
-    # Global queries until the segment is aligned, gated ones after, radius within bounds.
-    assert retrievals[0].mode == "global" and retrievals[-1].mode == "gated"
+    # Global queries until the segment is aligned, local ones after, radius within bounds.
+    assert retrievals[0].mode == "global" and retrievals[-1].mode == "local"
     cfg = RetrievalConfig()
     for r in retrievals:
-        if r.mode == "gated":
-            assert cfg.gate_min_radius_m <= r.radius_m <= cfg.gate_max_radius_m
+        if r.mode == "local":
+            assert cfg.search_radius_min_m <= r.radius_m <= cfg.search_radius_max_m
 
 
 def test_run_folder_files_parse(oracle_run):
-    seq, out, steps, _ = oracle_run
+    seq, out, steps, _, scores = oracle_run
     for name in ("fused.tum", "fused_online.tum", "fused_keyframes.tum", "vo.tum", "priors.txt",
                  "timing.json", "metrics.json", "eval.json", "localize_config.yaml",
                  "trajectory_top.png", "ape_colormap.png"):  # fmt: skip
@@ -138,14 +141,14 @@ def test_run_folder_files_parse(oracle_run):
     assert timing["n_frames"] == len(timing["frames"]) == len(seq)
     assert timing["realtime_factor"] > 0 and timing["rate_hz"] == seq.meta.camera.rate_hz
     priors = read_priors(out / "priors.txt")
-    assert len(priors) == sum(s.retrieval is not None and s.retrieval.sigma_m is not None
+    assert len(priors) == sum(s.retrieval is not None and s.retrieval.prior is not None
                               for s in steps)  # fmt: skip
     config = load_config(out / "localize_config.yaml", LocalizeConfig)
     assert config.vo.reference_width == seq.meta.camera.width  # resolved for the frames
     metrics = json.loads((out / "metrics.json").read_text())
     assert 0 < metrics["peak_rss_mb"] < 100_000
     fused = read_tum(out / "fused.tum")
-    assert metrics["eval"]["fused"]["ape"]["rmse_m"] == pytest.approx(
+    assert scores["fused"]["ape"]["rmse_m"] == pytest.approx(
         ape(seq.poses_gt, fused, "none").rmse_m
     )
 
@@ -161,35 +164,8 @@ def test_untrackable_sequence_gets_no_pose(campus, oracle_db, tmp_path):
     assert (out / "fused.tum").read_text() == ""
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["localized_fraction"] == 0.0
-    assert metrics["eval"]["fused"]["ape"] is None and metrics["eval"]["fused"]["note"]
-
-
-@pytest.mark.parametrize("fallback", [True, False])
-def test_unconfident_gated_query_falls_back_to_the_whole_map(campus, oracle_db, fallback):
-    """A wrong estimate 30 m off: nothing in its gate matches, the global answer is right."""
-    db, keys = oracle_db
-    seq = campus.sequences["train_00_sunny_noon"]
-    config = LocalizeConfig.model_validate(
-        {"retrieval": {"global_fallback": fallback, "max_descriptor_distance": 0.5}}
-    )
-    loc = get_localizer(config, OracleModel(seq, keys), db, 256, 128)
-    truth = seq.poses_gt.positions_xyz[5]
-    wrong = PositionPrediction(truth + [30.0, 0.0, 0.0], np.eye(3))
-    loc.backend.predicted_position = lambda kf_id: wrong
-    info = loc._query(0, seq.load_image(5), dict.fromkeys(STAGES, 0.0))
-    if fallback:
-        assert info.mode == "global" and info.radius_m is None
-        assert np.linalg.norm(info.prior_xyz - truth) < 2.0
-    else:
-        assert info.mode == "gated" and info.prior_xyz is None
-
-
-def test_distinct_margin_skips_neighbouring_keyframes():
-    found = Retrieval(np.arange(4), np.array([[0, 0, 0], [1, 0, 0], [9, 0, 0], [20, 0, 0.0]]),
-                      np.array([0.2, 0.25, 0.6, 0.9]))  # fmt: skip
-    assert distinct_margin(found, 5.0) == pytest.approx(0.4)  # vs the keyframe 9 m away
-    assert distinct_margin(found, 50.0) == np.inf
-    assert distinct_margin(Retrieval(np.arange(1), np.zeros((1, 3)), np.zeros(1)), 5.0) == np.inf
+    scores = evaluate_and_plot(out, seq.poses_gt, seq.name)
+    assert scores["fused"]["ape"] is None and scores["fused"]["note"]
 
 
 def test_database_of_another_model_is_refused(campus, oracle_db):

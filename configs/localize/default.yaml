@@ -15,19 +15,14 @@ backend:
   # (fused APE winter / snow / night 1.78 / 1.15 / 3.40 m at 16.27, 1.78 / 1.17 / 3.02 at
   # 7.81, 1.78 / 1.20 / 2.91 at 4.11).
   gate_chi2: 7.81
-  # Learned retrievals (shipped i3dloc_small) are right ~50-80 % of the time and a few
-  # metres off when right: narrower sigmas than the back end's 1-25 m default keep correct
-  # priors strong enough to hold the trajectory (demo winter traversal: fused APE 25.9 m
-  # with the defaults -> 10.4 m with these and the wider gate below).
-  retrieval_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}
 retrieval:
   top_k: 10                    # candidates per query
   every_n_keyframes: 1         # query the map at every Nth keyframe
-  gate_k_sigma: 3.0            # gated query radius: k x sqrt(largest eigenvalue of the
-  gate_min_radius_m: 25.0      #   predicted position covariance), clipped to [min, max]
-  gate_max_radius_m: 500.0
+  search_radius_k_sigma: 3.0   # local query radius: k x sqrt(largest eigenvalue of the
+  search_radius_min_m: 25.0    #   predicted position covariance), clipped to [min, max]
+  search_radius_max_m: 500.0
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
-  global_fallback: true        # nothing confident in the gate: ask the whole map (relocalization)
+  global_fallback: true        # nothing confident in the radius: ask the whole map (relocalization)
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
   # Re-rank the top candidates by the NCC of the predicted range image with each
   # candidate's map projection (best yaw): score = distance - weight * NCC. Shipped
@@ -38,5 +33,10 @@ retrieval:
   # queries below 0.9, which keeps 94-98 % of them (eval/retrieval_confidence.py; unseen:
   # winter 97 %, snow 100 %, night 88 %). 2 would keep all.
   max_descriptor_distance: 0.9
+  # Learned retrievals (shipped i3dloc_small) are right ~50-80 % of the time and a few
+  # metres off when right: narrower sigmas than the 1-25 m default keep correct
+  # priors strong enough to hold the trajectory (demo winter traversal: fused APE 25.9 m
+  # with the defaults -> 10.4 m with these and the wider search radius above).
+  prior_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}
 device: cpu
 threads: 1                     # torch threads: batch-1 inference does not gain from more

@@ -1,24 +1,15 @@
-"""Configuration of the factor-graph back end (``BackendConfig``) and of standalone fusion."""
+"""Configuration of the factor-graph back end (``BackendConfig``), online and in ``fuse``.
+
+Defaults live here, once; ``configs/backend/*.yaml`` presets list only what they change.
+"""
 
 from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from ..config import StrictModel
-
-
-class RetrievalSigmaConfig(StrictModel):
-    """Mapping of a retrieval's confidence to a position sigma (see ``sigma_from_retrieval``).
-
-    Descriptor distances are in the descriptor's own metric (L2 of unit vectors: ``[0, 2]``).
-    """
-
-    sigma_min_m: float = Field(1.0, gt=0, description="sigma of a perfectly confident match")
-    sigma_max_m: float = Field(25.0, gt=0, description="sigma of a barely distinctive match")
-    distance_ref: float = Field(1.2, gt=0, description="distance at which confidence is zero")
-    margin_ref: float = Field(0.2, gt=0, description="margin to 2nd candidate for full trust")
+from ..config import StrictModel, reject_renamed_keys
 
 
 class BackendConfig(StrictModel):
@@ -85,4 +76,10 @@ class BackendConfig(StrictModel):
         2.0, gt=0, description="... with this many times the priors accepted meanwhile"
     )
     match_tolerance_sec: float = Field(0.05, ge=0, description="prior-to-odometry time match")
-    retrieval_sigma: RetrievalSigmaConfig = RetrievalSigmaConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data: object) -> object:
+        return reject_renamed_keys(
+            data, {"retrieval_sigma": "retrieval.prior_sigma (of the localize config)"}
+        )

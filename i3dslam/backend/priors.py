@@ -1,4 +1,4 @@
-"""Position priors: the ``priors.txt`` file format, time matching and confidence -> sigma.
+"""Position priors: the ``priors.txt`` file format and time matching.
 
 File format: one prior per line, ``t_sec x_m y_m z_m sigma_m`` (map frame, whitespace or
 comma separated); blank lines and lines starting with ``#`` are ignored. Timestamps need not
@@ -14,7 +14,6 @@ import numpy as np
 
 from ..errors import DataError
 from ..geometry import read_numeric_rows
-from .config import RetrievalSigmaConfig
 
 
 @dataclass
@@ -74,19 +73,3 @@ def match_priors(
     idx = np.where(nearer_left, left, right)
     return np.where(np.abs(t_odom_sec[idx] - t_prior_sec) <= tolerance_sec, idx, -1)
 
-
-def sigma_from_retrieval(
-    distance: float, margin: float, config: RetrievalSigmaConfig | None = None
-) -> float:
-    """Position sigma (m) of a retrieval from its descriptor ``distance`` to the best candidate
-    and ``margin`` (distance of the second-best distinct place minus ``distance``).
-
-    Confidence ``c = clip(1 - distance / distance_ref) * clip(margin / margin_ref)`` in
-    ``[0, 1]``; sigma interpolates geometrically from ``sigma_max_m`` (c = 0) to
-    ``sigma_min_m`` (c = 1), so an ambiguous match is a weak prior, never a hard one.
-    """
-    cfg = config or RetrievalSigmaConfig()
-    c_distance = np.clip(1.0 - distance / cfg.distance_ref, 0.0, 1.0)
-    c_margin = np.clip(margin / cfg.margin_ref, 0.0, 1.0)
-    confidence = float(c_distance * c_margin)
-    return float(cfg.sigma_min_m * (cfg.sigma_max_m / cfg.sigma_min_m) ** (1.0 - confidence))

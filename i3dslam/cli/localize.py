@@ -40,6 +40,7 @@ def localize(
     from ..loc.database import MapDatabase
     from ..loc.localize_run import localize as run_localize
     from ..models import load_checkpoint
+    from ..pipelines.localize_eval import evaluate_and_plot
 
     loc_config = load_config(config, LocalizeConfig)
     seq = Sequence.open(sequence)
@@ -61,7 +62,8 @@ def localize(
         on_frame = _running_error_text(bar, task, seq.name, with_gt=traj_gt is not None)
         run_dir = run_localize(seq, database, model, loc_config, out, gt=traj_gt,
                                on_frame=on_frame, max_frames=max_frames)  # fmt: skip
-    _print_localize_summary(run_dir)
+    scores = None if traj_gt is None else evaluate_and_plot(run_dir, traj_gt, seq.name)
+    _print_localize_summary(run_dir, scores)
 
 
 def _running_error_text(bar, task, name: str, with_gt: bool):
@@ -84,7 +86,7 @@ def _running_error_text(bar, task, name: str, with_gt: bool):
     return on_frame
 
 
-def _print_localize_summary(run_dir: Path) -> None:
+def _print_localize_summary(run_dir: Path, scores: dict | None) -> None:
     m = json.loads((run_dir / "metrics.json").read_text())
     line = (
         f"{m['n_localized']}/{m['n_frames']} frames localized, {m['n_keyframes']} keyframes, "
@@ -92,8 +94,8 @@ def _print_localize_summary(run_dir: Path) -> None:
         f"{m['realtime_factor']:.1f}x real time, peak RSS {m['peak_rss_mb']:.0f} MB"
     )
     console.print(line)
-    if "eval" in m:
-        _print_eval_table(m["eval"])
+    if scores is not None:
+        _print_eval_table(scores)
     console.print(f"run folder: [bold]{run_dir}[/bold]")
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from ..backend.config import BackendConfig
-from ..config import StrictModel
+from ..config import StrictModel, reject_renamed_keys
 from ..vo.config import VOConfig
 
 
@@ -31,29 +31,51 @@ class RerankConfig(StrictModel):
         return self.top_k > 0 and self.weight > 0
 
 
+class PriorSigmaConfig(StrictModel):
+    """Mapping of a retrieval's confidence to a position sigma (``retriever.prior_sigma_m``).
+
+    Descriptor distances are in the descriptor's own metric (L2 of unit vectors: ``[0, 2]``).
+    """
+
+    sigma_min_m: float = Field(1.0, gt=0, description="sigma of a perfectly confident match")
+    sigma_max_m: float = Field(25.0, gt=0, description="sigma of a barely distinctive match")
+    distance_ref: float = Field(1.2, gt=0, description="distance at which confidence is zero")
+    margin_ref: float = Field(0.2, gt=0, description="margin to 2nd candidate for full trust")
+
+
+_RENAMED = {
+    "gate_k_sigma": "search_radius_k_sigma",
+    "gate_min_radius_m": "search_radius_min_m",
+    "gate_max_radius_m": "search_radius_max_m",
+}
+
+
 class RetrievalConfig(StrictModel):
     """When and where the map database is queried, and which answers become priors.
 
     With a position prediction of the keyframe (its segment is aligned to the map) the query
-    is *gated*: only map keyframes within ``radius = clip(gate_k_sigma * sqrt(max eigenvalue
-    of the predicted covariance), gate_min_radius_m, gate_max_radius_m)`` are candidates.
-    Without one it is *global*. The prior's sigma comes from the best distance and its margin
-    to the best candidate of a *different place* (more than ``distinct_place_m`` away), as
-    ``backend.sigma_from_retrieval`` maps them.
+    is *local*: only map keyframes within ``radius = clip(search_radius_k_sigma * sqrt(max
+    eigenvalue of the predicted covariance), search_radius_min_m, search_radius_max_m)`` are
+    candidates. Without one it is *global*. The prior's sigma comes from the best distance
+    and its margin to the best candidate of a *different place* (more than
+    ``distinct_place_m`` away), as ``prior_sigma`` maps them (``retriever.prior_sigma_m``).
+    The back end's Mahalanobis *gate* of a prior (``backend.gate_chi2``) is another thing.
     """
 
     top_k: int = Field(10, ge=1, description="candidates retrieved per query")
     rerank: RerankConfig = RerankConfig()
     every_n_keyframes: int = Field(1, ge=1, description="query at every Nth keyframe")
-    gate_k_sigma: float = Field(3.0, gt=0, description="gate radius in predicted sigmas")
-    gate_min_radius_m: float = Field(5.0, gt=0, description="smallest gate radius")
-    gate_max_radius_m: float = Field(40.0, gt=0, description="largest gate radius")
+    search_radius_k_sigma: float = Field(
+        3.0, gt=0, description="local search radius in predicted sigmas"
+    )
+    search_radius_min_m: float = Field(5.0, gt=0, description="smallest search radius")
+    search_radius_max_m: float = Field(40.0, gt=0, description="largest search radius")
     global_when_unlocalized: bool = Field(
         True, description="query the whole map when there is no prediction (else: no prior)"
     )
     global_fallback: bool = Field(
         True,
-        description="when no gated candidate is within max_descriptor_distance, query the "
+        description="when no local candidate is within max_descriptor_distance, query the "
         "whole map (the back end then notices a wrong alignment and relocalizes)",
     )
     distinct_place_m: float = Field(
@@ -62,13 +84,24 @@ class RetrievalConfig(StrictModel):
     max_descriptor_distance: float = Field(
         2.0, gt=0, le=2, description="a best distance above this gives no prior (2 = keep all)"
     )
+    prior_sigma: PriorSigmaConfig = PriorSigmaConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data: object) -> object:
+        return reject_renamed_keys(data, _RENAMED)
 
     @model_validator(mode="after")
-    def _radii_ordered(self) -> RetrievalConfig:
-        if self.gate_min_radius_m > self.gate_max_radius_m:
+    def _consistent(self) -> RetrievalConfig:
+        if self.search_radius_min_m > self.search_radius_max_m:
             raise ValueError(
-                f"gate_min_radius_m ({self.gate_min_radius_m}) exceeds "
-                f"gate_max_radius_m ({self.gate_max_radius_m})"
+                f"search_radius_min_m ({self.search_radius_min_m}) exceeds "
+                f"search_radius_max_m ({self.search_radius_max_m})"
+            )
+        if self.rerank.enabled and self.rerank.top_k > self.top_k:
+            raise ValueError(
+                f"rerank.top_k ({self.rerank.top_k}) exceeds top_k ({self.top_k}): only "
+                "retrieved candidates can be re-ranked"
             )
         return self
 

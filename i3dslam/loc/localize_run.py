@@ -4,20 +4,21 @@ Plays a sequence frame by frame through a ``Localizer`` (exactly as live: each f
 only the past) and writes the run folder::
 
     fused.tum              T_world_cam of every localized frame after the last back-end update
-                           (smoothed: ``Localizer.smoothed_trajectory``; map frame, metres)
+                           (smoothed: ``Localizer.trajectories``; map frame, metres)
     fused_online.tum       each frame's pose as it was output online (causal)
     fused_keyframes.tum    the back end's final keyframe estimates
     vo.tum, vo_keyframes.json   the VO-only baseline (``write_vo_results``)
     priors.txt             the retrieval priors used (``t x y z sigma_m``, ``write_priors``)
     timing.json            ms per stage per frame, mean / p95, real-time factor
     localize_config.yaml   the resolved config
-    metrics.json           run statistics; with ground truth also ``evaluate_run``'s scores
-    eval.json, poses_gt.tum, trajectory_top.png, ape_colormap.png   (with ground truth)
+    metrics.json           run statistics (``Localizer.summary`` and the queries made)
+
+Scoring and plots are not made here: ``i3dslam.evaluation`` does them on the run folder
+(``pipelines.localize_eval.evaluate_and_plot``, as ``i3dslam localize`` does after it).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import resource
@@ -31,14 +32,7 @@ import torch
 from ..backend import PriorSet, write_priors
 from ..config import save_config
 from ..dataset import Sequence
-from ..evaluation.plots import plot_ape_colormap, plot_trajectory_top
-from ..evaluation.run_eval import (
-    MAX_DIFF_SEC,
-    evaluate_run,
-    nearest_in_time,
-    position_errors_m,
-    sim3_aligned,
-)
+from ..evaluation.run_eval import nearest_in_time
 from ..geometry import Trajectory, write_tum
 from ..models.base import DescriptorModel
 from ..models.factory import resolve_device
@@ -48,7 +42,7 @@ from ..vo import write_vo_results
 from ..vo.config import adapt_to_width
 from .config import LocalizeConfig
 from .database import MapDatabase
-from .localizer import STAGES, Localizer, StepResult, get_localizer
+from .localizer import STAGES, LocalizerTrajectories, StepResult, get_localizer
 
 logger = logging.getLogger(__name__)
 
@@ -69,9 +63,9 @@ def localize(
     """Localize every frame of ``sequence`` (the first ``max_frames``) in the map ``db`` and
     write the run folder ``out_dir`` (layout in the module docstring); returns it.
 
-    ``gt`` (``T_world_cam`` per frame, e.g. ``sequence.poses_gt``) enables the metrics and
-    plots and the running error passed to ``on_frame(step, position_error_m or None)``,
-    called after every frame. Timings exclude image decoding.
+    ``gt`` (``T_world_cam`` per frame, e.g. ``sequence.poses_gt``) gives the running error
+    passed to ``on_frame(step, position_error_m or None)``, called after every frame.
+    Timings exclude image decoding.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -100,13 +94,9 @@ def localize(
         if on_frame is not None:
             on_frame(step, error_m)
         advance(1)
-    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # before eval
-    fused, timing = _write_results(out_dir, localizer, steps, cpu_ms, cam.rate_hz)
-    metrics = _run_stats(sequence, steps, localizer, timing)
-    if gt is not None:
-        write_tum(out_dir / "poses_gt.tum", gt)
-        metrics["eval"] = evaluate_run(out_dir, out_dir / "poses_gt.tum")
-        _write_plots(out_dir, gt, fused, sequence.name)
+    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    timing = _write_results(out_dir, localizer.trajectories(), steps, cpu_ms, cam.rate_hz)
+    metrics = _run_stats(sequence, steps, localizer.summary(), timing)
     metrics["peak_rss_mb"] = peak_rss_mb
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
     logger.info("localize %s: %d/%d frames localized", sequence.name,
@@ -118,27 +108,21 @@ def localize(
 
 
 def _write_results(
-    out_dir: Path, localizer: Localizer, steps: list[StepResult], cpu_ms, rate_hz: float
-) -> tuple[Trajectory, dict]:
-    loc = [s for s in steps if s.localized]
-    online = Trajectory(np.array([s.t_sec for s in loc]),
-                        np.array([s.T_world_cam for s in loc]).reshape(-1, 4, 4))  # fmt: skip
-    write_tum(out_dir / "fused_online.tum", online)
-    fused = localizer.smoothed_trajectory(steps)
-    write_tum(out_dir / "fused.tum", fused)
-    keyframes, _ = localizer.backend.trajectory()
-    write_tum(out_dir / "fused_keyframes.tum", keyframes)
-    vo = localizer.vo
-    segments = {s: vo.trajectory(s) for s in range(vo.segment_id + 1)}
-    write_vo_results(out_dir, vo.keyframes, [s.vo for s in steps], segments)
-    used = [s for s in steps if s.retrieval is not None and s.retrieval.prior_xyz is not None]
-    priors = PriorSet(np.array([s.t_sec for s in used]),
-                      np.array([s.retrieval.prior_xyz for s in used]).reshape(-1, 3),
-                      np.array([s.retrieval.sigma_m for s in used]))  # fmt: skip
+    out_dir: Path, out: LocalizerTrajectories, steps: list[StepResult], cpu_ms, rate_hz: float
+) -> dict:
+    write_tum(out_dir / "fused_online.tum", out.online)
+    write_tum(out_dir / "fused.tum", out.smoothed)
+    write_tum(out_dir / "fused_keyframes.tum", out.keyframes)
+    write_vo_results(out_dir, list(out.vo_keyframes), [s.vo for s in steps], out.vo_segments)
+    used = [s.retrieval.prior for s in steps if s.retrieval is not None and s.retrieval.prior]
+    t_used = [s.t_sec for s in steps if s.retrieval is not None and s.retrieval.prior]
+    priors = PriorSet(np.array(t_used),
+                      np.array([p.position_world_m for p in used]).reshape(-1, 3),
+                      np.array([p.sigma_m for p in used]))  # fmt: skip
     write_priors(out_dir / "priors.txt", priors)
     timing = timing_summary(steps, rate_hz, cpu_ms)
     (out_dir / "timing.json").write_text(json.dumps(timing, indent=1))
-    return fused, timing
+    return timing
 
 
 def timing_summary(
@@ -176,7 +160,7 @@ def timing_summary(
     }
 
 
-def _run_stats(sequence: Sequence, steps: list[StepResult], loc: Localizer, timing: dict):
+def _run_stats(sequence: Sequence, steps: list[StepResult], summary: dict, timing: dict):
     queries = [s.retrieval for s in steps if s.retrieval is not None]
     n_loc = sum(s.localized for s in steps)
     return {
@@ -186,32 +170,15 @@ def _run_stats(sequence: Sequence, steps: list[StepResult], loc: Localizer, timi
         "n_frames": len(steps),
         "n_localized": n_loc,
         "localized_fraction": n_loc / max(len(steps), 1),
-        "n_keyframes": len(loc.vo.keyframes),
+        "n_keyframes": summary["n_keyframes"],
         "n_queries": {
             "global": sum(q.mode == "global" for q in queries),
-            "gated": sum(q.mode == "gated" for q in queries),
+            "local": sum(q.mode == "local" for q in queries),
         },  # fmt: skip
-        "n_priors": sum(q.prior_xyz is not None for q in queries),
-        "backend": dataclasses.asdict(loc.backend.stats),
-        "scale_per_segment": loc.backend.alignment_scales(),
+        "n_priors": sum(q.prior is not None for q in queries),
+        "backend": summary["backend"],
+        "scale_per_segment": summary["scale_per_segment"],
         "mean_ms_per_frame": timing["total_ms"]["mean"],
         "realtime_factor": timing["realtime_factor"],
         "realtime_factor_cpu": timing["realtime_factor_cpu"],
     }
-
-
-def _write_plots(out_dir: Path, gt: Trajectory, fused: Trajectory, name: str) -> None:
-    from ..evaluation.trajectory_metrics import split_by_segment
-    from ..vo.results import read_vo_trajectory
-
-    vo_aligned = []
-    if (out_dir / "vo.tum").read_text().strip():
-        traj_vo, segment_ids = read_vo_trajectory(out_dir)
-        for seg in split_by_segment(traj_vo, segment_ids).values():
-            aligned = sim3_aligned(gt, seg)
-            if aligned is not None:
-                vo_aligned.append(aligned)
-    plot_trajectory_top(out_dir / "trajectory_top.png", gt, fused, vo_aligned, title=name)
-    errors = position_errors_m(gt, fused, MAX_DIFF_SEC) if len(fused) else None
-    plot_ape_colormap(out_dir / "ape_colormap.png", gt, fused, errors,
-                      title=f"{name}: fused position error (no alignment)")  # fmt: skip

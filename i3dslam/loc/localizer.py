@@ -6,68 +6,49 @@ One frame's path, short and forward::
 
 * **VO** tracks every frame (``VisualOdometry.track``); only keyframes reach the back end.
 * **Descriptor** (i3dLoc, batch 1) of every ``every_n_keyframes``-th keyframe image.
-* **Retrieval** against the ``MapDatabase``: *gated* around the back end's predicted position
-  when the keyframe's segment is aligned to the map, *global* otherwise, and global again
-  when nothing in the gate is confident (a wrong alignment is then noticed by the back end,
-  which relocalizes the segment). The candidates are re-ranked by comparing the model's
-  range prediction with their range images (``rerank.py``, when the model and database
-  have them). The best candidate's position becomes a map-frame position prior; its sigma
-  comes from its descriptor distance and the ranking margin to the best candidate of a
-  different place (``sigma_from_retrieval``).
-* **Back end** (``FusionBackend``): the keyframe's VO motion and the prior enter the Sim(3)
-  graph; one iSAM2 update; the keyframe's pose ``T_world_cam`` (metric, map frame) is read.
+* **Retrieval** (``Retriever``, ``retriever.py``) against the ``MapDatabase``: *local*
+  (within a search radius of the back end's predicted position) when the keyframe's segment
+  is aligned to the map, *global* otherwise, and global again when nothing near is confident;
+  re-ranked by range NCC; the best candidate becomes a map-frame position prior with a sigma
+  from its confidence.
+* **Back end** (``FusionBackend``): the VO's new keyframes (values, ``FrameResult.
+  new_keyframes``) and the prior enter the Sim(3) graph; one iSAM2 update; the keyframe's
+  pose ``T_world_cam`` (metric, map frame) is read.
 
 A non-keyframe is localized from its reference keyframe (the segment's latest keyframe, when
 localized): ``T_world_cam = T_world_kf * T_kf_cam`` with VO's relative motion ``T_kf_cam``
 scaled to metres by the segment's local scale. Frames of a segment that is not aligned yet,
 and LOST or initializing frames, get no pose: none is invented.
 
-Two trajectories come out: the **online** one (each frame's pose when it was processed, what a
-robot acting on it had) and the **smoothed** one (``smoothed_trajectory``: every frame
-re-anchored at the end to its reference keyframe's final estimate, with that keyframe's
-estimated scale), as a SLAM system reports after its last optimization.
+``trajectories()`` gives the **online** trajectory (each frame's pose when it was processed,
+what a robot acting on it had), the **smoothed** one (every frame re-anchored at the end to
+its reference keyframe's final estimate, with that keyframe's estimated scale, as a SLAM
+system reports after its last optimization), the back end's keyframes and the VO's own
+results; ``summary()`` the run's counters.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
-import torch
 
-from ..backend import FusionBackend, RetrievalSigmaConfig, get_backend, sigma_from_retrieval
+from ..backend import FusionBackend, get_backend
 from ..errors import DataError
 from ..geometry import Trajectory, invert_pose
 from ..models.base import DescriptorModel
 from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visual_odometry
-from .config import LocalizeConfig, RetrievalConfig
-from .database import MapDatabase, Retrieval
-from .inputs import image_input, to_batch
-from .rerank import rerank
+from .config import LocalizeConfig
+from .database import MapDatabase
+from .retriever import RetrievalInfo, Retriever
 
 logger = logging.getLogger(__name__)
 
 STAGES = ("vo", "descriptor", "retrieval", "backend")
 _SCALE_WINDOW = 6  # localized keyframes of a segment used for its local metric scale
-
-
-@dataclass
-class RetrievalInfo:
-    """One map query: ``mode`` global/gated (``radius_m`` of the gate), the candidates'
-    ``candidates_xyz`` ``[k, 3]`` (world, m) and descriptor ``distances`` ``[k]`` best first
-    (after re-ranking), the ranking ``margin`` to the best different place, and the prior made
-    of it (``prior_xyz`` ``[3]``, ``sigma_m``; both None when no prior was added)."""
-
-    mode: Literal["global", "gated"]
-    radius_m: float | None
-    candidates_xyz: np.ndarray
-    distances: np.ndarray
-    margin: float
-    prior_xyz: np.ndarray | None = None
-    sigma_m: float | None = None
 
 
 @dataclass
@@ -79,7 +60,7 @@ class StepResult:
     ``T_world_cam`` ``[4, 4]`` (metric, map frame) is None when the frame is not localized.
     ``timing_ms``: milliseconds per stage (``STAGES``: vo, descriptor, retrieval, backend).
     ``ref_kf_id`` / ``T_ref_cam`` ``[4, 4]`` (VO units): the tracked frame's reference keyframe
-    and its motion from it (identity for a keyframe), for ``smoothed_trajectory``.
+    and its motion from it (identity for a keyframe).
     """
 
     frame_index: int
@@ -108,48 +89,63 @@ class StepResult:
         return float(sum(self.timing_ms.values()))
 
 
+@dataclass(frozen=True)
+class LocalizerTrajectories:
+    """What a localizer run produced: ``online`` (each localized frame's pose as output),
+    ``smoothed`` (every frame at its reference keyframe's final estimate), ``keyframes`` (the
+    back end's final keyframe estimates), all map frame, metres, time order; and the VO's
+    own ``vo_segments`` (tracked frames per segment, ``T_vo_cam``) and ``vo_keyframes`` (the
+    latest value of every keyframe)."""
+
+    online: Trajectory
+    smoothed: Trajectory
+    keyframes: Trajectory
+    vo_segments: dict[int, Trajectory]
+    vo_keyframes: tuple[Keyframe, ...]
+
+
 class Localizer:
     """Localizes the frames of one camera, one ``step`` per frame, in time order."""
 
     def __init__(
         self,
         vo: VisualOdometry,
-        model: DescriptorModel,
-        db: MapDatabase,
+        retriever: Retriever,
         backend: FusionBackend,
-        retrieval: RetrievalConfig,
-        retrieval_sigma: RetrievalSigmaConfig,
+        every_n_keyframes: int = 1,
     ) -> None:
+        model = retriever.model
         if model.height != model.width:  # image_input squeezes the equirect to a square
             raise DataError(f"image inputs are square, model wants {model.height}x{model.width}")
-        if db.desc_db.shape[1] != model.descriptor_dim:
-            raise DataError(
-                f"map database descriptors are {db.desc_db.shape[1]}-D, the model's "
-                f"{model.descriptor_dim}-D (database built with another model?)"
-            )
-        self.vo, self.model, self.db, self.backend = vo, model.eval(), db, backend
-        self.retrieval, self.retrieval_sigma = retrieval, retrieval_sigma
-        self._rerank = retrieval.rerank.enabled and _can_rerank(model, db)
+        self.vo, self.retriever, self.backend = vo, retriever, backend
+        self.every_n_keyframes = every_n_keyframes
         self._frame_index = -1
-        self._n_keyframes_added = 0  # VO keyframes handed to the back end so far
-        self._keyframes_since_query = retrieval.every_n_keyframes - 1  # query the first one
+        self._keyframes: dict[int, Keyframe] = {}  # latest value of every VO keyframe
+        self._frames: list[tuple[float, int | None, np.ndarray | None, np.ndarray | None]] = []
+        self._keyframes_since_query = every_n_keyframes - 1  # query the first one
         self._ref: Keyframe | None = None  # latest keyframe of the current segment
         self._T_world_ref: np.ndarray | None = None  # its pose when it was localized
         self._scale_ref = 1.0  # metres per VO unit around it
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
+        result = self._step(image_rgb, t_sec)
+        self._frames.append((t_sec, result.ref_kf_id, result.T_ref_cam, result.T_world_cam))
+        return result
+
+    def _step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         self._frame_index += 1
         t0 = time.perf_counter()
         frame = self.vo.track(image_rgb, t_sec)  # track
         result = StepResult(self._frame_index, t_sec, frame)
         result.timing_ms["vo"] = _ms_since(t0)
+        self._keyframes.update((k.kf_id, k) for k in frame.updated_keyframes)
         if frame.status is not TrackingStatus.TRACKING:
             self._ref, self._T_world_ref = None, None
             return result
         kf = frame.keyframe
         if kf is not None:
-            self._add_keyframes_up_to(kf, image_rgb, result)  # retrieval, factors, iSAM2
+            self._add_keyframes(frame, image_rgb, result)  # retrieval, factors, iSAM2
         if self._ref is None or self._ref.segment_id != frame.segment_id:
             return result
         result.ref_kf_id = self._ref.kf_id
@@ -164,41 +160,66 @@ class Localizer:
             result.T_world_cam = self._T_world_ref @ T_ref_cam
         return result
 
-    def smoothed_trajectory(self, steps: list[StepResult]) -> Trajectory:
-        """Every frame of ``steps`` whose reference keyframe the back end has localized, at
-        that keyframe's *final* estimate composed with the frame's VO motion from it (scaled
-        by the keyframe's estimated metres per VO unit); map frame, time order."""
+    # ------------------------------------------------------------------ results
+
+    def trajectories(self) -> LocalizerTrajectories:
+        """Everything the run produced so far (see ``LocalizerTrajectories``)."""
+        online = [(t, T) for t, _, _, T in self._frames if T is not None]
+        return LocalizerTrajectories(
+            online=Trajectory(np.array([t for t, _ in online]),
+                              np.array([T for _, T in online]).reshape(-1, 4, 4)),
+            smoothed=self._smoothed(),
+            keyframes=self.backend.trajectory()[0],
+            vo_segments=self.vo.segment_trajectories(),
+            vo_keyframes=tuple(self._keyframes[k] for k in sorted(self._keyframes)),
+        )  # fmt: skip
+
+    def summary(self) -> dict:
+        """Counters of the run: frames, keyframes, the back end's prior statistics and the
+        metres per VO unit of each segment's alignment."""
+        return {
+            "n_frames": len(self._frames),
+            "n_keyframes": len(self._keyframes),
+            "backend": dataclasses.asdict(self.backend.stats),
+            "scale_per_segment": self.backend.alignment_scales(),
+        }
+
+    def _smoothed(self) -> Trajectory:
+        """Every frame whose reference keyframe the back end has localized, at that
+        keyframe's *final* estimate composed with the frame's VO motion from it (scaled by
+        the keyframe's estimated metres per VO unit); map frame, time order."""
         final = self.backend.estimate_with_scale()
         t_sec, poses = [], []
-        for s in steps:
-            if s.ref_kf_id is None or s.ref_kf_id not in final:
+        for t, ref_kf_id, T_ref_cam, _ in self._frames:
+            if ref_kf_id is None or ref_kf_id not in final:
                 continue
-            T_world_kf, scale = final[s.ref_kf_id]
-            T_ref_cam = s.T_ref_cam.copy()
+            T_world_kf, scale = final[ref_kf_id]
+            T_ref_cam = T_ref_cam.copy()
             T_ref_cam[:3, 3] *= scale
-            t_sec.append(s.t_sec)
+            t_sec.append(t)
             poses.append(T_world_kf @ T_ref_cam)
         return Trajectory(np.array(t_sec), np.array(poses).reshape(-1, 4, 4))
 
     # ------------------------------------------------------------------ keyframes
 
-    def _add_keyframes_up_to(self, kf: Keyframe, image_rgb: np.ndarray, result: StepResult):
-        """Hand VO's keyframes up to ``kf`` to the back end (an initialization reports only
-        its second keyframe: the first joins here without a prior), query the map for
-        ``kf``, update the graph and read ``kf``'s pose."""
+    def _add_keyframes(self, frame: FrameResult, image_rgb: np.ndarray, result: StepResult):
+        """Hand the frame's new keyframes to the back end (an initialization makes two: the
+        first joins without a prior), query the map for the last, update the graph and read
+        its pose."""
         t0 = time.perf_counter()
-        for k in range(self._n_keyframes_added, kf.kf_id + 1):
-            self._add_to_backend(self.vo.keyframes[k])
-        self._n_keyframes_added = kf.kf_id + 1
+        for kf in frame.new_keyframes:
+            self._keyframes[kf.kf_id] = kf
+            self._add_to_backend(kf)
         backend_ms = _ms_since(t0)
+        kf = frame.keyframe
         self._keyframes_since_query += 1
-        if self._keyframes_since_query >= self.retrieval.every_n_keyframes:
+        if self._keyframes_since_query >= self.every_n_keyframes:
             self._keyframes_since_query = 0
             result.retrieval = self._query(kf.kf_id, image_rgb, result.timing_ms)
         t0 = time.perf_counter()
-        query = result.retrieval
-        if query is not None and query.prior_xyz is not None:
-            self.backend.add_prior(kf.kf_id, query.prior_xyz, query.sigma_m)
+        prior = None if result.retrieval is None else result.retrieval.prior
+        if prior is not None:
+            self.backend.add_prior(kf.kf_id, prior.position_world_m, prior.sigma_m)
         self.backend.update()  # iSAM2
         self._ref = kf
         self._T_world_ref = self.backend.pose(kf.kf_id)
@@ -217,8 +238,9 @@ class Localizer:
     def _local_scale(self, kf: Keyframe) -> float:
         """Metres per VO unit over the segment's last localized keyframes: path length in
         the map over path length in VO (falls back to the segment's alignment scale)."""
-        same = [k for k in self.vo.keyframes[max(0, kf.kf_id - _SCALE_WINDOW + 1) : kf.kf_id + 1]
-                if self.backend.same_alignment(k.kf_id, kf.kf_id)]  # fmt: skip
+        recent = [self._keyframes[k] for k in range(max(0, kf.kf_id - _SCALE_WINDOW + 1),
+                                                    kf.kf_id + 1)]  # fmt: skip
+        same = [k for k in recent if self.backend.same_alignment(k.kf_id, kf.kf_id)]
         poses = [(k, self.backend.pose(k.kf_id)) for k in same]
         poses = [(k, T) for k, T in poses if T is not None]
         if len(poses) >= 2:
@@ -233,101 +255,25 @@ class Localizer:
     # ------------------------------------------------------------------ retrieval
 
     def _query(self, kf_id: int, image_rgb: np.ndarray, timing_ms: dict) -> RetrievalInfo | None:
-        """Describe the keyframe image and query the map, gated when the back end predicts
-        where the keyframe is; the best candidate is the prior (None: no query made)."""
-        cfg = self.retrieval
+        """Describe the keyframe image and query the map around where the back end predicts
+        the keyframe (None: no query made)."""
         t0 = time.perf_counter()
         prediction = self.backend.predicted_position(kf_id)
-        if prediction is None and not cfg.global_when_unlocalized:
+        if not self.retriever.will_query(prediction):
             timing_ms["retrieval"] = _ms_since(t0)
             return None
         predict_ms = _ms_since(t0)
         t0 = time.perf_counter()
-        desc, range_pred = self._describe_with_range(image_rgb)  # descriptor
+        desc, range_pred = self.retriever.describe(image_rgb)  # descriptor
         timing_ms["descriptor"] = _ms_since(t0)
         t0 = time.perf_counter()
-        if prediction is None:
-            mode, radius_m = "global", None
-            found = self._search(desc, range_pred)
-        else:
-            sigma_max_m = float(np.sqrt(max(np.linalg.eigvalsh(prediction.cov_world_m2)[-1], 0.0)))
-            radius_m = float(np.clip(cfg.gate_k_sigma * sigma_max_m, cfg.gate_min_radius_m,
-                                     cfg.gate_max_radius_m))  # fmt: skip
-            mode = "gated"
-            found = self._search(desc, range_pred, prediction.position_world_m, radius_m)
-            if cfg.global_fallback and not _confident(found, cfg.max_descriptor_distance):
-                # nothing near the estimate looks right: the estimate may be what is wrong,
-                # so the whole map's answer goes to the back end (its gate and relocalization)
-                mode, radius_m = "global", None
-                found = self._search(desc, range_pred)
-        info = RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances,
-                             distinct_margin(found, cfg.distinct_place_m))  # fmt: skip
-        if _confident(found, cfg.max_descriptor_distance):
-            info.prior_xyz = found.positions_xyz[0]
-            info.sigma_m = sigma_from_retrieval(found.distances[0], info.margin,
-                                                self.retrieval_sigma)  # fmt: skip
+        info = self.retriever.query(desc, range_pred, prediction)
         timing_ms["retrieval"] = predict_ms + _ms_since(t0)
         return info
 
-    def _search(
-        self,
-        desc: np.ndarray,
-        range_pred: np.ndarray | None,
-        center_xyz: np.ndarray | None = None,
-        radius_m: float | None = None,
-    ) -> Retrieval:
-        """Top candidates of the map (gated when ``center_xyz``/``radius_m`` are given),
-        re-ranked by range NCC when the model, database and config allow it."""
-        cfg = self.retrieval
-        if not self._rerank or range_pred is None:
-            return self.db.query(desc, cfg.top_k, center_xyz, radius_m)
-        found = self.db.query(desc, cfg.rerank.top_k, center_xyz, radius_m)
-        return rerank(found, range_pred, self.db.range_db, cfg.rerank.weight)
-
     def describe(self, image_rgb: np.ndarray) -> np.ndarray:
         """The model's descriptor ``[D]`` (float32, unit length) of one RGB frame."""
-        return self._describe_with_range(image_rgb)[0]
-
-    def _describe_with_range(self, image_rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Descriptor ``[D]`` and, if the model predicts one, range image ``[H, W]``."""
-        batch = to_batch([image_input(image_rgb, self.model.height)], self.model.device)
-        with torch.inference_mode():
-            desc, range_pred = self.model.describe_images_and_ranges(batch.to(self.model.dtype))
-        desc = desc[0].float().cpu().numpy()
-        return desc, None if range_pred is None else range_pred[0, 0].float().cpu().numpy()
-
-
-def distinct_margin(found: Retrieval, distinct_place_m: float) -> float:
-    """Ranking gap (descriptor distance, or re-ranking score) between the best candidate and
-    the best one more than ``distinct_place_m`` away from it (inf when every candidate is the
-    same place): neighbouring map keyframes look alike, so the plain top-2 gap says nothing."""
-    ranking = found.ranking
-    if len(ranking) < 2:
-        return float("inf")
-    far = np.linalg.norm(found.positions_xyz[1:] - found.positions_xyz[0], axis=1)
-    other = np.flatnonzero(far > distinct_place_m)
-    if not len(other):
-        return float("inf")
-    return float(ranking[1 + other[0]] - ranking[0])
-
-
-def _can_rerank(model: DescriptorModel, db: MapDatabase) -> bool:
-    """Whether range re-ranking is possible; says why not when it is not."""
-    if not model.has_transfer:
-        logger.info("no range re-ranking: %s predicts no range image", type(model).__name__)
-        return False
-    if db.range_db is None:
-        logger.info("no range re-ranking: the map database has no range images (rebuild it)")
-        return False
-    if db.range_db.shape[1:] != (model.height, model.width):
-        logger.info("no range re-ranking: database range images are %s, the model's %s",
-                    db.range_db.shape[1:], (model.height, model.width))  # fmt: skip
-        return False
-    return True
-
-
-def _confident(found: Retrieval, max_descriptor_distance: float) -> bool:
-    return bool(len(found.distances)) and found.distances[0] <= max_descriptor_distance
+        return self.retriever.describe(image_rgb)[0]
 
 
 def _ms_since(t0: float) -> float:
@@ -340,9 +286,7 @@ def get_localizer(
     """A ``Localizer`` for ``width x height`` equirect frames built from ``config``."""
     return Localizer(
         get_visual_odometry(config.vo, width, height),
-        model,
-        db,
+        Retriever(db, model.eval(), config.retrieval),
         get_backend(config.backend, metric_scale=False),
-        config.retrieval,
-        config.backend.retrieval_sigma,
+        config.retrieval.every_n_keyframes,
     )

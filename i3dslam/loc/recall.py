@@ -2,8 +2,9 @@
 
 A query succeeds at ``N`` when any of its top-``N`` retrieved map keyframes lies within
 ``success_radius_m`` (3-D distance, 10 m in the paper) of the query's true position.
-recall@1% uses ``N = max(1, round(1% of the database size))``. With ``range_query`` and a
-``RerankConfig`` the descriptor's top candidates are re-ranked by range NCC first
+recall@1% uses ``N = max(1, round(1% of the database size))``. Candidates come from a
+``Retriever`` (``retriever.py``), as in online localization: with ``range_query`` and
+re-ranking on, the descriptor's top candidates are re-ranked by range NCC first
 (``rerank.py``) — a step the paper's descriptor-only metric does not have.
 """
 
@@ -13,7 +14,7 @@ import numpy as np
 
 from .config import RerankConfig
 from .database import MapDatabase
-from .rerank import rerank
+from .retriever import Retriever
 
 SUCCESS_RADIUS_M = 10.0
 
@@ -23,28 +24,24 @@ def top_percent_k(n_database: int, percent: float = 1.0) -> int:
 
 
 def recall(
-    db: MapDatabase,
+    retriever: Retriever,
     desc_query: np.ndarray,
     positions_query_xyz: np.ndarray,
     success_radius_m: float = SUCCESS_RADIUS_M,
     range_query: np.ndarray | None = None,
-    rerank_config: RerankConfig | None = None,
 ) -> dict[str, float]:
     """recall@1 and recall@1% (fractions in [0, 1]) of queries ``desc_query`` ``[Q, D]`` at
     true positions ``positions_query_xyz`` ``[Q, 3]`` (world, m), global retrieval.
 
-    Re-ranked when ``rerank_config`` is enabled and both ``range_query`` ``[Q, H, W]`` (the
-    model's range predictions) and ``db.range_db`` exist.
+    Re-ranked when the ``retriever`` re-ranks and ``range_query`` ``[Q, H, W]`` (the model's
+    range predictions) is given.
     """
     if len(desc_query) == 0:
         return {"recall@1": float("nan"), "recall@1%": float("nan"), "n_queries": 0}
-    k = top_percent_k(len(db))
-    if can_rerank(db, range_query, rerank_config):
-        results = db.query_batch(desc_query, k=max(k, rerank_config.top_k))
-        results = [rerank(res, yq, db.range_db, rerank_config.weight, rerank_config.top_k)
-                   for res, yq in zip(results, range_query)]  # fmt: skip
-    else:
-        results = db.query_batch(desc_query, k=max(k, 1))
+    k = top_percent_k(len(retriever.db))
+    reranked = retriever.reranks and range_query is not None
+    k_search = max(k, retriever.config.rerank.top_k) if reranked else max(k, 1)
+    results = retriever.search_batch(desc_query, range_query, k=k_search)
     hits = np.zeros((len(results), 2), dtype=bool)
     for i, (res, pos) in enumerate(zip(results, positions_query_xyz)):
         near = np.linalg.norm(res.positions_xyz - pos, axis=1) <= success_radius_m
@@ -56,7 +53,7 @@ def recall(
 def can_rerank(
     db: MapDatabase, range_query: np.ndarray | None, rerank_config: RerankConfig | None
 ) -> bool:
-    """Whether ``recall`` re-ranks: config enabled, range images on both sides, same size."""
+    """Whether re-ranking applies: config enabled, range images on both sides, same size."""
     return (
         rerank_config is not None
         and rerank_config.enabled

@@ -21,11 +21,12 @@ import numpy as np
 from ..dataset import Dataset
 from ..models.base import DescriptorModel
 from ..progress import NoProgress, Progress
-from .config import RerankConfig
+from .config import RerankConfig, RetrievalConfig
 from .database import MapDatabase
 from .map_build import build_map_database, describe_sequence_images_and_ranges
 from .map_keyframes import spaced_frame_indices
-from .recall import SUCCESS_RADIUS_M, can_rerank, recall
+from .recall import SUCCESS_RADIUS_M, recall
+from .retriever import Retriever
 
 logger = logging.getLogger(__name__)
 
@@ -59,13 +60,15 @@ def evaluate_recall(
     rerank = RerankConfig() if rerank is None else rerank
     db = database if database is not None else build_map_database(dataset, model,
                                                                    progress=progress)  # fmt: skip
+    config = RetrievalConfig(top_k=max(1, rerank.top_k), rerank=rerank)
+    retriever = Retriever(db, model, config)
     per_sequence, desc_all, range_all, pos_all = {}, [], [], []
     for seq in dataset.split(split):
         frames = spaced_frame_indices(seq.poses_gt.positions_xyz, query_spacing_m)
         desc, range_pred = describe_sequence_images_and_ranges(seq, model, frames,
                                                                progress=progress)  # fmt: skip
         pos = seq.poses_gt.positions_xyz[frames]
-        r = recall(db, desc, pos, success_radius_m, range_pred, rerank)
+        r = recall(retriever, desc, pos, success_radius_m, range_pred)
         per_sequence[seq.name] = {
             "condition": seq.meta.condition,
             **{k: r[k] for k in ("recall@1", "recall@1%", "n_queries")},
@@ -78,8 +81,8 @@ def evaluate_recall(
         range_all = [None]
     ranges = None if any(r is None for r in range_all) else np.concatenate(range_all)
     desc_all, pos_all = np.concatenate(desc_all), np.concatenate(pos_all)
-    overall = recall(db, desc_all, pos_all, success_radius_m, ranges, rerank)
-    reranked = can_rerank(db, ranges, rerank) and len(desc_all) > 0
+    overall = recall(retriever, desc_all, pos_all, success_radius_m, ranges)
+    reranked = retriever.reranks and ranges is not None and len(desc_all) > 0
     result = {
         "method": method or type(model).__name__,
         "split": split,

@@ -42,6 +42,7 @@ def run_demo(
     from ..models import load_checkpoint
     from ..preview import write_preview
     from ..sim.simulate import simulate
+    from .localize_eval import evaluate_and_plot
 
     progress = progress or NoProgress()
     out_dir = Path(out_dir)
@@ -61,16 +62,16 @@ def run_demo(
     for sequence in dataset.split("eval"):
         run_dir = localize(sequence, db, model, config, out_dir / "runs" / sequence.name,
                            progress=progress, gt=sequence.poses_gt)  # fmt: skip
+        scores = evaluate_and_plot(run_dir, sequence.poses_gt, sequence.name)
         metrics = json.loads((run_dir / "metrics.json").read_text())
-        rows.append(_summary_row(sequence.name, sequence.meta.condition, metrics))
+        rows.append(_summary_row(sequence.name, sequence.meta.condition, metrics, scores))
     summary = {"model": model_config.name, "ckpt": str(ckpt), "seed": seed, "traversals": rows,
                "preview": str(write_preview(dataset_dir, out_dir / "preview.png"))}  # fmt: skip
     (out_dir / "demo.json").write_text(json.dumps(summary, indent=1))
     return summary
 
 
-def _summary_row(name: str, condition: str, metrics: dict) -> dict:
-    ev = metrics.get("eval", {})
+def _summary_row(name: str, condition: str, metrics: dict, ev: dict) -> dict:
     return {
         "traversal": name,
         "condition": condition,

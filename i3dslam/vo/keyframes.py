@@ -4,6 +4,7 @@ the relative motions (with covariances) reported for every refined keyframe."""
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 
@@ -144,14 +145,14 @@ class KeyframeInserter:
             if k >= K:
                 continue
             kf.T_cam_vo = T[k]
-            report = keyframes[kf.kf_id]
-            report.T_vo_cam = invert_pose(T[k])
+            update = {"T_vo_cam": invert_pose(T[k])}  # reports are values: replaced, not edited
             if k > 0 and not fixed[k]:
                 prev = window[k - 1]
-                report.T_prev_cur = prev.T_cam_vo @ report.T_vo_cam
+                update["T_prev_cur"] = prev.T_cam_vo @ update["T_vo_cam"]
                 block = np.r_[6 * (k - 1) : 6 * k + 6]
                 cov = result.covariance[np.ix_(block, block)]
-                report.cov_prev_cur = relative_covariance(prev.T_cam_vo, T[k], cov)
+                update["cov_prev_cur"] = relative_covariance(prev.T_cam_vo, T[k], cov)
+            keyframes[kf.kf_id] = replace(keyframes[kf.kf_id], **update)
 
     def _ground(self, local_map: LocalMap, cameras, cams, pids, bearings):
         """The camera-height constraint of this BA (None while the segment's height is not

@@ -5,7 +5,7 @@ motions and covariances, segments, lost events, per-frame status)."""
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
@@ -21,16 +21,17 @@ class TrackingStatus(StrEnum):
     LOST = "lost"  # this frame could not be tracked; the next ones re-initialize
 
 
-@dataclass
+@dataclass(frozen=True)
 class Keyframe:
-    """One keyframe as reported downstream.
+    """One keyframe as reported downstream: a value (frozen, read-only arrays).
 
     ``T_vo_cam`` ``[4, 4]``: pose in the VO frame of its segment (arbitrary monocular scale;
     the frame is the first keyframe of the segment). ``T_prev_cur`` ``[4, 4]``: motion from
     the previous keyframe of the same segment (None for a segment's first keyframe), with
     ``cov_prev_cur`` ``[6, 6]``: its covariance in gtsam ``Pose3`` tangent order (rotation
     rad, translation in VO units), right perturbation. Poses keep being refined while the
-    keyframe is in the local bundle-adjustment window.
+    keyframe is in the local bundle-adjustment window: the VO then reports a new value
+    (``FrameResult.updated_keyframes``); a reported one never changes.
     """
 
     kf_id: int
@@ -42,6 +43,14 @@ class Keyframe:
     new_segment: bool
     T_prev_cur: np.ndarray | None = None
     cov_prev_cur: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("T_vo_cam", "T_prev_cur", "cov_prev_cur"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.array(value, dtype=np.float64)
+                value.flags.writeable = False
+                object.__setattr__(self, name, value)
 
     def to_json(self) -> dict:
         def arr(a):
@@ -66,7 +75,9 @@ class FrameResult:
 
     ``T_vo_cam`` ``[4, 4]`` is None unless ``status`` is TRACKING (or the frame completed an
     initialization). ``keyframe`` is set when this frame became a keyframe. ``lost_reason``
-    says why tracking failed (LOST frames only).
+    says why tracking failed (LOST frames only). ``new_keyframes``: the keyframes this frame
+    created, in order (two when it completed an initialization); ``updated_keyframes``: new
+    values of earlier keyframes that this frame's bundle adjustment refined.
     """
 
     frame_index: int
@@ -78,6 +89,8 @@ class FrameResult:
     T_vo_cam: np.ndarray | None = None
     keyframe: Keyframe | None = None
     lost_reason: str | None = None
+    new_keyframes: tuple[Keyframe, ...] = field(default=())
+    updated_keyframes: tuple[Keyframe, ...] = field(default=())
 
 
 def keyframe_trajectory(keyframes: list[Keyframe], segment_id: int | None = None) -> Trajectory:

@@ -70,7 +70,23 @@ class VisualOdometry:
 
     def track(self, image_rgb: np.ndarray, t_sec: float) -> FrameResult:
         """Process one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec`` (or its ``[h, w]``
-        uint8 grey version, e.g. decoded at the extractor's working size)."""
+        uint8 grey version, e.g. decoded at the extractor's working size). The result lists
+        the keyframes the frame created and the earlier ones its bundle adjustment refined."""
+        n_before = len(self.keyframes)
+        start = max(0, n_before - self.inserter.window)  # only the BA window is refined
+        before = self.keyframes[start:n_before]
+        result = self._process(image_rgb, t_sec)
+        result.new_keyframes = tuple(self.keyframes[n_before:])
+        result.updated_keyframes = tuple(
+            kf for kf, old in zip(self.keyframes[start:n_before], before) if kf is not old
+        )
+        return result
+
+    def segment_trajectories(self) -> dict[int, Trajectory]:
+        """Every segment's tracked frames (``trajectory``), by segment id."""
+        return {s: self.trajectory(s) for s in range(self.segment_id + 1)}
+
+    def _process(self, image_rgb: np.ndarray, t_sec: float) -> FrameResult:
         self._frame_index += 1
         features = self.extractor.extract(image_rgb)
         if features.contrast < self.quality.min_contrast:

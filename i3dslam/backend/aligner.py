@@ -1,0 +1,220 @@
+"""Segment alignment and the relocalization policy of the back end (pure numpy, no gtsam).
+
+The ``SegmentAligner`` keeps the back end's keyframes in their VO frames and its segments:
+runs of keyframes sharing one alignment to the map. It decides *when* and *where* a segment
+joins the map and when it leaves a wrong alignment; the ``Sim3Smoother`` (``smoother.py``)
+then holds the graph.
+
+* **Alignment**: an unaligned segment buffers its priors (at most ``alignment_window``);
+  once ``min_priors_for_alignment`` are there, RANSAC-Umeyama of the keyframes' VO positions
+  to the priors must find a non-degenerate consensus (``ransac_umeyama``). With
+  ``up_axis_cam`` (the camera carried roughly level) the fit is gravity-aware: yaw,
+  translation and scale only.
+* **Relocalization**: priors that an aligned segment gates out are kept as *challengers*;
+  when RANSAC finds a consensus among them that moves their keyframes at least
+  ``relocalize_min_offset_m`` from the current estimate and outnumbers the priors accepted
+  over the same keyframes ``relocalize_support_ratio`` : 1, the segment is cut: its VO
+  segment's next keyframe opens a new back-end segment that starts at that alignment.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import invert_pose
+from .alignment import Sim3Alignment, ransac_umeyama
+from .config import BackendConfig
+from .state import BackendStats, KeyframeRecord, SegmentRecord
+
+logger = logging.getLogger(__name__)
+
+Prior = tuple[int, np.ndarray, float]  # kf_id, position_world_m [3], sigma_m
+
+
+@dataclass(frozen=True)
+class AlignmentDecision:
+    """A segment's accepted alignment: its keyframes from the ``start``-th on enter the graph;
+    ``priors`` are the buffered priors, ``inlier_mask`` ``[len(priors)]`` those that agree."""
+
+    alignment: Sim3Alignment
+    start: int
+    priors: list[Prior]
+
+    @property
+    def inlier_mask(self) -> np.ndarray:
+        return self.alignment.inlier_mask
+
+
+class SegmentAligner:
+    """Keyframes in their VO frames, segments, buffered priors and when to (re)align."""
+
+    def __init__(self, config: BackendConfig, metric_scale: bool, stats: BackendStats) -> None:
+        self.config, self.metric_scale, self.stats = config, metric_scale, stats
+        self.up_axis_cam = (
+            None if config.up_axis_cam is None else np.asarray(config.up_axis_cam, float)
+        )
+        self.keyframes: dict[int, KeyframeRecord] = {}
+        self.order: list[int] = []  # keyframe ids in the order they were added
+        self.segments: dict[int, SegmentRecord] = {}  # back-end segments by their own id
+        self._t_sec_sorted: list[float] = []  # keyframe times, sorted, and their ids
+        self._ids_by_t: list[int] = []
+        self._current_segment: dict[int, int] = {}  # VO segment id -> its back-end segment
+        self._last_kf_of_vo_segment: dict[int, KeyframeRecord] = {}  # the VO chain
+
+    # ------------------------------------------------------------------ keyframes
+
+    def add_keyframe(
+        self,
+        kf_id: int,
+        t_sec: float,
+        vo_segment_id: int,
+        T_vo_cam: np.ndarray | None,
+        T_prev_cur: np.ndarray | None,
+        default_cov: Callable[[np.ndarray], np.ndarray],
+        cov_prev_cur: np.ndarray | None = None,
+    ) -> tuple[KeyframeRecord, KeyframeRecord | None]:
+        """Record a keyframe (pose ``T_vo_cam`` or motion ``T_prev_cur`` from its VO segment's
+        previous keyframe); returns it and the previous keyframe of its back-end segment."""
+        if kf_id in self.keyframes:
+            raise ValueError(f"keyframe {kf_id} added twice")
+        if vo_segment_id not in self._current_segment:
+            self.new_segment(vo_segment_id)
+        segment_id = self._current_segment[vo_segment_id]
+        segment = self.segments[segment_id]
+        last = self._last_kf_of_vo_segment.get(vo_segment_id)
+        if T_vo_cam is None and T_prev_cur is None and last is not None:
+            raise ValueError("give T_vo_cam or T_prev_cur")
+        if last is None:
+            T_vo_cam, T_prev_cur = (np.eye(4) if T_vo_cam is None else T_vo_cam), None
+        elif T_vo_cam is None:
+            T_vo_cam = last.T_vo_cam @ T_prev_cur
+        else:
+            T_prev_cur = invert_pose(last.T_vo_cam) @ T_vo_cam
+        if T_prev_cur is not None and cov_prev_cur is None:
+            cov_prev_cur = default_cov(T_prev_cur)
+        kf = KeyframeRecord(
+            kf_id, t_sec, segment_id, np.asarray(T_vo_cam, float), T_prev_cur, cov_prev_cur
+        )
+        self._last_kf_of_vo_segment[vo_segment_id] = kf
+        prev = self.keyframes[segment.kf_ids[-1]] if segment.kf_ids else None
+        self.keyframes[kf_id] = kf
+        self.order.append(kf_id)
+        i = bisect.bisect_right(self._t_sec_sorted, t_sec)  # O(1) when added in time order
+        self._t_sec_sorted.insert(i, t_sec)
+        self._ids_by_t.insert(i, kf_id)
+        segment.kf_ids.append(kf_id)
+        return kf, prev
+
+    def new_segment(self, vo_segment_id: int) -> int:
+        """Open a back-end segment for VO segment ``vo_segment_id``; later keyframes join it."""
+        segment_id = len(self.segments)
+        self.segments[segment_id] = SegmentRecord(vo_segment_id)
+        self._current_segment[vo_segment_id] = segment_id
+        return segment_id
+
+    def segment_of(self, kf_id: int) -> SegmentRecord:
+        return self.segments[self.keyframes[kf_id].segment_id]
+
+    def latest_at(self, t_sec: float) -> int | None:
+        """Id of the latest keyframe at or before ``t_sec`` (None before the first)."""
+        i = bisect.bisect_right(self._t_sec_sorted, t_sec)
+        return None if i == 0 else self._ids_by_t[i - 1]
+
+    # ------------------------------------------------------------------ alignment
+
+    def buffer_prior(self, prior: Prior) -> bool:
+        """Buffer a prior of an unaligned segment (False); True: the segment is aligned and
+        the prior is for the graph's gate."""
+        segment = self.segment_of(prior[0])
+        if segment.aligned:
+            return True
+        segment.buffered.append(prior)
+        segment.dirty = True
+        if len(segment.buffered) > self.config.alignment_window:
+            segment.buffered.pop(0)
+            self.stats.n_priors_unused += 1
+        return False
+
+    def alignments_due(self) -> list[tuple[SegmentRecord, AlignmentDecision]]:
+        """Segments that gained priors since their last attempt and now align, with how."""
+        due = []
+        for segment_id, segment in self.segments.items():
+            if segment.dirty and len(segment.buffered) >= self.config.min_priors_for_alignment:
+                decision = self._try_align(segment_id, segment)
+                if decision is not None:
+                    due.append((segment, decision))
+            segment.dirty = False
+        return due
+
+    def _try_align(self, segment_id: int, segment: SegmentRecord) -> AlignmentDecision | None:
+        alignment = self.align(segment.buffered)
+        if alignment is None:
+            return None
+        logger.info(
+            "segment %d aligned: scale %.3f m/unit, %d/%d priors agree",
+            segment_id, alignment.scale, alignment.n_inliers, len(segment.buffered),
+        )  # fmt: skip
+        position_in_segment = {k: i for i, k in enumerate(segment.kf_ids)}
+        inliers = [p for p, ok in zip(segment.buffered, alignment.inlier_mask) if ok]
+        start = min(position_in_segment[kf_id] for kf_id, _, _ in inliers)
+        priors, segment.buffered = segment.buffered, []
+        return AlignmentDecision(alignment, start, priors)
+
+    def align(self, priors: list[Prior]) -> Sim3Alignment | None:
+        """RANSAC alignment of the VO positions of the priors' keyframes to the priors."""
+        cfg = self.config
+        kf_ids = [p[0] for p in priors]
+        p_vo = np.stack([self.keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
+        p_world = np.stack([p[1] for p in priors])
+        sigma_m = np.array([p[2] for p in priors])
+        up_vo = None
+        if self.up_axis_cam is not None:  # mean up axis of the cameras, in the VO frame
+            up_vo = sum(self.keyframes[k].T_vo_cam[:3, :3] @ self.up_axis_cam for k in kf_ids)
+        return ransac_umeyama(
+            p_vo, p_world, sigma_m, threshold_m=cfg.ransac_inlier_threshold_m,
+            iterations=cfg.ransac_iterations, min_inliers=cfg.min_inliers_for_alignment,
+            min_spread_ratio=cfg.min_spread_ratio, with_scale=not self.metric_scale,
+            up_vo=up_vo, max_rel_std=cfg.max_alignment_rel_std,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------ relocalization
+
+    def try_relocalize(
+        self, segment_id: int, centers_now_m: Callable[[list[int]], np.ndarray]
+    ) -> bool:
+        """Cut the segment when its gated-out priors agree on another alignment (see the
+        module docstring); ``centers_now_m(kf_ids)`` ``[K, 3]``: the current estimates."""
+        cfg = self.config
+        segment = self.segments[segment_id]
+        segment.challengers = segment.challengers[-cfg.alignment_window :]
+        if len(segment.challengers) < cfg.min_priors_for_alignment:
+            return False
+        alignment = self.align(segment.challengers)
+        if alignment is None:
+            return False
+        inliers = [k for (k, _, _), ok in zip(segment.challengers, alignment.inlier_mask) if ok]
+        p_vo = np.stack([self.keyframes[k].T_vo_cam[:3, 3] for k in inliers])
+        offset_m = float(
+            np.median(np.linalg.norm(alignment.apply(p_vo) - centers_now_m(inliers), axis=1))
+        )
+        support = sum(1 for k in segment.accepted_kf_ids if k >= min(inliers))
+        segment.accepted_kf_ids = [k for k in segment.accepted_kf_ids if k >= min(inliers)]
+        if offset_m < cfg.relocalize_min_offset_m:
+            return False
+        if alignment.n_inliers < cfg.relocalize_support_ratio * support:
+            return False
+        logger.warning(
+            "relocalizing VO segment %d: %d rejected priors agree on a pose %.1f m from the "
+            "estimate (%d priors accepted meanwhile)",
+            segment.vo_segment_id, alignment.n_inliers, offset_m, support,
+        )  # fmt: skip
+        self.stats.n_relocalizations += 1
+        segment.challengers = []
+        new_id = self.new_segment(segment.vo_segment_id)
+        self.segments[new_id].pending_alignment = alignment
+        return True

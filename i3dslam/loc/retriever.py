@@ -1,0 +1,189 @@
+"""From a keyframe image to a map-frame position prior: ``Retriever(db, model, config)``.
+
+One place for the retrieval -> prior decision, used by online localization (``query``) and
+by recall (``search_batch``):
+
+* **Search radius**: with a position prediction from the back end the query is *local* --
+  only map keyframes within ``clip(search_radius_k_sigma * sqrt(largest eigenvalue of the
+  predicted covariance), search_radius_min_m, search_radius_max_m)``; without one it is
+  *global* (if ``global_when_unlocalized``).
+* **Re-ranking**: the first ``rerank.top_k`` of the ``top_k`` candidates are re-ordered by
+  range-image NCC (``rerank.py``) when the model predicts range images of the database's size.
+* **Global fallback**: nothing confident within the radius -> the whole map is asked (the
+  estimate may be what is wrong; the back end's gate and relocalization sort it out).
+* **Prior**: the best candidate, if its descriptor distance is at most
+  ``max_descriptor_distance``, with a sigma from that distance and the ranking margin to the
+  best candidate of a different place (``prior_sigma_m``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import torch
+
+from ..backend import PositionPrediction
+from ..errors import DataError
+from ..models.base import DescriptorModel
+from .config import PriorSigmaConfig, RetrievalConfig
+from .database import MapDatabase, Retrieval
+from .inputs import image_input, to_batch
+from .rerank import rerank
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A map-frame position prior: ``position_world_m`` ``[3]``, isotropic ``sigma_m``."""
+
+    position_world_m: np.ndarray
+    sigma_m: float
+
+
+@dataclass(frozen=True)
+class RetrievalInfo:
+    """One map query: ``mode`` global/local (``radius_m`` of the local search), the
+    candidates' ``candidates_xyz`` ``[k, 3]`` (world, m) and descriptor ``distances`` ``[k]``
+    best first (after re-ranking), the ranking ``margin`` to the best different place, and
+    the ``prior`` made of it (None when the best candidate is not confident)."""
+
+    mode: Literal["global", "local"]
+    radius_m: float | None
+    candidates_xyz: np.ndarray
+    distances: np.ndarray
+    margin: float
+    prior: Prior | None = None
+
+
+class Retriever:
+    """Describes keyframe images with ``model`` and turns ``db``'s answers into priors."""
+
+    def __init__(
+        self, db: MapDatabase, model: DescriptorModel | None, config: RetrievalConfig
+    ) -> None:
+        if model is not None and db.desc_db.shape[1] != model.descriptor_dim:
+            raise DataError(
+                f"map database descriptors are {db.desc_db.shape[1]}-D, the model's "
+                f"{model.descriptor_dim}-D (database built with another model?)"
+            )
+        self.db, self.model, self.config = db, model, config
+        self.reranks = config.rerank.enabled and model is not None and _can_rerank(model, db)
+
+    def describe(self, image_rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Descriptor ``[D]`` (float32, unit length) of one ``[H, W, 3]`` RGB frame and, if
+        the model predicts one, its range image ``[h, w]``."""
+        model = self.model
+        batch = to_batch([image_input(image_rgb, model.height)], model.device)
+        with torch.inference_mode():
+            desc, range_pred = model.describe_images_and_ranges(batch.to(model.dtype))
+        desc = desc[0].float().cpu().numpy()
+        return desc, None if range_pred is None else range_pred[0, 0].float().cpu().numpy()
+
+    def will_query(self, prediction: PositionPrediction | None) -> bool:
+        """Whether a keyframe with this back-end ``prediction`` is looked up at all."""
+        return prediction is not None or self.config.global_when_unlocalized
+
+    def search_batch(
+        self,
+        desc: np.ndarray,
+        range_pred: np.ndarray | None = None,
+        center_xyz: np.ndarray | None = None,
+        radius_m: float | None = None,
+        k: int | None = None,
+    ) -> list[Retrieval]:
+        """Top ``k`` (default ``top_k``) candidates of each descriptor ``desc`` ``[Q, D]``
+        (within ``radius_m`` of ``center_xyz`` when given), the first ``rerank.top_k``
+        re-ranked by NCC with ``range_pred`` ``[Q, h, w]`` when the retriever re-ranks."""
+        k = self.config.top_k if k is None else k
+        found = self.db.query_batch(desc, k, center_xyz, radius_m)
+        if not self.reranks or range_pred is None:
+            return found
+        weight, top_k = self.config.rerank.weight, self.config.rerank.top_k
+        return [rerank(f, yq, self.db.range_db, weight, top_k) for f, yq in zip(found, range_pred)]
+
+    def search(self, desc, range_pred=None, center_xyz=None, radius_m=None) -> Retrieval:
+        """``search_batch`` for one descriptor ``[D]`` (and range image ``[h, w]``)."""
+        ranges = None if range_pred is None else range_pred[None]
+        return self.search_batch(desc[None], ranges, center_xyz, radius_m)[0]
+
+    def query(
+        self,
+        desc: np.ndarray,
+        range_pred: np.ndarray | None,
+        prediction: PositionPrediction | None,
+    ) -> RetrievalInfo:
+        """The map's answer for a keyframe described by ``desc`` ``[D]`` / ``range_pred``
+        ``[h, w]`` at the back end's ``prediction`` (None: global), and the prior made of it."""
+        cfg = self.config
+        if prediction is None:
+            mode, radius_m = "global", None
+            found = self.search(desc, range_pred)
+        else:
+            sigma_max_m = float(np.sqrt(max(np.linalg.eigvalsh(prediction.cov_world_m2)[-1], 0.0)))
+            radius_m = float(np.clip(cfg.search_radius_k_sigma * sigma_max_m,
+                                     cfg.search_radius_min_m, cfg.search_radius_max_m))  # fmt: skip
+            mode = "local"
+            found = self.search(desc, range_pred, prediction.position_world_m, radius_m)
+            if cfg.global_fallback and not self._confident(found):
+                # nothing near the estimate looks right: the estimate may be what is wrong,
+                # so the whole map's answer goes to the back end (its gate and relocalization)
+                mode, radius_m = "global", None
+                found = self.search(desc, range_pred)
+        margin = distinct_margin(found, cfg.distinct_place_m)
+        prior = None
+        if self._confident(found):
+            sigma_m = prior_sigma_m(found.distances[0], margin, cfg.prior_sigma)
+            prior = Prior(found.positions_xyz[0], sigma_m)
+        return RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances, margin, prior)
+
+    def _confident(self, found: Retrieval) -> bool:
+        max_distance = self.config.max_descriptor_distance
+        return bool(len(found.distances)) and found.distances[0] <= max_distance
+
+
+def prior_sigma_m(distance: float, margin: float, config: PriorSigmaConfig | None = None) -> float:
+    """Position sigma (m) of a retrieval from its descriptor ``distance`` to the best candidate
+    and ``margin`` (ranking gap to the best other place).
+
+    Confidence ``c = clip(1 - distance / distance_ref) * clip(margin / margin_ref)`` in
+    ``[0, 1]``; sigma interpolates geometrically from ``sigma_max_m`` (c = 0) to
+    ``sigma_min_m`` (c = 1), so an ambiguous match is a weak prior, never a hard one.
+    """
+    cfg = config or PriorSigmaConfig()
+    c_distance = np.clip(1.0 - distance / cfg.distance_ref, 0.0, 1.0)
+    c_margin = np.clip(margin / cfg.margin_ref, 0.0, 1.0)
+    confidence = float(c_distance * c_margin)
+    return float(cfg.sigma_min_m * (cfg.sigma_max_m / cfg.sigma_min_m) ** (1.0 - confidence))
+
+
+def distinct_margin(found: Retrieval, distinct_place_m: float) -> float:
+    """Ranking gap (descriptor distance, or re-ranking score) between the best candidate and
+    the best one more than ``distinct_place_m`` away from it (inf when every candidate is the
+    same place): neighbouring map keyframes look alike, so the plain top-2 gap says nothing."""
+    ranking = found.ranking
+    if len(ranking) < 2:
+        return float("inf")
+    far = np.linalg.norm(found.positions_xyz[1:] - found.positions_xyz[0], axis=1)
+    other = np.flatnonzero(far > distinct_place_m)
+    if not len(other):
+        return float("inf")
+    return float(ranking[1 + other[0]] - ranking[0])
+
+
+def _can_rerank(model: DescriptorModel, db: MapDatabase) -> bool:
+    """Whether range re-ranking is possible; says why not when it is not."""
+    if not model.has_transfer:
+        logger.info("no range re-ranking: %s predicts no range image", type(model).__name__)
+        return False
+    if db.range_db is None:
+        logger.info("no range re-ranking: the map database has no range images (rebuild it)")
+        return False
+    if db.range_db.shape[1:] != (model.height, model.width):
+        logger.info("no range re-ranking: database range images are %s, the model's %s",
+                    db.range_db.shape[1:], (model.height, model.width))  # fmt: skip
+        return False
+    return True
