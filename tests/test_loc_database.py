@@ -2,9 +2,11 @@ import numpy as np
 import pytest
 
 from i3dslam.errors import DataError
+from i3dslam.loc.config import RetrievalConfig
 from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.inputs import image_input, range_input
 from i3dslam.loc.recall import recall, top_percent_k
+from i3dslam.loc.retriever import Retriever
 
 
 def unit(x):
@@ -36,11 +38,12 @@ def test_gated_query_only_returns_nearby_keyframes():
 
 def test_recall_perfect_and_chance():
     db = toy_db()
-    perfect = recall(db, db.desc_db, db.positions_xyz)
+    retriever = Retriever(db, None, RetrievalConfig())  # descriptors given: no model
+    perfect = recall(retriever, db.desc_db, db.positions_xyz)
     assert perfect["recall@1"] == 1.0 and perfect["recall@1%"] == 1.0
     rng = np.random.default_rng(1)
     random = recall(
-        db, unit(rng.normal(size=(300, 16))), db.positions_xyz[rng.integers(0, 200, 300)]
+        retriever, unit(rng.normal(size=(300, 16))), db.positions_xyz[rng.integers(0, 200, 300)]
     )
     assert random["recall@1"] < 0.3  # chance is ~21/200
     assert top_percent_k(200) == 2 and top_percent_k(10) == 1

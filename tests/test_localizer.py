@@ -4,6 +4,7 @@ and that frames are never given a pose they did not earn."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 
@@ -174,3 +175,32 @@ def test_database_of_another_model_is_refused(campus, oracle_db):
     other = MapDatabase(np.eye(3, dtype=np.float32), np.tile(np.eye(4), (3, 1, 1)))
     with pytest.raises(DataError, match="another model"):
         get_localizer(LocalizeConfig(), OracleModel(seq, keys), other, 256, 128)
+
+
+def test_vo_keyframes_cross_to_the_localizer_as_values(campus, oracle_db):
+    db, keys = oracle_db
+    seq = campus.sequences["train_00_sunny_noon"]
+    loc = get_localizer(LocalizeConfig.model_validate(SMALL_ROUTE), OracleModel(seq, keys), db,
+                        seq.meta.camera.width, seq.meta.camera.height)  # fmt: skip
+    steps = [loc.step(seq.load_image(i), float(seq.poses_gt.t_sec[i])) for i in range(len(seq))]
+    new = [k for s in steps for k in s.vo.new_keyframes]
+    assert [k.kf_id for k in new] == list(range(len(new))) and len(new) >= 5  # each once
+    assert any(s.vo.updated_keyframes for s in steps)  # bundle adjustment refined some
+    with pytest.raises(ValueError, match="read-only"):
+        new[0].T_vo_cam[0, 3] = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        new[0].T_vo_cam = np.eye(4)
+    latest = {}
+    for s in steps:
+        latest.update((k.kf_id, k) for k in (*s.vo.updated_keyframes, *s.vo.new_keyframes))
+    out = loc.trajectories()
+    assert all(k is latest[k.kf_id] for k in out.vo_keyframes)  # the last reported values
+    assert len(out.online) == sum(s.localized for s in steps) <= len(out.smoothed)
+    summary = loc.summary()
+    assert summary["n_keyframes"] == len(new) and summary["n_frames"] == len(steps)
+    assert summary["backend"]["n_priors_accepted"] > 0
+    localized = [k.kf_id for k in new if loc.backend.is_localized(k.kf_id)]
+    scale = loc.backend.metres_per_unit(localized[-1])
+    assert scale == pytest.approx(summary["scale_per_segment"][0], rel=0.5)
+    assert new[0].kf_id not in localized  # before the alignment: no scale either
+    assert loc.backend.metres_per_unit(new[0].kf_id) is None
