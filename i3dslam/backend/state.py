@@ -1,4 +1,4 @@
-"""Records kept by ``FusionBackend``: its keyframes, segments, counters, and its outputs."""
+"""Records kept by the back end (``SegmentAligner``): keyframes, segments, counters, outputs."""
 
 from __future__ import annotations
 
@@ -24,6 +24,11 @@ class PositionPrediction:
 
 @dataclass
 class KeyframeRecord:
+    """A keyframe as the back end took it: pose ``T_vo_cam`` ``[4, 4]`` in its VO segment's
+    frame, motion ``T_prev_cur`` / covariance ``cov_prev_cur`` ``[6, 6]`` from the previous
+    keyframe (None for a segment's first), its back-end ``segment_id``, and whether it is in
+    the graph yet."""
+
     kf_id: int
     t_sec: float
     segment_id: int
@@ -39,14 +44,16 @@ class SegmentRecord:
     relocalization (``vo_segment_id`` is the VO segment; the record's key is the back end's)."""
 
     vo_segment_id: int
-    kf_ids: list[int] = field(default_factory=list)
-    aligned: bool = False
-    buffered: list[tuple[int, np.ndarray, float]] = field(default_factory=list)
-    alignment_scale: float | None = None
-    dirty: bool = False  # priors buffered since the last alignment attempt
-    pending_alignment: Sim3Alignment | None = None  # relocalized: aligns its first keyframe
-    challengers: list[tuple[int, np.ndarray, float]] = field(default_factory=list)  # gated out
-    accepted_kf_ids: list[int] = field(default_factory=list)  # keyframes with accepted priors
+    kf_ids: list[int] = field(default_factory=list, init=False)
+    aligned: bool = field(default=False, init=False)
+    buffered: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
+    alignment_scale: float | None = field(default=None, init=False)
+    dirty: bool = field(default=False, init=False)  # priors buffered since the last attempt
+    # relocalized: the alignment its first keyframe starts at
+    pending_alignment: Sim3Alignment | None = field(default=None, init=False)
+    # gated-out priors (relocalization's challengers), keyframes with accepted priors
+    challengers: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
+    accepted_kf_ids: list[int] = field(default_factory=list, init=False)
 
 
 @dataclass

@@ -17,8 +17,9 @@ One frame's path, short and forward::
 
 A non-keyframe is localized from its reference keyframe (the segment's latest keyframe, when
 localized): ``T_world_cam = T_world_kf * T_kf_cam`` with VO's relative motion ``T_kf_cam``
-scaled to metres by the segment's local scale. Frames of a segment that is not aligned yet,
-and LOST or initializing frames, get no pose: none is invented.
+scaled to metres by the back end's ``metres_per_unit`` of that keyframe (the scale of its
+Sim(3) estimate: the one definition, online and smoothed). Frames of a segment that is not
+aligned yet, and LOST or initializing frames, get no pose: none is invented.
 
 ``trajectories()`` gives the **online** trajectory (each frame's pose when it was processed,
 what a robot acting on it had), the **smoothed** one (every frame re-anchored at the end to
@@ -48,7 +49,6 @@ from .retriever import RetrievalInfo, Retriever
 logger = logging.getLogger(__name__)
 
 STAGES = ("vo", "descriptor", "retrieval", "backend")
-_SCALE_WINDOW = 6  # localized keyframes of a segment used for its local metric scale
 
 
 @dataclass
@@ -125,7 +125,7 @@ class Localizer:
         self._keyframes_since_query = every_n_keyframes - 1  # query the first one
         self._ref: Keyframe | None = None  # latest keyframe of the current segment
         self._T_world_ref: np.ndarray | None = None  # its pose when it was localized
-        self._scale_ref = 1.0  # metres per VO unit around it
+        self._scale_ref = 1.0  # its metres per VO unit (the back end's) when localized
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
@@ -224,7 +224,7 @@ class Localizer:
         self._ref = kf
         self._T_world_ref = self.backend.pose(kf.kf_id)
         if self._T_world_ref is not None:
-            self._scale_ref = self._local_scale(kf)
+            self._scale_ref = self.backend.metres_per_unit(kf.kf_id)
         result.timing_ms["backend"] = backend_ms + _ms_since(t0)
 
     def _add_to_backend(self, kf: Keyframe) -> None:
@@ -234,23 +234,6 @@ class Localizer:
             self.backend.add_keyframe(kf.kf_id, kf.t_sec, kf.segment_id,
                                       T_prev_cur=kf.T_prev_cur,
                                       cov_prev_cur=kf.cov_prev_cur)  # fmt: skip
-
-    def _local_scale(self, kf: Keyframe) -> float:
-        """Metres per VO unit over the segment's last localized keyframes: path length in
-        the map over path length in VO (falls back to the segment's alignment scale)."""
-        recent = [self._keyframes[k] for k in range(max(0, kf.kf_id - _SCALE_WINDOW + 1),
-                                                    kf.kf_id + 1)]  # fmt: skip
-        same = [k for k in recent if self.backend.same_alignment(k.kf_id, kf.kf_id)]
-        poses = [(k, self.backend.pose(k.kf_id)) for k in same]
-        poses = [(k, T) for k, T in poses if T is not None]
-        if len(poses) >= 2:
-            p_vo = np.stack([k.T_vo_cam[:3, 3] for k, _ in poses])
-            p_world = np.stack([T[:3, 3] for _, T in poses])
-            vo_len = np.linalg.norm(np.diff(p_vo, axis=0), axis=1).sum()
-            if vo_len > 1e-9:
-                return float(np.linalg.norm(np.diff(p_world, axis=0), axis=1).sum() / vo_len)
-        scale = self.backend.alignment_scale_of(kf.kf_id)
-        return self._scale_ref if scale is None else float(scale)
 
     # ------------------------------------------------------------------ retrieval
 
