@@ -6,20 +6,20 @@ vo: {}
 backend:
   scale_drift_sigma: 0.003     # log-scale random walk per keyframe (the VO holds its scale)
   gate_chi2: 7.81              # Mahalanobis^2 gate of a prior: p = 0.95 at 3 dof
-  # retrieval confidence -> prior sigma, in metres: correct retrievals are a few metres off
-  retrieval_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}
 retrieval:
-  top_k: 10                    # candidates per query when re-ranking is off
+  top_k: 10                    # candidates per query (re-ranking takes the first rerank.top_k)
   every_n_keyframes: 1         # query the map at every Nth keyframe
-  gate_k_sigma: 3.0            # gated query radius: k x sqrt(largest eigenvalue of the
-  gate_min_radius_m: 25.0      #   predicted position covariance), clipped to [min, max]
-  gate_max_radius_m: 500.0
+  search_radius_k_sigma: 3.0   # local query radius: k x sqrt(largest eigenvalue of the
+  search_radius_min_m: 25.0    #   predicted position covariance), clipped to [min, max]
+  search_radius_max_m: 500.0
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
-  global_fallback: true        # nothing confident in the gate: ask the whole map (relocalization)
+  global_fallback: true        # nothing confident in the radius: ask the whole map (relocalization)
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
   # re-rank the top_k candidates by score = distance - weight * NCC of the predicted range
   # image with each candidate's map projection (best yaw); top_k 0: descriptor order
   rerank: {top_k: 10, weight: 2.0}
   max_descriptor_distance: 0.9  # best distance above this: no prior (2 keeps all)
+  # retrieval confidence -> prior sigma, in metres: correct retrievals are a few metres off
+  prior_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}
 device: cpu                    # torch device of the descriptor model
 threads: 1                     # torch threads: batch-1 inference does not gain from more
