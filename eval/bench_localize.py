@@ -4,9 +4,11 @@ Each traversal runs ``i3dslam.loc.localize`` (VO -> i3dLoc descriptor -> retriev
 iSAM2, every frame only seeing the past) in a fresh process, so that its peak RSS is its
 own. Per traversal: condition, VO-only APE (Sim(3) aligned per VO segment), fused APE (no
 alignment: the map frame), their ratio, the fraction of frames localized, the real-time
-factor at 10 Hz (sequence duration at 10 Hz over processing time, image decoding
-excluded) and peak RSS. Prints a markdown table and writes ``bench_localize.{md,json}``
-plus one run folder per traversal under ``--out``.
+factor (``timing.json``'s: sequence duration at the camera's ``meta.camera.rate_hz`` over
+processing time, image decoding excluded) and peak RSS. Scores come from
+``i3dslam.evaluation.evaluate_run`` on the run folder, traversals from the dataset's
+``eval`` split (``Dataset.open(...).split("eval")``). Prints a markdown table and writes
+``bench_localize.{md,json}`` plus one run folder per traversal under ``--out``.
 
 Issue targets: fused APE mean <= 1/10 of the VO-only APE and <= 2 m; >= 2x real time at
 1024 x 512; peak RSS <= 1.5 GB.
@@ -32,20 +34,22 @@ from pathlib import Path
 
 import numpy as np
 
+from i3dslam.dataset import Dataset
+from i3dslam.errors import I3dslamError
+from i3dslam.evaluation.formatting import fmt
+
 TARGETS = {"ape_ratio_max": 0.1, "fused_ape_max_m": 2.0, "realtime_min": 2.0,
            "peak_rss_max_mb": 1536.0}  # fmt: skip
-RATE_HZ = 10.0
 
 
 def _sequences(data: Path, names: list[str] | None) -> list[Path]:
-    import yaml
-
-    if not names:
-        splits = data / "splits.yaml"
-        if not splits.is_file():
-            raise SystemExit(f"{splits}: not found (dataset incomplete?); name --sequences")
-        names = yaml.safe_load(splits.read_text())["eval"]
-    return [data / "sequences" / n for n in names]
+    """The named traversals, or the dataset's eval split (validated by ``Dataset.open``)."""
+    if names:
+        return [data / "sequences" / n for n in names]
+    try:
+        return [seq.root for seq in Dataset.open(data, load_map=False).split("eval")]
+    except I3dslamError as exc:
+        raise SystemExit(f"{exc}; or name --sequences") from None
 
 
 def _oracle(sequence, lidar_poses):
@@ -86,6 +90,7 @@ def run_one(args: dict) -> dict:
 
     from i3dslam.config import load_config
     from i3dslam.dataset import Sequence
+    from i3dslam.evaluation import evaluate_run
     from i3dslam.geometry import read_tum
     from i3dslam.loc.config import LocalizeConfig
     from i3dslam.loc.database import MapDatabase
@@ -106,9 +111,7 @@ def run_one(args: dict) -> dict:
     wall_sec = time.perf_counter() - start
     m = json.loads((run_dir / "metrics.json").read_text())
     timing = json.loads((run_dir / "timing.json").read_text())
-    e = m["eval"]
-    processing_sec = timing["total_ms"]["mean"] * timing["n_frames"] / 1000.0
-    cpu_sec = timing["cpu_ms"]["mean"] * timing["n_frames"] / 1000.0
+    e = evaluate_run(run_dir, seq.root / "poses_gt.tum")
     return {
         "sequence": seq.name,
         "condition": seq.meta.condition,
@@ -120,8 +123,9 @@ def run_one(args: dict) -> dict:
         "fused_online_ape_m": (e.get("fused_online", {}).get("ape") or {}).get("rmse_m"),
         "ape_ratio": e["ape_ratio_fused_to_vo"],
         "localized_fraction": m["localized_fraction"],
-        "realtime_factor_10hz": (m["n_frames"] / RATE_HZ) / max(processing_sec, 1e-9),
-        "realtime_factor_10hz_cpu": (m["n_frames"] / RATE_HZ) / max(cpu_sec, 1e-9),
+        "rate_hz": timing["rate_hz"],
+        "realtime_factor": timing["realtime_factor"],
+        "realtime_factor_cpu": timing["realtime_factor_cpu"],
         "mean_ms": timing["per_stage_ms"] | {"total": timing["total_ms"]},
         "peak_rss_mb": m["peak_rss_mb"],
         "wall_sec_with_io_and_eval": wall_sec,
@@ -129,34 +133,29 @@ def run_one(args: dict) -> dict:
     }
 
 
-def _fmt(v, digits=2) -> str:
-    return "-" if v is None else f"{v:.{digits}f}"
-
-
 def markdown(rows: list[dict], summary: dict, title: str) -> str:
     lines = [f"## {title}", "",
              "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | online APE (m) | "
-             "ratio | "
-             "localized | RT factor @10 Hz | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
+             "ratio | localized | real time | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
              "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
         ms = r["mean_ms"]
-        stages = "/".join(_fmt(ms[k]["mean"], 1) for k in ("vo", "descriptor", "retrieval",
-                                                             "backend"))  # fmt: skip
+        stages = "/".join(fmt(ms[k]["mean"], ".1f") for k in ("vo", "descriptor", "retrieval",
+                                                            "backend"))  # fmt: skip
         lines.append(
-            f"| {r['sequence']} | {r['condition']} | {_fmt(r['vo_ape_sim3_m'])} | "
-            f"{_fmt(r['fused_ape_m'])} | {_fmt(r['fused_online_ape_m'])} | "
-            f"{_fmt(r['ape_ratio'], 3)} | "
-            f"{r['localized_fraction']:.0%} | {_fmt(r['realtime_factor_10hz'], 1)} | {stages} | "
+            f"| {r['sequence']} | {r['condition']} | {fmt(r['vo_ape_sim3_m'], '.2f')} | "
+            f"{fmt(r['fused_ape_m'], '.2f')} | {fmt(r['fused_online_ape_m'], '.2f')} | "
+            f"{fmt(r['ape_ratio'])} | {r['localized_fraction']:.0%} | "
+            f"{fmt(r['realtime_factor'], '.1f', 'x')} @ {r['rate_hz']:g} Hz | {stages} | "
             f"{r['peak_rss_mb']:.0f} |"
         )
     s = summary
     meets = s["meets"]
     lines += [
         "",
-        f"mean fused APE {_fmt(s['fused_ape_mean_m'])} m (target <= 2 m and <= 1/10 of VO's "
-        f"{_fmt(s['vo_ape_mean_m'])} m: {meets['ape']}); real time "
-        f"{_fmt(s['realtime_min'], 1)}x worst (target >= 2x: {meets['realtime']}); "
+        f"mean fused APE {fmt(s['fused_ape_mean_m'], '.2f')} m (target <= 2 m and <= 1/10 of "
+        f"VO's {fmt(s['vo_ape_mean_m'], '.2f')} m: {meets['ape']}); real time "
+        f"{fmt(s['realtime_min'], '.1f')}x worst (target >= 2x: {meets['realtime']}); "
         f"peak RSS {s['peak_rss_max_mb']:.0f} MB (target <= 1536: {meets['rss']})",
     ]
     return "\n".join(lines) + "\n"
@@ -168,7 +167,7 @@ def summarize(rows: list[dict]) -> dict:
         return float(np.mean(vals)) if vals else None
 
     fused, vo = mean("fused_ape_m"), mean("vo_ape_sim3_m")
-    rt = min((r["realtime_factor_10hz"] for r in rows), default=None)
+    rt = min((r["realtime_factor"] for r in rows if r["realtime_factor"]), default=None)
     rss = max((r["peak_rss_mb"] for r in rows), default=0.0)
     ape_ok = (
         fused is not None
@@ -206,8 +205,8 @@ def main() -> None:
                "out": str(args.out)}  # fmt: skip
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
             rows.append(pool.submit(run_one, job).result())
-        print(f"{seq_dir.name}: fused {_fmt(rows[-1]['fused_ape_m'])} m, VO "
-              f"{_fmt(rows[-1]['vo_ape_sim3_m'])} m", flush=True)  # fmt: skip
+        print(f"{seq_dir.name}: fused {fmt(rows[-1]['fused_ape_m'], '.2f')} m, VO "
+              f"{fmt(rows[-1]['vo_ape_sim3_m'], '.2f')} m", flush=True)  # fmt: skip
     summary = summarize(rows)
     title = "bench_localize" + (" (ORACLE retrieval: diagnostic)" if args.oracle else "")
     text = markdown(rows, summary, f"{title}: {args.data}, load {os.getloadavg()[0]:.1f}")

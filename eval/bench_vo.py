@@ -23,8 +23,11 @@ from pathlib import Path
 
 from i3dslam.config import load_config
 from i3dslam.dataset import Dataset, Sequence
+from i3dslam.evaluation.formatting import fmt
+from i3dslam.evaluation.vo_eval import evaluate_vo
+from i3dslam.geometry import Trajectory, write_tum
 from i3dslam.vo.config import VOConfig
-from i3dslam.vo.run import evaluate_vo, run_vo
+from i3dslam.vo.run import run_vo
 
 ROOT = Path(__file__).resolve().parent.parent
 DAY = {"sunny_noon", "overcast", "dusk", "rain", "autumn", "sunny_morning", "winter", "snow"}
@@ -42,9 +45,9 @@ def sequences_of(data: Path) -> tuple[list[Sequence], bool]:
 def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int | None) -> dict:
     run_dir = run_vo(seq, config, out / seq.name, max_frames=max_frames)
     stats = json.loads((run_dir / "vo_stats.json").read_text())
-    gt = run_dir / "poses_gt.tum"
-    lines = (seq.root / "poses_gt.tum").read_text().splitlines()
-    gt.write_text("\n".join(lines[: stats["frames"]]) + "\n")
+    n = stats["frames"]  # the ground truth of the frames run: tracked_fraction counts them
+    gt = write_tum(run_dir / "poses_gt.tum", Trajectory(seq.poses_gt.t_sec[:n],
+                                                         seq.poses_gt.T_world_cam[:n]))  # fmt: skip
     metrics = evaluate_vo(run_dir, gt)
     o = metrics["overall"]
     return {
@@ -68,10 +71,6 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
     }
 
 
-def _f(value, fmt: str) -> str:
-    return "n/a" if value is None else format(value, fmt)
-
-
 def markdown(rows: list[dict], complete: bool) -> str:
     head = ("| sequence | condition | frames | tracked | segments | APE Sim(3) (m) | "
             "RPE (% / 10 m) | fps (wall) | fps (wall, I/O) | fps (CPU) | fps (CPU, I/O) | "
@@ -80,9 +79,9 @@ def markdown(rows: list[dict], complete: bool) -> str:
     for r in rows:
         lines.append(
             f"| {r['sequence']} | {r['condition']} | {r['frames']} | "
-            f"{r['tracked_fraction']:.0%} | {r['segments']} | {_f(r['ape_sim3_m'], '.3f')} | "
-            f"{_f(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | "
-            f"{_f(r.get('fps_with_io'), '.1f')} | {r['fps_cpu']:.1f} | "
+            f"{r['tracked_fraction']:.0%} | {r['segments']} | {fmt(r['ape_sim3_m'])} | "
+            f"{fmt(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | "
+            f"{fmt(r.get('fps_with_io'), '.1f')} | {r['fps_cpu']:.1f} | "
             f"{r['fps_cpu_with_io']:.1f} | "
             f"{r['load_average_1min'][0]:.1f}-{r['load_average_1min'][1]:.1f} |"
         )
@@ -119,7 +118,7 @@ def main() -> None:
         row = bench_sequence(seq, config, args.out, args.max_frames)
         rows.append(row)
         print(f"{seq.name}: tracked {row['tracked_fraction']:.0%}, {row['segments']} segments, "
-              f"APE {_f(row['ape_sim3_m'], '.3f')} m, RPE {_f(row['rpe_percent_10m'], '.2f')} %, "
+              f"APE {fmt(row['ape_sim3_m'])} m, RPE {fmt(row['rpe_percent_10m'], '.2f')} %, "
               f"{row['fps']:.1f} fps, {row['fps_cpu']:.1f} per CPU s", flush=True)  # fmt: skip
     day = [r for r in rows if r["condition"] in DAY and r["rpe_percent_10m"] is not None]
     summary = {

@@ -24,8 +24,10 @@ import numpy as np
 
 from i3dslam.config import load_config
 from i3dslam.dataset import Sequence, image_name
-from i3dslam.evaluation.trajectory_metrics import ape
+from i3dslam.evaluation.formatting import fmt
+from i3dslam.evaluation.trajectory_metrics import ape, split_by_segment
 from i3dslam.geometry import Trajectory, invert_pose, make_pose, write_tum
+from i3dslam.timesync import nearest_in_time
 from i3dslam.vo.config import VOConfig
 from i3dslam.vo.results import read_vo_trajectory
 from i3dslam.vo.run import run_vo
@@ -90,7 +92,9 @@ def colmap_trajectory(
 
 
 def at_times(traj: Trajectory, t_sec: np.ndarray) -> Trajectory:
-    keep = np.isin(np.round(traj.t_sec, 6), np.round(t_sec, 6))
+    """The poses of ``traj`` paired in time (``nearest_in_time``) with one of ``t_sec``."""
+    idx = nearest_in_time(traj.t_sec, t_sec)
+    keep = np.unique(idx[idx >= 0])
     return Trajectory(traj.t_sec[keep], traj.T_world_cam[keep])
 
 
@@ -131,9 +135,8 @@ def main() -> None:
     traj, segment_ids = read_vo_trajectory(run_dir)
     ours: dict = {"total_s": time.perf_counter() - t0}
     sq_err, count = 0.0, 0
-    for s in np.unique(segment_ids):
-        seg = at_times(Trajectory(traj.t_sec[segment_ids == s],
-                                  traj.T_world_cam[segment_ids == s]), t_all)  # fmt: skip
+    for segment in split_by_segment(traj, segment_ids).values():
+        seg = at_times(segment, t_all)
         if len(seg) < 3:
             continue
         res = ape(gt, seg, alignment="sim3")
@@ -147,9 +150,6 @@ def main() -> None:
         result["ratio_ours_to_colmap"] = ours["ape_sim3_m"] / colmap["ape_sim3_m"]
     (args.out / "colmap_baseline.json").write_text(json.dumps(result, indent=1))
 
-    def f(v, fmt=".3f"):
-        return "n/a" if v is None else format(v, fmt)
-
     md = [
         f"COLMAP baseline on {seq.name} ({seq.meta.condition}), frames 0..{n - 1}, every "
         f"{args.step}th ({len(frames)} images), load average {result['load_average_1min']:.1f}",
@@ -157,11 +157,11 @@ def main() -> None:
         "| method | poses scored | APE Sim(3) (m) | time (s) |",
         "|---|---|---|---|",
         f"| COLMAP incremental (SIFT, sequential) | {colmap['registered']}/{len(frames)} | "
-        f"{f(colmap.get('ape_sim3_m'))} | {colmap['total_s']:.0f} |",
+        f"{fmt(colmap.get('ape_sim3_m'))} | {colmap['total_s']:.0f} |",
         f"| ours (VO, every frame, scored at the same frames) | {count}/{len(frames)} | "
-        f"{f(ours['ape_sim3_m'])} | {ours['total_s']:.0f} |",
+        f"{fmt(ours['ape_sim3_m'])} | {ours['total_s']:.0f} |",
         "",
-        f"ratio ours / COLMAP: {f(result.get('ratio_ours_to_colmap'), '.2f')} (target <= 3)",
+        f"ratio ours / COLMAP: {fmt(result.get('ratio_ours_to_colmap'), '.2f')} (target <= 3)",
     ]
     (args.out / "colmap_baseline.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))

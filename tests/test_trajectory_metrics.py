@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from i3dslam.errors import DataError
-from i3dslam.evaluation.trajectory_metrics import ape, rpe, split_by_segment
+from i3dslam.evaluation.trajectory_metrics import (
+    ape,
+    associate,
+    require_shared_times,
+    rpe,
+    split_by_segment,
+)
 from i3dslam.geometry import Trajectory, write_tum
 
 EVO_APE = Path(sys.executable).parent / "evo_ape"
@@ -58,3 +64,15 @@ def test_errors_and_segments():
         ape(ref, far)
     parts = split_by_segment(est, np.repeat([0, 1, 2], 100))
     assert sorted(parts) == [0, 1, 2] and all(len(p) == 100 for p in parts.values())
+
+
+def test_require_shared_times_names_the_files_only_when_nothing_matches():
+    ref, est = path_pair()
+    far = Trajectory(est.t_sec + 1000.0, est.T_world_cam)
+    empty = Trajectory(np.zeros(0), np.zeros((0, 4, 4)))
+    require_shared_times(ref, {"est.tum": est, "far.tum": far}, "gt.tum")  # one matches
+    require_shared_times(ref, {"empty.tum": empty}, "gt.tum")  # nothing to score: a note later
+    with pytest.raises(DataError, match=r"gt\.tum: no timestamp .* 300 poses of far\.tum"):
+        require_shared_times(ref, {"far.tum": far, "empty.tum": empty}, "gt.tum")
+    ref_evo, est_evo = associate(ref, est)
+    assert ref_evo.num_poses == est_evo.num_poses == len(ref)

@@ -1,5 +1,5 @@
-"""run_vo / evaluate_vo, tracking loss and the ``vo`` / ``eval-vo`` commands on the tiny
-simulated campus (256 x 128 frames: the defaults must adapt to that width)."""
+"""run_vo (scored by evaluate_vo), tracking loss and the ``vo`` / ``eval-vo`` commands on
+the tiny simulated campus (256 x 128 frames: the defaults must adapt to that width)."""
 
 import json
 import shutil
@@ -12,8 +12,9 @@ from typer.testing import CliRunner
 from i3dslam.cli import app
 from i3dslam.config import load_config
 from i3dslam.dataset import Sequence
+from i3dslam.evaluation import evaluate_vo
 from i3dslam.geometry import make_pose
-from i3dslam.vo import TrackingStatus, VOConfig, evaluate_vo, get_visual_odometry, run_vo
+from i3dslam.vo import TrackingStatus, VOConfig, get_visual_odometry, run_vo
 from i3dslam.vo.config import adapt_to_width
 from i3dslam.vo.run import _frame_loader
 

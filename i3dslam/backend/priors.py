@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..geometry import read_numeric_rows
+from ..timesync import nearest_in_time
 from .config import RetrievalSigmaConfig
 
 
@@ -61,18 +62,12 @@ def write_priors(path: str | Path, priors: PriorSet) -> Path:
 def match_priors(
     t_odom_sec: np.ndarray, t_prior_sec: np.ndarray, tolerance_sec: float
 ) -> np.ndarray:
-    """Index ``[M]`` of the nearest odometry time for each prior, -1 beyond ``tolerance_sec``.
+    """Index ``[M]`` of the nearest odometry time for each prior, -1 beyond ``tolerance_sec``
+    (``i3dslam.timesync.nearest_in_time``: evo's association).
 
     ``t_odom_sec`` ``[N]`` must be increasing.
     """
-    t_odom_sec = np.asarray(t_odom_sec, dtype=np.float64)
-    right = np.clip(np.searchsorted(t_odom_sec, t_prior_sec), 1, len(t_odom_sec) - 1)
-    left = right - 1
-    if len(t_odom_sec) == 1:
-        left = right = np.zeros_like(right)
-    nearer_left = np.abs(t_prior_sec - t_odom_sec[left]) <= np.abs(t_odom_sec[right] - t_prior_sec)
-    idx = np.where(nearer_left, left, right)
-    return np.where(np.abs(t_odom_sec[idx] - t_prior_sec) <= tolerance_sec, idx, -1)
+    return nearest_in_time(t_odom_sec, t_prior_sec, tolerance_sec)
 
 
 def sigma_from_retrieval(

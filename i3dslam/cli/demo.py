@@ -10,10 +10,6 @@ from rich.table import Table
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
 
-def _fmt(value, pattern: str) -> str:
-    return "-" if value is None else pattern.format(value)
-
-
 @app.command()
 @handle_errors
 def demo(
@@ -27,6 +23,7 @@ def demo(
     The campus world of the shipped checkpoint, with two traversals under conditions it
     never saw in training.
     """
+    from ..evaluation.formatting import fmt
     from ..models.checkpoint import shipped_checkpoint
     from ..pipelines.demo import run_demo
 
@@ -41,12 +38,12 @@ def demo(
     for row in summary["traversals"]:
         table.add_row(
             row["traversal"], row["condition"], str(row["frames"]),
-            f"{_fmt(row['localized_fraction'], '{:.0%}')} / "
-            f"{_fmt(row['online_localized_fraction'], '{:.0%}')}",
-            _fmt(row["vo_ape_sim3_m"], "{:.2f} m"), _fmt(row["fused_ape_m"], "{:.2f} m"),
-            _fmt(row["fused_online_ape_m"], "{:.2f} m"),
-            f"{_fmt(row['realtime_factor'], '{:.1f}x')} / "
-            f"{_fmt(row['realtime_factor_cpu'], '{:.1f}x')}",
+            f"{fmt(row['localized_fraction'], '.0%')} / "
+            f"{fmt(row['online_localized_fraction'], '.0%')}",
+            fmt(row["vo_ape_sim3_m"], ".2f", " m"), fmt(row["fused_ape_m"], ".2f", " m"),
+            fmt(row["fused_online_ape_m"], ".2f", " m"),
+            f"{fmt(row['realtime_factor'], '.1f', 'x')} / "
+            f"{fmt(row['realtime_factor_cpu'], '.1f', 'x')}",
         )  # fmt: skip
     console.print(table)
     console.print("VO APE: Sim(3)-aligned; fused APE: no alignment (map frame), final "

@@ -173,11 +173,9 @@ def eval_run(
     console.print(f"metrics written to [bold]{Path(run_dir) / 'eval.json'}[/bold]")
 
 
-def _fmt(value: float | None, digits: int = 3) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
 def _print_eval_table(result: dict) -> None:
+    from ..evaluation.formatting import fmt
+
     table = Table(title=f"{result['run_dir']} vs {result['gt']}")
     for col in ("trajectory", "alignment", "poses", "APE rmse (m)", "APE mean (m)",
                 "APE max (m)", f"RPE ({result['delta_m']:g} m, %)", "note"):  # fmt: skip
@@ -188,14 +186,14 @@ def _print_eval_table(result: dict) -> None:
         if row is None:
             continue
         a, r = row["ape"] or {}, row["rpe"] or {}
-        table.add_row(label, "none", str(row["n_poses"]), _fmt(a.get("rmse_m")),
-                      _fmt(a.get("mean_m")), _fmt(a.get("max_m")),
-                      _fmt(r.get("mean_percent"), 2), row["note"] or "")  # fmt: skip
+        table.add_row(label, "none", str(row["n_poses"]), fmt(a.get("rmse_m")),
+                      fmt(a.get("mean_m")), fmt(a.get("max_m")),
+                      fmt(r.get("mean_percent"), ".2f"), row["note"] or "")  # fmt: skip
     vo = result["vo"]
     table.add_row("VO only", "sim3 per segment", str(sum(s["n_poses"] for s in vo["segments"])),
-                  _fmt(vo["ape_rmse_m"]), "-", "-", _fmt(vo["rpe_percent"], 2),
+                  fmt(vo["ape_rmse_m"]), "-", "-", fmt(vo["rpe_percent"], ".2f"),
                   f"{vo['n_segments']} segment(s)")  # fmt: skip
     console.print(table)
     ratio = result["ape_ratio_fused_to_vo"]
     fraction = result["fused"]["localized_fraction"]
-    console.print(f"fused / VO APE: {_fmt(ratio)}; localized: {fraction:.0%} of frames")
+    console.print(f"fused / VO APE: {fmt(ratio)}; localized: {fraction:.0%} of frames")

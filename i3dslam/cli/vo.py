@@ -39,10 +39,6 @@ def vo(
     )
 
 
-def _fmt(value: float | None, digits: int) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
 @app.command("eval-vo")
 @handle_errors
 def eval_vo(
@@ -50,7 +46,8 @@ def eval_vo(
     gt: Path = typer.Option(..., help="ground truth TUM (SEQ_DIR/poses_gt.tum)"),
 ):
     """APE (Sim(3)) and RPE per 10 m of a VO run, per segment and overall -> vo_metrics.json."""
-    from ..vo.run import evaluate_vo
+    from ..evaluation.formatting import fmt
+    from ..evaluation.vo_eval import evaluate_vo
 
     metrics = evaluate_vo(run_dir, gt)
     table = Table(title=f"VO vs {gt}  (APE: Sim(3) aligned per segment)")
@@ -59,10 +56,10 @@ def eval_vo(
     for row in metrics["segments"]:
         note = row["ape_note"] or row["rpe_note"] or ""
         table.add_row(str(row["segment_id"]), str(row["n_poses"]), f"{row['length_m']:.1f}",
-                      _fmt(row["ape_rmse_m"], 3), _fmt(row["rpe_percent"], 2), note)  # fmt: skip
+                      fmt(row["ape_rmse_m"]), fmt(row["rpe_percent"], ".2f"), note)  # fmt: skip
     o = metrics["overall"]
     table.add_row("overall", str(o["n_poses"]), f"{o['tracked_length_m']:.1f}",
-                  _fmt(o["ape_rmse_m"], 3), _fmt(o["rpe_percent"], 2),
+                  fmt(o["ape_rmse_m"]), fmt(o["rpe_percent"], ".2f"),
                   f"{o['tracked_fraction']:.0%} of frames tracked, length-weighted",
                   style="bold")  # fmt: skip
     console.print(table)

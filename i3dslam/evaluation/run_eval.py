@@ -3,7 +3,8 @@
 Conventions (see ``trajectory_metrics``): the fused trajectory ``fused.tum`` is already in the
 map frame, so its APE uses **no alignment at all**; the VO-only baseline ``vo.tum`` has no
 metric scale nor map frame, so it is scored with **Sim(3) alignment per VO segment**
-(length-weighted over segments, as ``evaluate_vo``). RPE is over ``delta_m`` metres.
+(length-weighted over segments, as ``evaluate_vo``). RPE is over ``delta_m`` metres. Poses
+are paired with the ground truth by time, as everywhere, with ``i3dslam.timesync``.
 """
 
 from __future__ import annotations
@@ -16,11 +17,13 @@ import numpy as np
 
 from ..errors import DataError
 from ..geometry import Trajectory, read_tum
-from .trajectory_metrics import ape, rpe
+from ..timesync import MAX_DIFF_SEC, nearest_in_time
+from .trajectory_metrics import ape, associate, require_shared_times, rpe
+from .vo_eval import evaluate_vo
+
+__all__ = ["MAX_DIFF_SEC", "evaluate_run", "nearest_in_time", "position_errors_m", "sim3_aligned"]
 
 logger = logging.getLogger(__name__)
-
-MAX_DIFF_SEC = 0.01  # timestamp association tolerance (evo's default for TUM files)
 
 
 def evaluate_run(run_dir: str | Path, gt_path: str | Path, delta_m: float = 10.0) -> dict:
@@ -31,14 +34,14 @@ def evaluate_run(run_dir: str | Path, gt_path: str | Path, delta_m: float = 10.0
     ``fused_online`` (each frame's causal online pose) and ``fused_keyframes`` (the back
     end's final keyframe estimates), when present, ``vo``
     (``ape_rmse_m``, ``rpe_percent``, ``tracked_fraction``, per ``segments``) and
-    ``ape_ratio_fused_to_vo``.
+    ``ape_ratio_fused_to_vo``. A ground truth that shares no timestamp with the run's poses
+    raises ``DataError`` before anything is written (an existing ``eval.json`` is kept).
     """
-    from ..vo.run import evaluate_vo
-
     run_dir, gt_path = Path(run_dir), Path(gt_path)
     if not run_dir.is_dir():
         raise DataError(f"{run_dir}: run folder not found")
     traj_gt = read_tum(gt_path)
+    _require_shared_times(run_dir, traj_gt, gt_path)
     result: dict = {"run_dir": str(run_dir), "gt": str(gt_path), "delta_m": delta_m,
                     "alignment": {"fused": "none", "vo": "sim3 per segment"}}  # fmt: skip
     result["fused"] = _score_map_frame(run_dir / "fused.tum", traj_gt, delta_m)
@@ -90,20 +93,6 @@ def _score_map_frame(path: Path, traj_gt: Trajectory, delta_m: float) -> dict:
     return row
 
 
-def nearest_in_time(
-    t_ref_sec: np.ndarray, t_sec: np.ndarray, max_diff_sec: float = MAX_DIFF_SEC
-) -> np.ndarray:
-    """Index ``[N]`` of the nearest of ``t_ref_sec`` (increasing) for each of ``t_sec``;
-    -1 where none is within ``max_diff_sec``."""
-    t_ref_sec, t_sec = np.asarray(t_ref_sec, float), np.asarray(t_sec, float)
-    if not len(t_ref_sec):
-        return np.full(len(t_sec), -1)
-    j = np.clip(np.searchsorted(t_ref_sec, t_sec), 1, max(len(t_ref_sec) - 1, 1))
-    left, j = np.maximum(j - 1, 0), np.minimum(j, len(t_ref_sec) - 1)
-    idx = np.where(np.abs(t_sec - t_ref_sec[left]) <= np.abs(t_ref_sec[j] - t_sec), left, j)
-    return np.where(np.abs(t_ref_sec[idx] - t_sec) <= max_diff_sec, idx, -1)
-
-
 def position_errors_m(
     traj_gt: Trajectory, traj_est: Trajectory, max_diff_sec: float = MAX_DIFF_SEC
 ) -> np.ndarray:
@@ -119,17 +108,19 @@ def position_errors_m(
 def sim3_aligned(traj_gt: Trajectory, traj_est: Trajectory) -> Trajectory | None:
     """``traj_est`` (its poses that match the ground truth in time) Sim(3)-aligned to
     ``traj_gt`` as ``evo_ape -as`` aligns it; None when it cannot be aligned."""
-    from evo.core import sync
     from evo.core.geometry import GeometryException
-    from evo.core.sync import SyncException
 
     try:
-        ref, est = sync.associate_trajectories(
-            traj_gt.to_evo(), traj_est.to_evo(), max_diff=MAX_DIFF_SEC
-        )
-        if ref.num_poses < 3:
-            return None
+        ref, est = associate(traj_gt, traj_est, MAX_DIFF_SEC)
         est.align(ref, correct_scale=True)
-    except (SyncException, GeometryException):
+    except (DataError, GeometryException):
         return None
     return Trajectory(np.asarray(est.timestamps), np.asarray(est.poses_se3))
+
+
+def _require_shared_times(run_dir: Path, traj_gt: Trajectory, gt_path: Path) -> None:
+    """``DataError`` unless some pose of the run (``fused*.tum``, ``vo.tum``) matches the
+    ground truth in time; a run without any pose is scored (and reported as such)."""
+    paths = [run_dir / f"{name}.tum" for name in ("fused", "fused_online", "fused_keyframes", "vo")]
+    estimates = {str(p): read_tum(p) for p in paths if p.is_file() and p.read_text().strip()}
+    require_shared_times(traj_gt, estimates, str(gt_path))

@@ -2,7 +2,8 @@
 
 Conventions (as ``evo_ape`` / ``evo_rpe``):
 
-* timestamps are associated with ``evo.core.sync.associate_trajectories`` (``max_diff_sec``);
+* timestamps are associated with ``evo.core.sync.associate_trajectories`` (``max_diff_sec``,
+  default ``i3dslam.timesync.MAX_DIFF_SEC``; the same matching as ``timesync.nearest_in_time``);
 * ``align="none"`` scores a trajectory already in the map frame (fused localization),
   ``"se3"`` is ``evo_ape -a``, ``"sim3"`` is ``evo_ape -as`` (the convention for monocular
   VO, which has no metric scale);
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..geometry import Trajectory
+from ..timesync import MAX_DIFF_SEC, nearest_in_time
 
 Alignment = Literal["none", "se3", "sim3"]
 
@@ -51,7 +53,9 @@ class RpeResult:
         return asdict(self)
 
 
-def _associate(traj_ref: Trajectory, traj_est: Trajectory, max_diff_sec: float):
+def associate(traj_ref: Trajectory, traj_est: Trajectory, max_diff_sec: float = MAX_DIFF_SEC):
+    """evo ``(ref, est)`` ``PoseTrajectory3D`` pair of the poses that match in time
+    (``evo.core.sync.associate_trajectories``); fewer than 3 matches -> ``DataError``."""
     from evo.core import sync
     from evo.core.sync import SyncException
 
@@ -66,6 +70,31 @@ def _associate(traj_ref: Trajectory, traj_est: Trajectory, max_diff_sec: float):
     return ref, est
 
 
+def require_shared_times(
+    traj_gt: Trajectory,
+    estimates: dict[str, Trajectory],
+    gt_name: str,
+    max_diff_sec: float = MAX_DIFF_SEC,
+) -> None:
+    """``DataError`` naming the files when the ``estimates`` (file name -> trajectory) have
+    poses but none of them has a ground-truth pose within ``max_diff_sec`` (a ground truth
+    of another sequence, or times in other units). Estimates without poses pass."""
+    with_poses = {name: traj for name, traj in estimates.items() if len(traj)}
+    for traj in with_poses.values():
+        if np.any(nearest_in_time(traj_gt.t_sec, traj.t_sec, max_diff_sec) >= 0):
+            return
+    if with_poses:
+        name, traj = max(with_poses.items(), key=lambda item: len(item[1]))
+        raise DataError(
+            f"{gt_name}: no timestamp within {max_diff_sec:g} s of any of the {len(traj)} "
+            f"poses of {name} (ground truth {_span(traj_gt)}, estimate {_span(traj)})"
+        )
+
+
+def _span(traj: Trajectory) -> str:
+    return f"{traj.t_sec[0]:.3f}..{traj.t_sec[-1]:.3f} s" if len(traj) else "empty"
+
+
 def _align(ref, est, alignment: Alignment) -> float:
     if alignment == "none":
         return 1.0
@@ -77,12 +106,12 @@ def ape(
     traj_ref: Trajectory,
     traj_est: Trajectory,
     alignment: Alignment = "none",
-    max_diff_sec: float = 0.01,
+    max_diff_sec: float = MAX_DIFF_SEC,
 ) -> ApeResult:
     """Absolute position error of ``traj_est`` against ``traj_ref`` (evo APE, translation)."""
     from evo.core import metrics
 
-    ref, est = _associate(traj_ref, traj_est, max_diff_sec)
+    ref, est = associate(traj_ref, traj_est, max_diff_sec)
     scale = _align(ref, est, alignment)
     metric = metrics.APE(metrics.PoseRelation.translation_part)
     metric.process_data((ref, est))
@@ -97,13 +126,13 @@ def rpe(
     traj_est: Trajectory,
     delta_m: float = 10.0,
     alignment: Alignment = "sim3",
-    max_diff_sec: float = 0.01,
+    max_diff_sec: float = MAX_DIFF_SEC,
 ) -> RpeResult:
     """Relative position error over ``delta_m`` metres travelled (evo RPE, all pairs off)."""
     from evo.core import metrics
     from evo.core.filters import FilterException
 
-    ref, est = _associate(traj_ref, traj_est, max_diff_sec)
+    ref, est = associate(traj_ref, traj_est, max_diff_sec)
     _align(ref, est, alignment)
     metric = metrics.RPE(metrics.PoseRelation.translation_part, delta=delta_m,
                          delta_unit=metrics.Unit.meters, all_pairs=False)  # fmt: skip
