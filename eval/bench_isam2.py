@@ -3,18 +3,26 @@
 A smooth random planar walk (1 m per keyframe) is seen by a monocular-like odometry (scale
 0.37, yaw drift, noise) with a position prior every ``--every`` keyframes (sigma 1 m, a
 share ``--outliers`` of them gross outliers). Each keyframe costs ``add_keyframe`` +
-``add_prior`` + ``update`` of ``FusionBackend``; the table gives the mean ms per keyframe
-over the ``--window`` keyframes ending at each checkpoint, as process CPU time (robust to
-other jobs on a shared machine; the ratio target is judged on it) and as wall time, plus the
-final position error. The back end keeps ``smoother_lag_keyframes`` in iSAM2 (fixed lag).
+``add_prior`` + ``update`` of ``FusionBackend``; the back end keeps
+``smoother_lag_keyframes`` in iSAM2 (fixed lag).
 
-Run: ``python eval/bench_isam2.py [--n 10000] [--every 3] [--out bench_isam2.json]``.
+Timing that can be believed on a shared machine: each of ``--repeats`` passes over the same
+chain times windows of ``--window`` consecutive updates (default 500: 0.2-2 s of CPU, long
+enough for the clock, and every 10th update's relinearization is averaged in) starting at
+keyframes ``--at`` (default 100 and 1000) and at the chain's end. A window's cost is its mean
+ms per update as process CPU time (less disturbed by other jobs; the ratio target is judged
+on it) and wall time. The table gives, per window, the median over repeats and the range;
+the end-to-first ratio is taken per repeat and reported as median, quartiles and range,
+next to the 1-minute load average before each repeat.
+
+Run: ``nice -n 0 python eval/bench_isam2.py [--n 10000] [--repeats 5] [--out bench.json]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -44,7 +52,8 @@ def synthetic_chain(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return T_world_cam, steps
 
 
-def run(n: int, every: int, outlier_share: float, window: int, seed: int) -> dict:
+def run(n: int, every: int, outlier_share: float, seed: int) -> dict:
+    """One pass over the chain: CPU and wall seconds ``[n]`` of each keyframe's update."""
     rng = np.random.default_rng(seed + 1)
     T_world_cam, steps = synthetic_chain(n, seed)
     backend = get_backend(BackendConfig())
@@ -60,26 +69,123 @@ def run(n: int, every: int, outlier_share: float, window: int, seed: int) -> dic
         backend.update()
         per_kf_sec[i] = time.process_time() - start
         per_kf_wall_sec[i] = time.perf_counter() - start_wall
-    checkpoints = sorted({c for c in (window, 1000, 10000, n) if c <= n})
-
-    def windowed_ms(t_sec: np.ndarray) -> dict[str, float]:
-        return {str(c): 1e3 * float(t_sec[max(0, c - window) : c].mean()) for c in checkpoints}
-
-    rows, rows_wall = windowed_ms(per_kf_sec), windowed_ms(per_kf_wall_sec)
     poses = backend.estimate()
     err_m = [np.linalg.norm(poses[k][:3, 3] - T_world_cam[k, :3, 3]) for k in poses]
     return {
-        "n_keyframes": n,
-        "prior_every": every,
-        "outlier_share": outlier_share,
-        "window": window,
-        "cpu_ms_per_keyframe": rows,
-        "wall_ms_per_keyframe": rows_wall,
-        "ratio_last_to_first": rows[str(checkpoints[-1])] / rows[str(checkpoints[0])],
-        "total_cpu_sec": float(per_kf_sec.sum()),
+        "cpu_sec": per_kf_sec,
+        "wall_sec": per_kf_wall_sec,
         "position_rmse_m": float(np.sqrt(np.mean(np.square(err_m)))),
         "stats": vars(backend.stats),
     }
+
+
+def window_starts(n: int, window: int, at: list[int]) -> list[int]:
+    """First keyframe of each timed window: ``at`` that fit, and the chain's last window."""
+    if window > n:
+        raise SystemExit(f"--window {window} is longer than the chain (--n {n})")
+    return sorted({a for a in at if a + window <= n} | {n - window})
+
+
+def windowed(per_kf_sec: np.ndarray, starts: list[int], window: int) -> dict[str, dict]:
+    """Per window ``[start, start + window)``: mean ms per update (relinearizations, every
+    ``relinearize_skip``-th update, included) and the median update's ms."""
+    rows = {}
+    for s in starts:
+        part = 1e3 * per_kf_sec[s : s + window]
+        rows[str(s)] = {"mean_ms": float(part.mean()), "median_ms": float(np.median(part))}
+    return rows
+
+
+def spread(values: list[float]) -> dict[str, float]:
+    """Median, quartiles and range over repeats."""
+    q1, med, q3 = np.percentile(values, [25, 50, 75])
+    return {
+        "median": float(med),
+        "q1": float(q1),
+        "q3": float(q3),
+        "min": float(min(values)),
+        "max": float(max(values)),
+        "values": [float(v) for v in values],
+    }
+
+
+def bench(
+    n: int, every: int, outliers: float, window: int, at: list[int], repeats: int, seed: int
+) -> dict:
+    """``repeats`` passes over the same chain; per window the median over repeats of its mean
+    CPU ms per update, and the last-to-first window ratio per repeat with its spread."""
+    starts = window_starts(n, window, at)
+    passes = []
+    for r in range(repeats):
+        load_before = os.getloadavg()[0]
+        result = run(n, every, outliers, seed)
+        cpu = windowed(result["cpu_sec"], starts, window)
+        wall = windowed(result["wall_sec"], starts, window)
+        first, last = str(starts[0]), str(starts[-1])
+        passes.append(
+            {
+                "cpu": cpu,
+                "wall": wall,
+                "ratio_cpu": cpu[last]["mean_ms"] / cpu[first]["mean_ms"],
+                "ratio_wall": wall[last]["mean_ms"] / wall[first]["mean_ms"],
+                "total_cpu_sec": float(result["cpu_sec"].sum()),
+                "position_rmse_m": result["position_rmse_m"],
+                "stats": result["stats"],
+                "load_average_1min": [load_before, os.getloadavg()[0]],
+            }
+        )
+        print(
+            f"repeat {r + 1}/{repeats}: CPU ratio {passes[-1]['ratio_cpu']:.2f}, wall ratio "
+            f"{passes[-1]['ratio_wall']:.2f}, load {load_before:.1f}",
+            flush=True,
+        )
+    windows = {
+        str(s): {
+            kind: spread([p[kind][str(s)]["mean_ms"] for p in passes]) for kind in ("cpu", "wall")
+        }
+        for s in starts
+    }
+    return {
+        "n_keyframes": n,
+        "prior_every": every,
+        "outlier_share": outliers,
+        "window": window,
+        "repeats": repeats,
+        "window_starts": starts,
+        "ms_per_update": windows,
+        "ratio_cpu": spread([p["ratio_cpu"] for p in passes]),
+        "ratio_wall": spread([p["ratio_wall"] for p in passes]),
+        "load_average_1min": [p["load_average_1min"] for p in passes],
+        "cpu_count": os.cpu_count(),
+        "passes": passes,
+    }
+
+
+def markdown(result: dict) -> str:
+    w = result["window"]
+    lines = [
+        f"| keyframes | CPU ms / update (median of {result['repeats']}, [min, max]) | "
+        "wall ms / update (median, [min, max]) |",
+        "|---|---:|---:|",
+    ]
+    for s, row in result["ms_per_update"].items():
+        c, t = row["cpu"], row["wall"]
+        lines.append(
+            f"| {s}-{int(s) + w - 1} | {c['median']:.3f} [{c['min']:.3f}, "
+            f"{c['max']:.3f}] | {t['median']:.3f} [{t['min']:.3f}, {t['max']:.3f}] |"
+        )
+    r, rw = result["ratio_cpu"], result["ratio_wall"]
+    loads = [v for pair in result["load_average_1min"] for v in pair]
+    first, last = result["window_starts"][0], result["window_starts"][-1]
+    lines += [
+        "",
+        f"last / first window ({last}- vs {first}-, {w} updates each), CPU: median "
+        f"{r['median']:.2f}x, IQR {r['q1']:.2f}-{r['q3']:.2f}, range {r['min']:.2f}-"
+        f"{r['max']:.2f} over {result['repeats']} repeats; wall: median {rw['median']:.2f}x "
+        f"(range {rw['min']:.2f}-{rw['max']:.2f}); 1-min load average "
+        f"{min(loads):.1f}-{max(loads):.1f} on {result['cpu_count']} CPUs",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
@@ -87,19 +193,24 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=10000, help="keyframes")
     parser.add_argument("--every", type=int, default=3, help="a prior every this many keyframes")
     parser.add_argument("--outliers", type=float, default=0.3, help="share of gross outliers")
-    parser.add_argument("--window", type=int, default=100, help="keyframes averaged per row")
+    parser.add_argument("--window", type=int, default=500, help="updates per timed window")
+    parser.add_argument(
+        "--at",
+        type=int,
+        nargs="*",
+        default=[100, 1000],
+        help="first keyframe of each timed window (the last one is added)",
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="passes over the chain")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     args = parser.parse_args()
-    result = run(args.n, args.every, args.outliers, args.window, args.seed)
-    print("| keyframes | CPU ms / keyframe | wall ms / keyframe |\n|---:|---:|---:|")
-    for c, ms in result["cpu_ms_per_keyframe"].items():
-        print(f"| {c} | {ms:.3f} | {result['wall_ms_per_keyframe'][c]:.3f} |")
-    print(
-        f"\nCPU ratio last/first {result['ratio_last_to_first']:.2f}, "
-        f"total CPU {result['total_cpu_sec']:.1f} s, "
-        f"position RMSE {result['position_rmse_m']:.2f} m, stats {result['stats']}"
-    )
+    if args.repeats < 1 or args.window < 1:
+        parser.error("--repeats and --window must be positive")
+    result = bench(args.n, args.every, args.outliers, args.window, args.at, args.repeats, args.seed)
+    print(markdown(result))
+    rmse = [p["position_rmse_m"] for p in result["passes"]]
+    print(f"position RMSE {min(rmse):.2f}-{max(rmse):.2f} m, stats {result['passes'][-1]['stats']}")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2))
