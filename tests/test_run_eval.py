@@ -55,9 +55,7 @@ def test_position_errors_pair_by_time_and_sim3_alignment_recovers_the_frame(run)
     assert sim3_aligned(gt, late) is None
 
 
-def test_a_ground_truth_sharing_no_timestamp_fails_in_one_line_and_keeps_eval_json(
-    run, tmp_path
-):
+def test_a_ground_truth_sharing_no_timestamp_fails_in_one_line_and_keeps_eval_json(run, tmp_path):
     run_dir, gt_path, gt, _ = run
     assert runner.invoke(app, ["eval", str(run_dir), "--gt", str(gt_path)]).exit_code == 0
     before = {n: (run_dir / n).read_text() for n in ("eval.json", "vo_metrics.json")}

@@ -74,3 +74,18 @@ def test_the_vo_stage_does_not_import_evaluation():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_bad_run_folders_are_one_line_errors(two_segment_run, tmp_path):
+    run, gt_path = two_segment_run
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "vo_keyframes.json").write_text("[1, 2]")
+    cases = {
+        tmp_path / "missing": "missing: run folder not found",
+        tmp_path / "bad": "vo_keyframes.json: malformed VO results (no 'segments' list)",
+        tmp_path: "vo_keyframes.json: file not found (not a VO run folder?)",
+    }
+    for run_dir, message in cases.items():
+        result = runner.invoke(app, ["eval-vo", str(run_dir), "--gt", str(gt_path)])
+        assert result.exit_code == 1 and message in result.output, result.output
+        assert len(result.output.strip().splitlines()) == 1

@@ -26,6 +26,8 @@ def evaluate_vo(run_dir: Path, gt_path: Path, delta_m: float = 10.0) -> dict:
     with the run raises ``DataError`` before anything is written.
     """
     run_dir, gt_path = Path(run_dir), Path(gt_path)
+    if not run_dir.is_dir():
+        raise DataError(f"{run_dir}: run folder not found")
     traj_gt = read_tum(gt_path)
     spans = _segment_spans(run_dir)
     per_segment = []
@@ -52,8 +54,10 @@ def _segment_spans(run_dir: Path) -> list:
         raise DataError(f"{path}: file not found (not a VO run folder?)")
     try:
         return json.loads(path.read_text())["segments"]
-    except (json.JSONDecodeError, KeyError) as exc:
-        raise DataError(f"{path}: malformed VO results ({exc!r})") from None
+    except json.JSONDecodeError as exc:
+        raise DataError(f"{path}: malformed VO results (not JSON: {exc})") from None
+    except (KeyError, TypeError):
+        raise DataError(f"{path}: malformed VO results (no 'segments' list)") from None
 
 
 def _evaluate_segment(segment_id: int, traj: Trajectory, traj_gt: Trajectory, delta_m: float):
