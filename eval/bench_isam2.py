@@ -11,7 +11,8 @@ chain times windows of ``--window`` consecutive updates (default 500: 0.2-2 s of
 enough for the clock, and every 10th update's relinearization is averaged in) starting at
 keyframes ``--at`` (default 100 and 1000) and at the chain's end. A window's cost is its mean
 ms per update as process CPU time (less disturbed by other jobs; the ratio target is judged
-on it) and wall time. The table gives, per window, the median over repeats and the range;
+on it) and wall time; ``best`` is the lowest mean over its sub-windows of 100 updates
+(``timeit``'s minimum). The table gives, per window, the median over repeats and the range;
 the end-to-first ratio is taken per repeat and reported as median, quartiles and range,
 next to the 1-minute load average before each repeat.
 
@@ -31,6 +32,8 @@ from scipy.spatial.transform import Rotation
 
 from i3dslam.backend import BackendConfig, get_backend
 from i3dslam.geometry import R_world_cam_from_yaw_pitch_roll, invert_pose, make_pose
+
+SUB_WINDOW = 100  # updates per sub-window of a timed window (10 relinearizations each)
 
 
 def synthetic_chain(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -86,13 +89,24 @@ def window_starts(n: int, window: int, at: list[int]) -> list[int]:
     return sorted({a for a in at if a + window <= n} | {n - window})
 
 
-def windowed(per_kf_sec: np.ndarray, starts: list[int], window: int) -> dict[str, dict]:
-    """Per window ``[start, start + window)``: mean ms per update (relinearizations, every
-    ``relinearize_skip``-th update, included) and the median update's ms."""
+def windowed(
+    per_kf_sec: np.ndarray, starts: list[int], window: int, sub: int = SUB_WINDOW
+) -> dict[str, dict]:
+    """Per window ``[start, start + window)``: ``mean_ms`` per update (relinearizations,
+    every ``relinearize_skip``-th update, included), ``best_ms``: the lowest mean over its
+    consecutive sub-windows of ``sub`` updates (``timeit``'s minimum: the cost least
+    disturbed by other jobs, each sub-window still holding its relinearizations), and the
+    median update's ms."""
     rows = {}
     for s in starts:
         part = 1e3 * per_kf_sec[s : s + window]
-        rows[str(s)] = {"mean_ms": float(part.mean()), "median_ms": float(np.median(part))}
+        n_sub = max(1, len(part) // sub)
+        best = min(float(c.mean()) for c in np.array_split(part[: n_sub * sub], n_sub))
+        rows[str(s)] = {
+            "mean_ms": float(part.mean()),
+            "best_ms": best,
+            "median_ms": float(np.median(part)),
+        }
     return rows
 
 
@@ -127,6 +141,7 @@ def bench(
                 "cpu": cpu,
                 "wall": wall,
                 "ratio_cpu": cpu[last]["mean_ms"] / cpu[first]["mean_ms"],
+                "ratio_cpu_best": cpu[last]["best_ms"] / cpu[first]["best_ms"],
                 "ratio_wall": wall[last]["mean_ms"] / wall[first]["mean_ms"],
                 "total_cpu_sec": float(result["cpu_sec"].sum()),
                 "position_rmse_m": result["position_rmse_m"],
@@ -135,13 +150,16 @@ def bench(
             }
         )
         print(
-            f"repeat {r + 1}/{repeats}: CPU ratio {passes[-1]['ratio_cpu']:.2f}, wall ratio "
+            f"repeat {r + 1}/{repeats}: CPU ratio {passes[-1]['ratio_cpu']:.2f} (best "
+            f"sub-windows {passes[-1]['ratio_cpu_best']:.2f}), wall ratio "
             f"{passes[-1]['ratio_wall']:.2f}, load {load_before:.1f}",
             flush=True,
         )
     windows = {
         str(s): {
-            kind: spread([p[kind][str(s)]["mean_ms"] for p in passes]) for kind in ("cpu", "wall")
+            "cpu": spread([p["cpu"][str(s)]["mean_ms"] for p in passes]),
+            "cpu_best": spread([p["cpu"][str(s)]["best_ms"] for p in passes]),
+            "wall": spread([p["wall"][str(s)]["mean_ms"] for p in passes]),
         }
         for s in starts
     }
@@ -154,6 +172,7 @@ def bench(
         "window_starts": starts,
         "ms_per_update": windows,
         "ratio_cpu": spread([p["ratio_cpu"] for p in passes]),
+        "ratio_cpu_best": spread([p["ratio_cpu_best"] for p in passes]),
         "ratio_wall": spread([p["ratio_wall"] for p in passes]),
         "load_average_1min": [p["load_average_1min"] for p in passes],
         "cpu_count": os.cpu_count(),
@@ -164,24 +183,23 @@ def bench(
 def markdown(result: dict) -> str:
     w = result["window"]
     lines = [
-        f"| keyframes | CPU ms / update (median of {result['repeats']}, [min, max]) | "
-        "wall ms / update (median, [min, max]) |",
-        "|---|---:|---:|",
+        f"| keyframes | CPU ms / update (median of {result['repeats']} [min, max]) | "
+        f"CPU, best {SUB_WINDOW} | wall ms / update |",
+        "|---|---:|---:|---:|",
     ]
     for s, row in result["ms_per_update"].items():
-        c, t = row["cpu"], row["wall"]
-        lines.append(
-            f"| {s}-{int(s) + w - 1} | {c['median']:.3f} [{c['min']:.3f}, "
-            f"{c['max']:.3f}] | {t['median']:.3f} [{t['min']:.3f}, {t['max']:.3f}] |"
-        )
-    r, rw = result["ratio_cpu"], result["ratio_wall"]
+        cells = [f"{c['median']:.3f} [{c['min']:.3f}, {c['max']:.3f}]" for c in row.values()]
+        lines.append(f"| {s}-{int(s) + w - 1} | " + " | ".join(cells) + " |")
+    r, rb, rw = result["ratio_cpu"], result["ratio_cpu_best"], result["ratio_wall"]
     loads = [v for pair in result["load_average_1min"] for v in pair]
     first, last = result["window_starts"][0], result["window_starts"][-1]
     lines += [
         "",
         f"last / first window ({last}- vs {first}-, {w} updates each), CPU: median "
         f"{r['median']:.2f}x, IQR {r['q1']:.2f}-{r['q3']:.2f}, range {r['min']:.2f}-"
-        f"{r['max']:.2f} over {result['repeats']} repeats; wall: median {rw['median']:.2f}x "
+        f"{r['max']:.2f} over {result['repeats']} repeats; best {SUB_WINDOW}-update "
+        f"sub-windows: median {rb['median']:.2f}x, range {rb['min']:.2f}-{rb['max']:.2f}; "
+        f"wall: median {rw['median']:.2f}x "
         f"(range {rw['min']:.2f}-{rw['max']:.2f}); 1-min load average "
         f"{min(loads):.1f}-{max(loads):.1f} on {result['cpu_count']} CPUs",
     ]
