@@ -32,12 +32,12 @@ import torch
 from ..backend import PriorSet, write_priors
 from ..config import save_config
 from ..dataset import Sequence
-from ..evaluation.run_eval import nearest_in_time
 from ..geometry import Trajectory, write_tum
 from ..models.base import DescriptorModel
 from ..models.factory import resolve_device
 from ..prefetch import Prefetcher
 from ..progress import NoProgress, Progress
+from ..timesync import nearest_in_time
 from ..vo import write_vo_results
 from ..vo.config import adapt_to_width
 from .config import LocalizeConfig
