@@ -7,7 +7,7 @@ import pytest
 from i3dslam.geometry import invert_pose, make_pose, transform_points
 from i3dslam.vo.config import KeyframeConfig, RefineConfig
 from i3dslam.vo.features import Features
-from i3dslam.vo.keyframes import KeyframeInserter, _lowest_layer
+from i3dslam.vo.keyframes import KeyframeInserter, _lowest_layer, level_keyframes
 from i3dslam.vo.local_map import LocalMap, MapKeyframe
 from i3dslam.vo.results import Keyframe
 
@@ -96,3 +96,19 @@ def test_lowest_layer_finds_the_ground_below_points_on_low_objects():
     assert abs(np.median(heights) - 1.6) > 0.015 * 1.6
     assert _lowest_layer(heights, 0.1) == pytest.approx(1.6, rel=0.005)
     assert _lowest_layer(ground, 0.1) == pytest.approx(1.6, rel=0.005)
+
+
+def test_level_keyframes_flags_a_flight_of_stairs_in_any_frame_and_scale():
+    """Keyframes 0.35 m apart: 10 on a floor, 10 up a flight (rise 0.175 per 0.28 tread, a
+    slope of 0.625), 10 on the next floor. In a rotated, scaled VO frame the flight and the
+    keyframes within ``span`` of it are not level, the floors are; a 5 % hill is level
+    at 0.1."""
+    x = 0.35 * np.arange(30)
+    z = np.clip(x - x[9], 0.0, x[19] - x[9]) * 0.625
+    centres = np.stack([x, 0.02 * np.sin(x), z], axis=1)
+    R, _ = np.linalg.qr(np.random.default_rng(1).standard_normal((3, 3)))
+    level = level_keyframes(3.7 * centres @ R.T, R @ [0.0, 0.0, 1.0], 0.1, 2)
+    assert level[:8].all() and level[22:].all()
+    assert not level[10:20].any()
+    hill = np.stack([x, 0 * x, 0.05 * x], axis=1)
+    assert level_keyframes(hill, np.array([0.0, 0.0, 1.0]), 0.1, 2).all()

@@ -62,3 +62,5 @@ refine:                   # local bundle adjustment, on keyframes only
   ground_min_depression_deg: 8  # points this far below the horizon count as ground
   ground_start_keyframes: 10    # keyframes whose ground points fix the segment's height
   ground_gate_above_sigma: 1.0  # 'ground' points this many sigma above the ground are ignored
+  ground_max_slope: 0.1         # keyframes climbing steeper (rise/run) ignore their ground points
+  ground_slope_span: 2          # keyframes each side over which that slope is measured

@@ -140,6 +140,17 @@ class RefineConfig(StrictModel):
     ground_gate_above_sigma: float = Field(
         1.0, gt=0, description="'ground' points this many sigma above the ground are ignored"
     )
+    # Stairs, ramps and hills: a keyframe whose own path climbs or descends (rise over run
+    # of the VO's keyframe centres within ground_slope_span keyframes of it) stands on no
+    # level ground, so its ground observations are left out of the height term; on level
+    # ground again the term comes back with the segment's height.
+    ground_max_slope: float | None = Field(
+        0.1, gt=0, description="rise over run above which a keyframe's ground points are ignored "
+        "(null: never)"
+    )
+    ground_slope_span: int = Field(
+        2, ge=1, description="keyframes on each side over which a keyframe's slope is measured"
+    )
 
     @model_validator(mode="after")
     def _fixed_fits(self) -> RefineConfig:

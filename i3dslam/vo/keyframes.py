@@ -44,6 +44,8 @@ class KeyframeInserter:
         self.ground_sin = np.sin(np.radians(refine.ground_min_depression_deg))
         self.ground_start = refine.ground_start_keyframes
         self.ground_gate_above = refine.ground_gate_above_sigma
+        self.ground_max_slope = refine.ground_max_slope
+        self.ground_slope_span = refine.ground_slope_span
         self.max_error_rad, self.huber_rad = max_error_rad, huber_rad
 
     def insert(self, local_map: LocalMap, kf: MapKeyframe, keyframes: list[Keyframe]) -> None:
@@ -165,6 +167,7 @@ class KeyframeInserter:
         up_vo /= np.linalg.norm(up_vo)
         u = R[cams] @ up_vo  # up in each observing camera
         is_ground = np.einsum("ni,ni->n", bearings, u) < -self.ground_sin
+        is_ground &= self._on_level_ground(local_map, cameras, up_vo)[cams]
         if local_map.ground_height is None:
             if len(local_map.keyframes) < self.ground_start or not is_ground.any():
                 return None
@@ -179,6 +182,33 @@ class KeyframeInserter:
         return GroundConstraint(
             is_ground, up_vo, h, self.ground_sigma * h, self.huber_rad**2, self.ground_gate_above
         )
+
+    def _on_level_ground(self, local_map: LocalMap, cameras, up_vo: np.ndarray) -> np.ndarray:
+        """``[C]`` bool: the cameras of this BA whose own path is level (``level_keyframes``
+        over the segment's recent keyframes)."""
+        if self.ground_max_slope is None:
+            return np.ones(len(cameras), bool)
+        tail = local_map.keyframes[-(len(cameras) + self.covisible + self.ground_slope_span) :]
+        centres = np.stack([-kf.T_cam_vo[:3, :3].T @ kf.T_cam_vo[:3, 3] for kf in tail])
+        level = level_keyframes(centres, up_vo, self.ground_max_slope, self.ground_slope_span)
+        position = {id(kf): i for i, kf in enumerate(tail)}
+        return level[[position[id(kf)] for kf in cameras]]
+
+
+def level_keyframes(
+    centres_vo: np.ndarray, up_vo: np.ndarray, max_slope: float, span: int
+) -> np.ndarray:
+    """``[K]`` bool: keyframes (centres ``[K, 3]`` in path order) whose path rises or falls
+    by at most ``max_slope`` of its horizontal length between the keyframes ``span`` before
+    and after them. On stairs, ramps and hills the points below the horizon are no level
+    ground at the camera's height. Scale-free: a ratio of VO distances."""
+    rise = centres_vo @ up_vo
+    steps = np.diff(centres_vo, axis=0)
+    horizontal = np.linalg.norm(steps - np.outer(steps @ up_vo, up_vo), axis=1)
+    run = np.r_[0.0, np.cumsum(horizontal)]
+    i = np.arange(len(centres_vo))
+    lo, hi = np.maximum(i - span, 0), np.minimum(i + span, len(centres_vo) - 1)
+    return np.abs(rise[hi] - rise[lo]) <= max_slope * (run[hi] - run[lo])
 
 
 def _lowest_layer(heights: np.ndarray, rel_width: float, rounds: int = 8) -> float:
