@@ -10,9 +10,9 @@ from i3dslam.geometry import R_world_cam_from_yaw_pitch_roll, make_pose
 from i3dslam.loc.inputs import image_input
 from i3dslam.projection import MapProjector, roll_equirect, yaw_rotated
 from i3dslam.train.config import DataConfig
+from i3dslam.train.sampler import TupleSampler
 from i3dslam.train.tuples import (
     TrainingSamples,
-    TupleSampler,
     build_training_samples,
     cache_key,
     fine_factor,

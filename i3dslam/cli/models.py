@@ -43,13 +43,21 @@ def _load_model(ckpt: Path | None, method: str | None, device: str):
 @app.command()
 @handle_errors
 def train(
-    data: Path = typer.Option(..., help="dataset folder (its train traversals are used)"),
+    data: list[Path] = typer.Option(
+        ...,
+        help="dataset folder (its train traversals), world .npz file or folder of them; "
+        "repeat for several (one world each)",
+    ),
     config: str = typer.Option(..., help="train preset name (configs/train/) or a YAML path"),
     out: Path = typer.Option(..., help="checkpoint to write (.pt); run files go next to it"),
     device: str = typer.Option(None, help="cpu or cuda (default: the config's)"),
     resume: bool = typer.Option(True, help="continue from <out>.state when it exists"),
+    init: Path = typer.Option(
+        None, help="start from this checkpoint's weights (fine-tuning; same model config)"
+    ),
 ):
-    """Train a descriptor model (stage 1 transfer, stage 2 descriptors), resumably."""
+    """Train a descriptor model (stage 1 transfer, stage 2 descriptors), resumably; runs
+    unchanged under ``torchrun --nproc-per-node N`` (DistributedDataParallel)."""
     from ..train import load_train_config
     from ..train import train as train_model
 
@@ -57,7 +65,8 @@ def train(
     if device is not None:
         cfg = cfg.model_copy(update={"device": device})
     with progress_bar() as bar:
-        path = train_model(data, cfg, out, progress=RichProgress(bar), resume=resume)
+        path = train_model(data, cfg, out, progress=RichProgress(bar), resume=resume,
+                           init_ckpt=init)  # fmt: skip
     console.print(f"checkpoint written to [bold]{path}[/bold]")
 
 

@@ -3,7 +3,8 @@
 Both domains share one convention (``i3dslam.geometry``): column 0 looks straight behind,
 the centre column straight ahead, row 0 is the zenith. Equirect images (2:1) are squeezed
 to the network's square input with area averaging, as the i3dLoc paper does; range images
-are normalized by the projection's maximum range so that 0 stays "no return".
+are normalized by the model's range scale (``ModelConfig.range_scale_m``, in the checkpoint;
+``DescriptorModel.range_scale_m``) so that 0 stays "no return".
 """
 
 from __future__ import annotations
@@ -12,8 +13,10 @@ import cv2
 import numpy as np
 import torch
 
+from ..models.config import DEFAULT_RANGE_SCALE_M
+
 INPUT_SIZE = 64
-MAX_RANGE_M = 30.0
+MAX_RANGE_M = DEFAULT_RANGE_SCALE_M  # the model config owns it: pass model.range_scale_m
 
 
 def image_input(rgb: np.ndarray, size: int = INPUT_SIZE) -> np.ndarray:

@@ -22,7 +22,7 @@ from ..models.errors import ModelError
 from ..progress import NoProgress, Progress
 from ..projection import MapProjector
 from .database import MapDatabase
-from .inputs import MAX_RANGE_M, image_input, range_input, to_batch
+from .inputs import image_input, range_input, to_batch
 from .map_keyframes import camera_height_offset_m, map_keyframe_poses
 
 logger = logging.getLogger(__name__)
@@ -53,12 +53,14 @@ def describe_ranges_at(
     projector: MapProjector,
     T_world_cam: np.ndarray,
     model: DescriptorModel,
-    max_range_m: float = MAX_RANGE_M,
+    max_range_m: float | None = None,
     batch_size: int = 64,
     advance: Callable[[int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Descriptors ``[K, D]`` of the map projections at poses ``T_world_cam`` ``[K, 4, 4]``,
-    and the projections ``[K, H, W]`` themselves (normalized by ``max_range_m``)."""
+    and the projections ``[K, H, W]`` themselves (normalized by ``max_range_m``; None: the
+    model's ``range_scale_m``, as in its training)."""
+    max_range_m = model.range_scale_m if max_range_m is None else max_range_m
 
     def make_input(i: int) -> np.ndarray:
         range_m = projector.project(T_world_cam[i], max_range_m, model.height, model.width)
@@ -78,7 +80,7 @@ def build_map_database(
     dataset: Dataset,
     model: DescriptorModel,
     spacing_m: float = 1.0,
-    max_range_m: float = MAX_RANGE_M,
+    max_range_m: float | None = None,
     batch_size: int = 64,
     progress: Progress | None = None,
     meta: dict | None = None,
@@ -89,7 +91,7 @@ def build_map_database(
     Args:
         dataset: an opened dataset (its map is read here if it was not yet).
         model: the descriptor model (eval mode is set here); ranges are normalized by
-            ``max_range_m`` as in training.
+            ``max_range_m`` (None: the model's ``range_scale_m``, as in training).
         meta: more entries for the database's meta (e.g. ``{"ckpt": path}``).
         height_offset_m: keyframes this far above the mapping LiDAR (world z); None: the
             dataset's ``map/rig.yaml`` says, else the train traversals' cameras' median
@@ -99,6 +101,7 @@ def build_map_database(
         ``range_db [K, H, W]`` for re-ranking).
     """
     model.eval()
+    max_range_m = model.range_scale_m if max_range_m is None else max_range_m
     if height_offset_m is None:
         height_offset_m = dataset.rig.camera_height_above_lidar_m
     if height_offset_m is None:

@@ -18,6 +18,7 @@ class DescriptorModel(nn.Module):
     """
 
     has_transfer: bool = False
+    range_scale_m: float = 30.0  # set from ModelConfig.range_scale_m by get_model
 
     def __init__(self, height: int, width: int, descriptor_dim: int):
         super().__init__()

@@ -14,6 +14,10 @@ from pydantic import Field, model_validator
 
 from ..config import StrictModel
 
+# Ranges enter every model as range / range_scale_m, clipped to [0, 1] (0 = no return);
+# checkpoints saved before the scale was part of the config were trained with this one.
+DEFAULT_RANGE_SCALE_M = 30.0
+
 ModelName = Literal["i3dloc", "i3dnet", "netvlad", "twobranch"]
 TransferTerms = Literal["recon", "recon_gan", "recon_gan_mi", "full"]
 
@@ -75,6 +79,11 @@ class ModelConfig(StrictModel):
     cnn: CNNConfig = CNNConfig()
     netvlad: NetVLADConfig = NetVLADConfig()
     twobranch_dim: int = Field(256, ge=1, description="descriptor size of 'twobranch'")
+    range_scale_m: float = Field(
+        DEFAULT_RANGE_SCALE_M, gt=0,
+        description="range input normalizer: range / this, clipped to [0, 1]; training "
+        "samples, map databases and re-ranking projections all use it",
+    )  # fmt: skip
 
     @model_validator(mode="after")
     def _sizes(self) -> ModelConfig:

@@ -60,6 +60,7 @@ def get_model(
         )  # fmt: skip
     else:  # unreachable: ModelConfig validates the name
         raise ModelError(f"unknown model {config.name!r}")
+    model.range_scale_m = config.range_scale_m
     return model.to(device=resolve_device(device), dtype=dtype)
 
 

@@ -17,12 +17,13 @@ Grid convention: torch-harmonics' equiangular grid has nodes at the poles (theta
 pi k / (nlat - 1)), while equirect pixel centres sit at (k + 0.5) pi / nlat. We treat image
 rows as the grid nodes: a latitude stretch of at most half a pixel, irrelevant to yaw.
 
-Inference (eval mode, no gradients) runs each layer's linear part with torch-harmonics'
-own quadrature weights and Legendre tables but fewer, larger calls: one rFFT, three batched
-matmuls over the orders m (forward Legendre, zonal filter, inverse Legendre; real and
-imaginary parts and the batch as matrix columns) and one inverse rFFT -- the same numbers to
-float rounding, with less of the per-call overhead that dominates at batch 1. Training uses
-the transforms themselves (gradients flow through ``weight``).
+Each layer's linear part runs with torch-harmonics' own quadrature weights and Legendre
+tables but fewer, larger calls: one rFFT, three batched matmuls over the orders m (forward
+Legendre, zonal filter, inverse Legendre; real and imaginary parts and the batch as matrix
+columns) and one inverse rFFT -- the same numbers as the transforms themselves
+(``filter_transforms``) to float rounding, with less of the per-call overhead. In training
+the filter matrix is rebuilt from ``weight`` at every call so that gradients flow into it
+(fwd + bwd of the three layers at batch 40: ~1.3x faster than through the transforms).
 
 Cost: see ``eval/bench_descriptor.py`` and the README.
 """
@@ -66,11 +67,7 @@ class SphericalConv(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``[B x C_in x nlat_in x nlon_in]`` -> ``[B x C_out x nlat_out x nlon_out]``."""
-        if self.training or torch.is_grad_enabled():
-            out = self.filter_transforms(x)
-        else:
-            out = self.filter_operator(x)
-        return F.leaky_relu(self.norm(out), 0.1)
+        return F.leaky_relu(self.norm(self.filter_operator(x)), 0.1)
 
     def filter_transforms(self, x: torch.Tensor) -> torch.Tensor:
         """The linear part by SHT -> zonal filter -> inverse SHT (differentiable)."""
@@ -83,6 +80,8 @@ class SphericalConv(nn.Module):
         columns: three batched matmuls over the orders m (module docstring)."""
         B, C_in, nlat_in, _ = x.shape
         P_in, W, P_out = self._operators(x.dtype, x.device)
+        if torch.is_grad_enabled() and self.weight.requires_grad:
+            W = self._filter_matrix(self.weight.to(x.dtype), P_in.shape[0])  # differentiable
         M, L = P_in.shape[:2]
         X = torch.fft.rfft(x, dim=-1, norm="forward")
         if X.shape[-1] < M:
@@ -104,11 +103,15 @@ class SphericalConv(nn.Module):
             with torch.no_grad():
                 P_in = self.sht.weights.to(dtype=dtype, device=device).contiguous()
                 P_out = self.isht.pct.to(dtype=dtype, device=device).contiguous()
-                M = P_in.shape[0]
-                W = w.detach().to(dtype=dtype, device=device).permute(2, 0, 1)  # [L, O, I]
-                W = W.unsqueeze(0).expand(M, -1, -1, -1).reshape(-1, *W.shape[1:])
-            self._operator_cache = (key, (P_in, W.contiguous(), P_out))
+                W = self._filter_matrix(w.detach().to(dtype=dtype, device=device), P_in.shape[0])
+            self._operator_cache = (key, (P_in, W, P_out))
         return self._operator_cache[1]
+
+    @staticmethod
+    def _filter_matrix(w: torch.Tensor, M: int) -> torch.Tensor:
+        """Zonal filter ``w [O, I, L]`` -> ``[M L, O, I]``: the same ``[O, I]`` per (m, l)."""
+        W = w.permute(2, 0, 1)  # [L, O, I]
+        return W.unsqueeze(0).expand(M, -1, -1, -1).reshape(-1, *W.shape[1:]).contiguous()
 
 
 def latitude_weights(nlat: int) -> torch.Tensor:

@@ -21,7 +21,11 @@ class DataConfig(StrictModel):
     """Which training samples are made from the train traversals, and how."""
 
     sample_spacing_m: float = Field(1.0, gt=0, description="one sample per this much walking")
-    max_range_m: float = Field(30.0, gt=0, description="range projection cut-off (normalizer)")
+    max_range_m: float = Field(
+        30.0, gt=0,
+        description="range projection cut-off and normalizer (in a TrainConfig: the "
+        "model's range_scale_m, which owns it)",
+    )  # fmt: skip
     rotation_step_deg: float = Field(
         30.0, gt=0, le=180, description="yaw rotations 0, step, ..., < 360 cached per sample"
     )
@@ -52,6 +56,11 @@ class TupleConfig(StrictModel):
         "hard", description="hard: half the negatives from the anchor's nearest in descriptor space"
     )
     hard_pool: int = Field(10, ge=1, description="hard negatives are drawn from this many nearest")
+    negatives: Literal["sampled", "in_batch"] = Field(
+        "sampled",
+        description="in_batch: no extra negatives are encoded; each anchor's n_neg come from "
+        "the batch's other tuples (train/steps.py), hard-mined ones joining as anchors",
+    )
 
 
 class StageConfig(StrictModel):
@@ -119,3 +128,28 @@ class TrainConfig(StrictModel):
     device: str = Field("cpu", description="cpu or cuda")
     threads: int = Field(1, ge=1, description="torch CPU threads (1 is fastest on a busy host)")
     checkpoint_every: int = Field(1, ge=1, description="epochs between resumable states")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _range_scale_from_model(cls, values):
+        """The model owns the range normalizer: ``data.max_range_m`` follows
+        ``model.range_scale_m`` unless given, and must then agree with it."""
+        if not isinstance(values, dict):
+            return values
+        model, data = values.get("model", {}), values.get("data", {})
+        scale = model.get("range_scale_m") if isinstance(model, dict) else model.range_scale_m
+        given = data.get("max_range_m") if isinstance(data, dict) else (
+            data.max_range_m if "max_range_m" in data.model_fields_set else None)  # fmt: skip
+        if scale is None or given is None:
+            value = scale if scale is not None else given
+            if value is not None:
+                values = {**values, "data": {**(data if isinstance(data, dict) else
+                                                data.model_dump()), "max_range_m": value}}
+                if scale is None:
+                    values["model"] = {**(model if isinstance(model, dict) else
+                                          model.model_dump()), "range_scale_m": value}
+            return values
+        if float(scale) != float(given):
+            raise ValueError(f"data.max_range_m ({given}) differs from model.range_scale_m "
+                             f"({scale}): the model owns the range scale, set only that")
+        return values

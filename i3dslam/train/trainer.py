@@ -1,6 +1,7 @@
-"""``train``: fit a descriptor model on a dataset's train traversals, resumably.
+"""``train``: fit a descriptor model on training samples, resumably, on one or N processes.
 
-    samples = load_training_samples(...)        # decode + rotate + project once, cached
+    samples = gather_samples(data)              # datasets (decoded once, cached) + world files
+    model   = get_model(...) [+ --init weights] # fine-tuning starts from a checkpoint
     stage 1 (models with a transfer): L_Transfer on paired (image, projection), D_beta steps
     stage 2: NetVLAD k-means init, then L_Joint = L_Transfer + L_Domain + L_View on tuples,
              hard negatives re-mined from all samples' descriptors every epoch
@@ -9,11 +10,13 @@
 After every ``checkpoint_every`` epochs the whole run state (weights, optimizers, random
 generators, loss history, epochs done) goes to ``<out_ckpt>.state``; ``train`` resumes from
 it when it exists and was made with the same config, and returns at once when that state
-says the run is complete.
+says the run is complete. Under torchrun each rank trains on its own share of the tuples
+and DistributedDataParallel averages the gradients (``distributed.py``, ``steps.py``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import time
@@ -27,25 +30,18 @@ from ..config import save_config
 from ..dataset import Dataset
 from ..errors import ConfigError
 from ..models import DescriptorModel, ModelConfig, get_model, save_checkpoint
-from ..models.losses import (
-    domain_loss,
-    gan_discriminator_loss,
-    joint_loss,
-    transfer_loss,
-    view_loss,
-)
+from ..models.losses import gan_discriminator_loss
 from ..progress import NoProgress, Progress
 from .augment import augment_images
 from .config import StageConfig, TrainConfig
+from .distributed import Ranks, setup, teardown
+from .finetune import init_from_checkpoint
 from .history import epoch_means, plot_history
 from .netvlad_init import describe_all_samples, init_netvlad_clusters
-from .tuples import (
-    TrainingSamples,
-    TupleSampler,
-    cache_key,
-    hard_negative_candidates,
-    load_training_samples,
-)
+from .sampler import TupleSampler, hard_negative_candidates
+from .steps import JointStep, TransferStep
+from .tuples import TrainingSamples, cache_key, load_training_samples
+from .worlds import gather_samples
 
 logger = logging.getLogger(__name__)
 
@@ -80,14 +76,29 @@ class RunState:
 
 
 class Trainer:
-    """Holds model, optimizers and random generators of one run; one method per epoch kind."""
+    """Holds model, optimizers and random generators of one run; one method per epoch kind.
 
-    def __init__(self, config: TrainConfig, samples: TrainingSamples, device: torch.device):
+    Under torchrun (``ranks``) each rank holds the same model; the step modules
+    (``steps.py``) and D_beta are wrapped in DistributedDataParallel when a stage starts.
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        samples: TrainingSamples,
+        device: torch.device,
+        ranks: Ranks | None = None,
+        init_ckpt: Path | None = None,
+    ):
         self.config, self.samples, self.device = config, samples, device
+        self.ranks = ranks or Ranks()
         self.model_config = fit_model_config(config.model, len(samples.condition_names))
         torch.manual_seed(config.seed)
-        self.rng = np.random.default_rng(config.seed)
+        self.rng = self.ranks.rng(config.seed)
         self.model: DescriptorModel = get_model(self.model_config, device)
+        if init_ckpt is not None:
+            init_from_checkpoint(self.model, self.model_config, init_ckpt)
+        self.initialized = init_ckpt is not None  # NetVLAD keeps the checkpoint's clusters
         self.model.train()
         has_t = self.model.has_transfer
         t, d = config.transfer_stage, config.descriptor_stage
@@ -104,7 +115,22 @@ class Trainer:
                 self.model.discriminator_parameters(), lr=t.lr_discriminator, betas=(0.5, 0.999)
             )
         tc, dc = config.tuples, config.data
-        self.sampler = TupleSampler(samples, dc.d_pos_m, dc.d_neg_m, tc.n_rot, tc.n_pos, tc.n_neg)
+        n_neg = 0 if tc.negatives == "in_batch" else tc.n_neg
+        self.sampler = TupleSampler(samples, dc.d_pos_m, dc.d_neg_m, tc.n_rot, tc.n_pos, n_neg)
+        self.steps = {"transfer": TransferStep(self.model, config.loss),
+                      "descriptor": JointStep(self.model, config.loss, tc.n_neg)}  # fmt: skip
+        self._wrapped: dict[str, torch.nn.Module] = {}
+
+    def wrapped(self, name: str) -> torch.nn.Module:
+        """The step module (or D_beta) ``name``, DDP-wrapped at first use when distributed."""
+        if name not in self._wrapped:
+            if name == "discriminator":
+                self._wrapped[name] = self.ranks.wrap(self.model.transfer.discriminator)
+            else:
+                step = self.steps[name]
+                ignore = [n for n, _ in step.named_parameters() if ".discriminator." in n]
+                self._wrapped[name] = self.ranks.wrap(step, ignore)
+        return self._wrapped[name]
 
     def set_learning_rates(self, stage: str, stage_cfg: StageConfig, epoch: int) -> None:
         for group in self.optimizers[stage].param_groups:
@@ -131,7 +157,9 @@ class Trainer:
         return torch.from_numpy(self.samples.condition[sample]).to(self.device)
 
     def _epoch_batches(self, pool: np.ndarray, stage: StageConfig) -> list[np.ndarray]:
+        """This rank's batches: its share (1 / world size) of ``samples_per_epoch``."""
         n = stage.samples_per_epoch or len(pool)
+        n = -(-n // self.ranks.world_size)
         order = np.concatenate([self.rng.permutation(pool) for _ in range(-(-n // len(pool)))])
         order = order[:n]
         return [order[i : i + stage.batch_size] for i in range(0, n, stage.batch_size)]
@@ -139,32 +167,36 @@ class Trainer:
     def _discriminator_step(self, y: torch.Tensor, y_hat: torch.Tensor) -> float:
         opt = self.optimizers["discriminator"]
         opt.zero_grad(set_to_none=True)
-        loss = gan_discriminator_loss(
-            self.model.discriminate(y), self.model.discriminate(y_hat.detach()),
-            self.config.loss.gan_kind,
-        )  # fmt: skip
+        logits = self.wrapped("discriminator")(torch.cat([y, y_hat]))  # one pass: one DDP sync
+        real, fake = torch.split(logits, [len(y), len(y_hat)])
+        loss = gan_discriminator_loss(real, fake, self.config.loss.gan_kind)
         loss.backward()
         opt.step()
         return float(loss.detach())
+
+    def _step(self, stage: str, *inputs) -> tuple[dict[str, float], torch.Tensor | None]:
+        """One generator step of ``stage``: forward + loss (wrapped), backward, update."""
+        opt = self.optimizers[stage]
+        total, terms, range_pred = self.wrapped(stage)(*inputs)
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        opt.step()
+        return {k: float(v) for k, v in terms.items()} | {"total": float(total.detach())}, \
+            range_pred  # fmt: skip
 
     # ------------------------------------------------------------------ stage 1
 
     def transfer_epoch(self, advance) -> list[dict[str, float]]:
         """L_Transfer on paired images and projections at random rotations."""
-        cfg, opt, steps = self.config.loss, self.optimizers["transfer"], []
+        steps = []
         for batch in self._epoch_batches(np.arange(len(self.samples)), self.config.transfer_stage):
             rot = self.rng.integers(0, self.samples.n_rotations, len(batch))
             x, y = self._images(batch, rot), self._ranges(batch, rot)
-            out = self.model.transfer_forward(x, y)
-            terms = transfer_loss(out, x, y, self._labels(batch), cfg)
-            opt.zero_grad(set_to_none=True)
-            terms["total"].backward()
-            opt.step()
-            step = {k: float(v.detach()) for k, v in terms.items()}
-            if cfg.uses_gan:
-                step["discriminator"] = self._discriminator_step(y, out["range_pred"])
+            step, range_pred = self._step("transfer", x, y, self._labels(batch))
+            if self.config.loss.uses_gan:
+                step["discriminator"] = self._discriminator_step(y, range_pred)
             steps.append(step)
-            advance(len(batch))
+            advance(len(batch) * self.ranks.world_size)
         return steps
 
     # ------------------------------------------------------------------ stage 2
@@ -176,11 +208,26 @@ class Trainer:
             hard_negative_candidates(self.sampler, desc_image, desc_range, pool)
         )
 
+    def _in_batch_anchors(self, anchors: np.ndarray) -> np.ndarray:
+        """The second half of a batch replaced by hard negatives of the first half (those
+        that can be anchors), so that in-batch negatives include mined ones."""
+        hard = self.sampler.hard_negatives
+        if hard is None:
+            return anchors
+        anchors = anchors.copy()
+        half = (len(anchors) + 1) // 2
+        for k, a in enumerate(anchors[: len(anchors) - half]):
+            ok = hard[a][np.isin(hard[a], self.sampler.anchors)]
+            if len(ok):
+                anchors[half + k] = self.rng.choice(ok)
+        return anchors
+
     def descriptor_epoch(self, advance) -> list[dict[str, float]]:
         """L_Joint on tuples S = [S_a, {S_rot}, {S_pos}, {S_neg}] in both domains."""
-        cfg, opt, steps = self.config.loss, self.optimizers["descriptor"], []
-        stage = self.config.descriptor_stage
-        for anchors in self._epoch_batches(self.sampler.anchors, stage):
+        steps, in_batch = [], self.config.tuples.negatives == "in_batch"
+        for anchors in self._epoch_batches(self.sampler.anchors, self.config.descriptor_stage):
+            if in_batch:
+                anchors = self._in_batch_anchors(anchors)
             t = self.sampler.sample(anchors, self.rng)
             B = len(anchors)
             R, P, N = (p[0].shape[1] for p in (t.rotated, t.positives, t.negatives))
@@ -188,37 +235,19 @@ class Trainer:
             sample = np.concatenate([p[0].reshape(-1) for p in parts])
             rotation = np.concatenate([p[1].reshape(-1) for p in parts])
             x, y = self._images(sample, rotation), self._ranges(sample, rotation)
-            terms: dict[str, torch.Tensor] = {}
-            transfer_total = None
-            if self.model.has_transfer:
-                out = self.model.transfer_forward(x[:B], y[:B])
-                t_terms = transfer_loss(out, x[:B], y[:B], self._labels(anchors), cfg)
-                transfer_total = t_terms.pop("total")
-                terms.update(t_terms)
-                # describe_images(x) = head(y_hat): reuse the anchors' y_hat
-                desc_x = torch.cat([self.model.head(out["range_pred"]),
-                                    self.model.describe_images(x[B:])])  # fmt: skip
-            else:
-                desc_x = self.model.describe_images(x)
-            desc_y = self.model.describe_ranges(y)
-            xa, xr, xp, xn = _split(desc_x, B, R, P, N)
-            ya, yr, yp, yn = _split(desc_y, B, R, P, N)
-            terms["view"] = view_loss(xa, xr, xp, xn, cfg.margin_rot, cfg.margin_pos) + view_loss(
-                ya, yr, yp, yn, cfg.margin_rot, cfg.margin_pos
+            mask = noise = None
+            if in_batch:  # candidates: the batch's anchors, then its positives
+                cand = np.concatenate([anchors, t.positives[0].reshape(-1)])
+                allowed = self.sampler.is_negative(anchors[:, None], cand[None, :])
+                mask = torch.from_numpy(allowed).to(self.device)
+                noise = torch.from_numpy(self.rng.uniform(size=allowed.shape)).to(self.device)
+            step, range_pred = self._step(
+                "descriptor", x, y, self._labels(anchors), (B, R, P, N), mask, noise
             )
-            terms["domain"] = domain_loss(xa, ya, yp, yn, cfg.margin_domain_same,
-                                          cfg.margin_domain_pos)  # fmt: skip
-            total = joint_loss(transfer_total, terms["domain"], terms["view"], cfg)
-            opt.zero_grad(set_to_none=True)
-            total.backward()
-            opt.step()
-            step = {k: float(v.detach()) for k, v in terms.items()} | {
-                "total": float(total.detach())
-            }
-            if self.model.has_transfer and cfg.uses_gan:
-                step["discriminator"] = self._discriminator_step(y[:B], out["range_pred"])
+            if range_pred is not None and self.config.loss.uses_gan:
+                step["discriminator"] = self._discriminator_step(y[:B], range_pred)
             steps.append(step)
-            advance(len(anchors))
+            advance(len(anchors) * self.ranks.world_size)
         return steps
 
     # ------------------------------------------------------------------ state
@@ -240,17 +269,15 @@ class Trainer:
         self.model.load_state_dict(state["model"])
         for k, o in self.optimizers.items():
             o.load_state_dict(state["optimizers"][k])
-        self.rng.bit_generator.state = json.loads(state["numpy_rng"])
+        run = RunState(dict(state["epochs_done"]), json.loads(state["history"]),
+                       float(state["train_seconds"]))  # fmt: skip
+        if self.ranks.rank == 0:
+            self.rng.bit_generator.state = json.loads(state["numpy_rng"])
+        else:  # the state holds rank 0's generator: the others start a fresh stream
+            self.rng = np.random.default_rng([self.config.seed, self.ranks.rank,
+                                              sum(run.epochs_done.values())])  # fmt: skip
         torch.set_rng_state(state["torch_rng"])
-        return RunState(dict(state["epochs_done"]), json.loads(state["history"]),
-                        float(state["train_seconds"]))  # fmt: skip
-
-
-def _split(desc: torch.Tensor, B: int, R: int, P: int, N: int):
-    """``[B (1 + R + P + N) x D]`` -> anchor ``[B x D]``, ``[B x R|P|N x D]`` (None if empty)."""
-    D = desc.shape[1]
-    a, r, p, n = torch.split(desc, [B, B * R, B * P, B * N])
-    return (a, *(t.reshape(B, -1, D) if t.numel() else None for t in (r, p)), n.reshape(B, N, D))
+        return run
 
 
 def _save_state(path: Path, state: dict) -> None:
@@ -275,43 +302,68 @@ def _load_state(path: Path, config_json: str) -> dict | None:
     return state
 
 
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
 def train(
-    dataset_dir: Path,
+    data: Path | list[Path],
     config: TrainConfig,
     out_ckpt: Path,
     progress: Progress | None = None,
     resume: bool = True,
+    init_ckpt: Path | None = None,
 ) -> Path:
-    """Train ``config.model`` on the train traversals of ``dataset_dir``; write ``out_ckpt``.
+    """Train ``config.model`` on ``data``; write ``out_ckpt``.
+
+    Args:
+        data: a dataset folder (its train traversals), a world ``.npz``, a folder of them,
+            or a list of these (concatenated, one ``world_index`` each: ``worlds.py``).
+        init_ckpt: start from this checkpoint's weights (same model config): fine-tuning.
 
     Also writes, next to it: ``<out_ckpt>.state`` (resumable run state),
     ``<stem>_config.yaml`` (the resolved config), ``<stem>_loss.png`` (loss curves) and
-    the training-sample cache ``samples_<dataset>.npz``. Returns ``out_ckpt``.
+    the training-sample cache ``samples_<dataset>.npz`` of each dataset folder. Under
+    torchrun (``distributed.py``) rank 0 alone writes them. Returns ``out_ckpt``.
     """
-    progress = progress or NoProgress()
     out_ckpt = Path(out_ckpt)
+    sources = [Path(d) for d in (data if isinstance(data, (list, tuple)) else [data])]
     torch.set_num_threads(config.threads)
     from ..models.factory import resolve_device
 
-    device = resolve_device(config.device)
-    dataset = Dataset.open(dataset_dir)
+    ranks, device_name = setup(config.device)
+    progress = (progress or NoProgress()) if ranks.is_main else NoProgress()
+    device = resolve_device(device_name)
     if config.model.height != config.model.width:
         raise ConfigError(
             f"model inputs are square, got {config.model.height}x{config.model.width}"
         )
-    samples_key = cache_key(dataset, config.data, config.model.height)
-    samples = load_training_samples(dataset, config.data, samples_cache_path(out_ckpt, dataset),
-                                    config.model.height, progress)  # fmt: skip
-    trainer = Trainer(config, samples, device)
+
+    def load_dataset(root: Path) -> tuple[TrainingSamples, str]:
+        dataset = Dataset.open(root)
+        key = cache_key(dataset, config.data, config.model.height)
+        cache = samples_cache_path(out_ckpt, dataset)
+        return load_training_samples(dataset, config.data, cache, config.model.height,
+                                     progress), key  # fmt: skip
+
+    if not ranks.is_main:
+        ranks.barrier()  # rank 0 builds the sample caches first
+    samples, samples_key, world_meta = gather_samples(sources, load_dataset)
+    if ranks.is_main:
+        ranks.barrier()
+    trainer = Trainer(config, samples, device, ranks, init_ckpt)
     # The state belongs to this config and these training samples (wherever the dataset lives).
     identity = config.model_dump(mode="json", exclude={"device", "threads", "checkpoint_every"})
-    config_json = json.dumps([identity, samples_key], sort_keys=True)
+    init_key = None if init_ckpt is None else _file_digest(init_ckpt)
+    config_json = json.dumps([identity, samples_key] + ([init_key] if init_key else []),
+                             sort_keys=True)  # fmt: skip
     state_file = state_path(out_ckpt)
     state = _load_state(state_file, config_json) if resume else None
     run = trainer.load_state_dict(state) if state is not None else RunState()
-    if state is not None:
+    if state is not None and ranks.is_main:
         logger.info("resuming from %s (epochs done: %s)", state_file, run.epochs_done)
-    save_config(config, out_ckpt.with_name(out_ckpt.stem + "_config.yaml"))
+    if ranks.is_main:
+        save_config(config, out_ckpt.with_name(out_ckpt.stem + "_config.yaml"))
 
     epochs = {"transfer": config.transfer_stage.epochs if trainer.model.has_transfer else 0,
               "descriptor": config.descriptor_stage.epochs}  # fmt: skip
@@ -325,7 +377,7 @@ def train(
                 advance = progress.task(f"transfer epoch {epoch + 1}/{epochs[stage]}", n)
                 steps = trainer.transfer_epoch(advance)
             else:
-                if epoch == 0:
+                if epoch == 0 and not trainer.initialized:
                     init_netvlad_clusters(trainer.model, samples, device, config.seed)
                 elif config.tuples.mining == "hard":
                     trainer.mine_hard_negatives()
@@ -335,23 +387,29 @@ def train(
             run.train_seconds += time.perf_counter() - t0
             run.history.append({"stage": stage, "epoch": epoch, "losses": epoch_means(steps)})
             run.epochs_done[stage] = epoch + 1
-            logger.info("%s epoch %d: %s", stage, epoch + 1, run.history[-1]["losses"])
             last = epoch + 1 == epochs[stage]
-            if last or (epoch + 1) % config.checkpoint_every == 0:
-                _save_state(state_file, trainer.state_dict(run, config_json))
+            if ranks.is_main:
+                logger.info("%s epoch %d: %s", stage, epoch + 1, run.history[-1]["losses"])
+                if last or (epoch + 1) % config.checkpoint_every == 0:
+                    _save_state(state_file, trainer.state_dict(run, config_json))
 
-    plot_history(run.history, out_ckpt.with_name(out_ckpt.stem + "_loss.png"))
-    extra = {
-        "loss_config": config.loss.model_dump(mode="json"),
-        "condition_names": list(samples.condition_names),
-        "train_config_json": config.model_dump_json(),
-        "dataset": str(dataset.root),
-        "train_sequences": list(samples.sequence_names),
-        "n_samples": len(samples),
-        "epochs": dict(run.epochs_done),
-        "train_seconds": round(run.train_seconds, 1),
-        "history": run.history,
-    }
-    save_checkpoint(out_ckpt, trainer.model.eval(), trainer.model_config, extra)
-    logger.info("checkpoint written to %s (%.0f s of training)", out_ckpt, run.train_seconds)
+    if ranks.is_main:
+        plot_history(run.history, out_ckpt.with_name(out_ckpt.stem + "_loss.png"))
+        extra = {
+            "loss_config": config.loss.model_dump(mode="json"),
+            "condition_names": list(samples.condition_names),
+            "train_config_json": config.model_dump_json(),
+            "dataset": ", ".join(str(s) for s in sources),
+            "worlds": json.dumps(world_meta),
+            "init_ckpt": "" if init_ckpt is None else str(init_ckpt),
+            "world_size": ranks.world_size,
+            "train_sequences": list(samples.sequence_names),
+            "n_samples": len(samples),
+            "epochs": dict(run.epochs_done),
+            "train_seconds": round(run.train_seconds, 1),
+            "history": run.history,
+        }
+        save_checkpoint(out_ckpt, trainer.model.eval(), trainer.model_config, extra)
+        logger.info("checkpoint written to %s (%.0f s of training)", out_ckpt, run.train_seconds)
+    teardown(ranks)
     return out_ckpt

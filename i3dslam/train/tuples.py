@@ -16,15 +16,19 @@ holds
   axis (the rotation ``roll_equirect`` applies to the image), costs one projection instead
   of one per rotation, and matches ``yaw_rotated`` for a level camera.
 
-plus its position, traversal, frame and condition label (index into the sorted condition
-names of the train traversals). Decoding the full-resolution frames is the expensive part;
+plus its position, traversal, frame, condition label (index into the sorted condition
+names of the train traversals) and world (``world_index``: 0 for a dataset's own samples;
+samples of several procedural worlds are concatenated by ``train/worlds.py``, each world's
+positions in its own frame). Decoding the full-resolution frames is the expensive part;
 it is done once per dataset and settings, with a progress bar.
 
 A *tuple* ``S = [S_a, {S_rot}, {S_pos}, {S_neg}]`` (``TupleSampler``) picks, for an anchor
 sample at a random rotation, ``n_rot`` other rotations of it, ``n_pos`` positives (samples
-of *other* traversals, i.e. other conditions, within ``d_pos_m``) and ``n_neg`` negatives
-(samples farther than ``d_neg_m``), each at a random rotation; the same indices give the
-tuple in both domains (images and range projections).
+of *other* traversals of the same world, i.e. other conditions, within ``d_pos_m``) and
+``n_neg`` negatives (samples of the same world farther than ``d_neg_m``, or of any other
+world), each at a random rotation (positions of different worlds are never compared); the
+same indices give the tuple in both domains (images and range projections). The sampler
+lives in ``train/sampler.py``.
 """
 
 from __future__ import annotations
@@ -38,7 +42,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..dataset import Dataset
 from ..errors import DataError
@@ -58,8 +61,9 @@ class TrainingSamples:
     """Cached inputs of ``S`` samples at ``R`` rotations (see the module docstring).
 
     images ``[S, R, 3, H, W]`` uint8; ranges ``[S, R, 1, H, W]`` float16 in [0, 1];
-    positions_xyz ``[S, 3]``; sequence_index, frame_index, condition ``[S]`` int64;
-    sequence_names, condition_names: lists; rotations_deg ``[R]``.
+    positions_xyz ``[S, 3]`` (each in its world's frame); sequence_index, frame_index,
+    condition, world_index ``[S]`` int64; sequence_names, condition_names, world_names:
+    lists; rotations_deg ``[R]``. ``world_index`` None: all of world 0.
     """
 
     images: np.ndarray
@@ -71,6 +75,15 @@ class TrainingSamples:
     sequence_names: list[str]
     condition_names: list[str]
     rotations_deg: np.ndarray
+    world_index: np.ndarray | None = None
+    world_names: list[str] | None = None
+
+    def __post_init__(self) -> None:
+        if self.world_index is None:
+            self.world_index = np.zeros(len(self.positions_xyz), np.int64)
+        if self.world_names is None:
+            n_worlds = int(self.world_index.max(initial=0)) + 1
+            self.world_names = [f"world{k}" for k in range(n_worlds)]
 
     def __len__(self) -> int:
         return len(self.positions_xyz)
@@ -96,7 +109,9 @@ class TrainingSamples:
         np.savez(tmp, key=np.array(key), names=np.array(names), images=self.images,
                  ranges=self.ranges, positions_xyz=self.positions_xyz,
                  sequence_index=self.sequence_index, frame_index=self.frame_index,
-                 condition=self.condition, rotations_deg=self.rotations_deg)  # fmt: skip
+                 condition=self.condition, rotations_deg=self.rotations_deg,
+                 world_index=self.world_index,
+                 world_names=np.array(json.dumps(self.world_names)))  # fmt: skip
         tmp.replace(path)
         return path
 
@@ -110,15 +125,23 @@ class TrainingSamples:
                 if str(f["key"]) != key:
                     logger.info("%s: made with other settings, rebuilding", path)
                     return None
-                names = json.loads(str(f["names"]))
-                return TrainingSamples(
-                    f["images"], f["ranges"], f["positions_xyz"], f["sequence_index"],
-                    f["frame_index"], f["condition"], names["sequences"], names["conditions"],
-                    f["rotations_deg"],
-                )  # fmt: skip
+                return samples_from_arrays(f)
         except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
             logger.warning("%s: unreadable sample cache (%s), rebuilding", path, exc)
             return None
+
+
+def samples_from_arrays(f) -> TrainingSamples:
+    """``TrainingSamples`` of an opened ``.npz`` of ``TrainingSamples.save``'s arrays (caches
+    written before ``world_index`` existed: all world 0)."""
+    names = json.loads(str(f["names"]))
+    world = f["world_index"] if "world_index" in f else None
+    world_names = json.loads(str(f["world_names"])) if "world_names" in f else None
+    return TrainingSamples(
+        f["images"], f["ranges"], f["positions_xyz"], f["sequence_index"], f["frame_index"],
+        f["condition"], names["sequences"], names["conditions"], f["rotations_deg"], world,
+        world_names,
+    )  # fmt: skip
 
 
 def cache_key(dataset: Dataset, config: DataConfig, size: int) -> str:
@@ -246,102 +269,3 @@ def load_training_samples(
     shutil.rmtree(parts_dir, ignore_errors=True)
     logger.info("cached %d training samples at %s", len(samples), cache_path)
     return samples
-
-
-# --------------------------------------------------------------------------- tuples
-
-
-@dataclass
-class TupleIndices:
-    """Sample and rotation indices of a batch of tuples: anchor ``[B]``, rotated ``[B, R]``,
-    positives ``[B, P]`` and negatives ``[B, N]``, each as ``(sample, rotation)`` arrays."""
-
-    anchor: tuple[np.ndarray, np.ndarray]
-    rotated: tuple[np.ndarray, np.ndarray]
-    positives: tuple[np.ndarray, np.ndarray]
-    negatives: tuple[np.ndarray, np.ndarray]
-
-
-class TupleSampler:
-    """Draws tuples from ``TrainingSamples``; anchors are the samples with enough of both."""
-
-    def __init__(
-        self,
-        samples: TrainingSamples,
-        d_pos_m: float,
-        d_neg_m: float,
-        n_rot: int = 1,
-        n_pos: int = 1,
-        n_neg: int = 2,
-    ) -> None:
-        self.samples = samples
-        self.n_rot, self.n_pos, self.n_neg = n_rot, n_pos, n_neg
-        xyz = samples.positions_xyz
-        tree = cKDTree(xyz)
-        near = tree.query_ball_point(xyz, d_pos_m)
-        not_far = tree.query_ball_point(xyz, d_neg_m)
-        seq = samples.sequence_index
-        self.positives = [np.asarray([j for j in js if seq[j] != seq[i]], np.int64)
-                          for i, js in enumerate(near)]  # fmt: skip
-        everyone = np.arange(len(samples))
-        self.negatives = [np.setdiff1d(everyone, js) for js in not_far]
-        ok = [i for i in range(len(samples))
-              if len(self.negatives[i]) and (n_pos == 0 or len(self.positives[i]))]  # fmt: skip
-        self.anchors = np.asarray(ok, np.int64)
-        if not len(self.anchors):
-            raise DataError(
-                f"no training tuples: no sample has a positive of another traversal within "
-                f"{d_pos_m} m and a negative beyond {d_neg_m} m (dataset too small?)"
-            )
-        self.hard_negatives: list[np.ndarray] | None = None
-
-    def set_hard_negatives(self, hard: list[np.ndarray] | None) -> None:
-        """Per sample, negatives ordered hardest first (from ``hard_negative_candidates``)."""
-        self.hard_negatives = hard
-
-    def sample(self, anchors: np.ndarray, rng: np.random.Generator) -> TupleIndices:
-        B, R = len(anchors), self.samples.n_rotations
-        rot_a = rng.integers(0, R, B)
-        # Other rotations of the anchor: distinct offsets from the anchor's rotation.
-        n_rot = min(self.n_rot, R - 1)
-        offsets = np.zeros((B, n_rot), np.int64)
-        for b in range(B if n_rot else 0):
-            offsets[b] = rng.choice(np.arange(1, R), n_rot, replace=False)
-        rot_r = (rot_a[:, None] + offsets) % R
-        pos = np.stack([rng.choice(self.positives[a], self.n_pos) for a in anchors]) \
-            if self.n_pos else np.zeros((B, 0), np.int64)  # fmt: skip
-        neg = np.stack([self._negatives(a, rng) for a in anchors])
-        return TupleIndices(
-            (anchors, rot_a),
-            (np.repeat(anchors[:, None], rot_r.shape[1], 1), rot_r),
-            (pos, rng.integers(0, R, pos.shape)),
-            (neg, rng.integers(0, R, neg.shape)),
-        )
-
-    def _negatives(self, a: int, rng: np.random.Generator) -> np.ndarray:
-        if self.hard_negatives is None:
-            return rng.choice(self.negatives[a], self.n_neg)
-        n_hard = (self.n_neg + 1) // 2  # the rest stay random: hard-only mining collapses
-        hard = rng.choice(self.hard_negatives[a], n_hard)
-        return np.concatenate([hard, rng.choice(self.negatives[a], self.n_neg - n_hard)])
-
-
-def hard_negative_candidates(
-    sampler: TupleSampler, desc_image: np.ndarray, desc_range: np.ndarray, pool: int
-) -> list[np.ndarray]:
-    """Per sample, its ``pool`` negatives whose range descriptors are nearest to the sample's
-    image descriptor (the confusions that cross-domain retrieval would make).
-
-    Args:
-        desc_image, desc_range: ``[S, D]`` descriptors of all samples (rotation 0).
-    """
-    sims = desc_image @ desc_range.T  # [S, S]
-    out = []
-    for i, negs in enumerate(sampler.negatives):
-        if not len(negs):
-            out.append(negs)
-            continue
-        k = min(pool, len(negs))
-        order = np.argpartition(-sims[i, negs], k - 1)[:k]
-        out.append(negs[order])
-    return out
