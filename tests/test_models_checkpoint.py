@@ -60,3 +60,36 @@ def test_foreign_and_mismatched_checkpoints(tmp_path):
     torch.save({**payload, "config_json": '{"name": "nope"}'}, tmp_path / "badconfig.pt")
     with pytest.raises(ModelError, match="config"):
         load_checkpoint(tmp_path / "badconfig.pt")
+
+
+# Descriptors of the shipped checkpoints on seeded random inputs, first 4 entries of each
+# (computed before the range scale joined ModelConfig and the spherical layers changed path).
+SHIPPED_DESCRIPTORS = {
+    "i3dloc": ([[-0.03043, -0.01598, 0.03608, 0.02409], [-0.01348, -0.06141, -0.03989, -0.08386]],
+               [[0.00122, -0.05512, 0.00302, -0.03887], [0.08004, -0.04853, -0.11549, -0.05105]]),
+    "netvlad": ([[-0.03592, -0.04463, -0.00114, 0.09542], [-0.05662, -0.04119, 0.00053, 0.04347]],
+                [[0.01684, 0.01558, -0.02659, 0.03094], [0.02703, 0.00698, -0.02364, 0.0375]]),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("method", sorted(SHIPPED_DESCRIPTORS))
+def test_shipped_checkpoints_load_and_give_the_same_descriptors(method):
+    from i3dslam.models.checkpoint import shipped_checkpoint
+
+    torch.set_num_threads(1)
+    model, config, _ = load_checkpoint(shipped_checkpoint(method))
+    assert config.range_scale_m == 30.0 and model.range_scale_m == 30.0  # the old default
+    g = torch.Generator().manual_seed(0)
+    x, y = torch.rand(2, 3, 64, 64, generator=g), torch.rand(2, 1, 64, 64, generator=g)
+    with torch.inference_mode():
+        dx, dy = model.describe_images(x), model.describe_ranges(y)
+    want_x, want_y = (torch.tensor(w) for w in SHIPPED_DESCRIPTORS[method])
+    assert torch.allclose(dx[:, :4], want_x, atol=2e-5)
+    assert torch.allclose(dy[:, :4], want_y, atol=2e-5)
+
+
+def test_range_scale_is_saved_in_the_checkpoint(tmp_path):
+    config = tiny_model_config().model_copy(update={"range_scale_m": 50.0})
+    path = save_checkpoint(tmp_path / "m.pt", get_model(config), config)
+    model, loaded, _ = load_checkpoint(path)
+    assert loaded.range_scale_m == 50.0 and model.range_scale_m == 50.0

@@ -1,0 +1,46 @@
+"""--init: a run starts from a checkpoint's weights; a checkpoint that does not fit is refused."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from i3dslam.errors import ConfigError
+from i3dslam.models import get_model, save_checkpoint
+from i3dslam.train import load_train_config
+from i3dslam.train.trainer import Trainer, fit_model_config
+from i3dslam.train.worlds import synthetic_world
+
+
+def test_init_loads_the_checkpoint_weights(tmp_path):
+    config = load_train_config("tiny")
+    samples = synthetic_world(24, 4, seed=3)
+    model_config = fit_model_config(config.model, len(samples.condition_names))
+    torch.manual_seed(123)
+    source = get_model(model_config)
+    ckpt = save_checkpoint(tmp_path / "src.pt", source, model_config)
+    trainer = Trainer(config, samples, torch.device("cpu"), init_ckpt=ckpt)
+    assert trainer.initialized
+    for (k, a), b in zip(source.state_dict().items(), trainer.model.state_dict().values()):
+        assert torch.equal(a, b), k
+    fresh = Trainer(config, samples, torch.device("cpu"))
+    assert not torch.equal(fresh.model.head.convs[0].weight, source.head.convs[0].weight)
+
+
+def test_init_keeps_all_but_the_condition_classifier_of_another_site(tmp_path):
+    config = load_train_config("tiny")
+    other = fit_model_config(config.model, 7)  # trained on 7 conditions, 4 here
+    source = get_model(other)
+    ckpt = save_checkpoint(tmp_path / "src.pt", source, other)
+    trainer = Trainer(config, synthetic_world(24, 4, seed=3), torch.device("cpu"), init_ckpt=ckpt)
+    assert torch.equal(trainer.model.head.convs[1].weight, source.head.convs[1].weight)
+    assert trainer.model.transfer.condition_head.out_features == 4
+
+
+def test_init_from_another_architecture_is_one_clear_error(tmp_path):
+    config = load_train_config("tiny")
+    other = config.model.model_copy(update={"spherical": config.model.spherical.model_copy(
+        update={"channels": (4, 4)})})  # fmt: skip
+    ckpt = save_checkpoint(tmp_path / "src.pt", get_model(other), other)
+    with pytest.raises(ConfigError, match=r"src.pt: --init checkpoint does not fit .*spherical"):
+        Trainer(config, synthetic_world(24, 4, seed=3), torch.device("cpu"), init_ckpt=ckpt)
