@@ -8,6 +8,7 @@ larger batch (ms per image = time per call / batch). Prints a markdown table and
 JSON. Issue target: <= 5 ms per image on the 2-core CPU.
 
     .venv/bin/python eval/bench_descriptor.py --out runs/bench_descriptor
+    .venv/bin/python eval/bench_descriptor.py --config i3dloc_general   # a preset's model
 """
 
 from __future__ import annotations
@@ -54,12 +55,19 @@ def main() -> None:
     parser.add_argument("--min-time-s", type=float, default=1.0, help="per measurement")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", type=Path, default=None, help="folder for bench_descriptor.json")
+    parser.add_argument(
+        "--config", default=None, help="time this train preset's model (default: the shipped one)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 
     # the shipped checkpoint's architecture (local-contrast input normalization included)
     shipped = ModelConfig(name="i3dloc", transfer=TransferConfig(input_norm="local_contrast"))
+    if args.config is not None:
+        from i3dslam.train import load_train_config
+
+        shipped = load_train_config(args.config).model
     ours = get_model(shipped, device=args.device).eval()
     vgg = get_model(
         ModelConfig(name="netvlad", cnn=CNNConfig(backbone="vgg16")), device=args.device

@@ -11,6 +11,11 @@ markdown table and writes JSON.
 
     .venv/bin/python eval/bench_train.py --config i3dloc_small --out runs/bench_train
     .venv/bin/python eval/bench_train.py --config i3dloc_general --out runs/bench_train_general
+    .venv/bin/python eval/bench_train.py --recall CKPT --recall-data /work/data/general/val
+
+``--recall`` skips the timing and prints the sample-level recall of a checkpoint on world
+files instead (``i3dslam/train/validate.py``: first traversal's ranges as the map, the other
+traversals' images as queries).
 """
 
 from __future__ import annotations
@@ -89,6 +94,25 @@ def loading_rate(trainer: Trainer, steps: int) -> float:
     return 1e3 * timed(load) / steps
 
 
+def recall_main(args) -> None:
+    from i3dslam.models import load_checkpoint
+    from i3dslam.train.validate import sample_recall
+    from i3dslam.train.worlds import gather_samples
+
+    torch.set_num_threads(args.threads or 1)
+    model, _, _ = load_checkpoint(args.recall)
+    samples, _, _ = gather_samples(args.recall_data, load_dataset=None)
+    result = sample_recall(model, samples, args.radius_m)
+    print(f"\nSample recall within {args.radius_m} m, {args.recall}\n")
+    print("| world | map | queries | recall@1 | recall@1% |\n|---|---:|---:|---:|---:|")
+    for name, r in result.items():
+        print(f"| {name} | {r.get('map', '')} | {r.get('queries', '')} | "
+              f"{100 * r['recall@1']:.1f} % | {100 * r['recall@1%']:.1f} % |")  # fmt: skip
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "recall_samples.json").write_text(json.dumps(result, indent=2))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="i3dloc_small", help="train preset or YAML")
@@ -99,7 +123,12 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None, help="default: the config's")
     parser.add_argument("--profile", action="store_true", help="torch.profiler tables")
     parser.add_argument("--out", type=Path, default=None, help="folder for bench_train.json")
+    parser.add_argument("--recall", type=Path, default=None, help="checkpoint to evaluate")
+    parser.add_argument("--recall-data", type=Path, nargs="+", default=[], help="world files")
+    parser.add_argument("--radius-m", type=float, default=5.0, help="recall radius")
     args = parser.parse_args()
+    if args.recall is not None:
+        return recall_main(args)
     config = load_train_config(args.config)
     torch.set_num_threads(args.threads or config.threads)
     size = config.model.height

@@ -68,3 +68,28 @@ def test_clear_errors(tiny_campus, ckpt, tmp_path, monkeypatch):
     )
     assert "unknown method 'vgg'" in run("recall", "--data", str(tiny_campus), "--method", "vgg",
                                          "--out", out)  # fmt: skip
+
+
+def test_train_on_world_files_and_init_errors(tmp_path):
+    from i3dslam.models import load_checkpoint
+    from i3dslam.train.worlds import synthetic_world
+
+    worlds = [synthetic_world(24, 4, seed=s).save(tmp_path / f"w{s}.npz", "k") for s in (1, 2)]
+    config = yaml.safe_load((CONFIG_DIR / "train" / "tiny.yaml").read_text())
+    config["transfer_stage"] |= {"epochs": 1, "samples_per_epoch": 8}
+    config["descriptor_stage"] |= {"epochs": 1, "samples_per_epoch": 8}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    args = ["train", "--config", str(tmp_path / "c.yaml"), "--data", str(worlds[0]),
+            "--data", str(worlds[1])]  # fmt: skip
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "m.pt")])
+    assert result.exit_code == 0, result.output
+    _, _, extra = load_checkpoint(tmp_path / "m.pt")
+    assert extra["n_samples"] == 48 and len(json.loads(extra["worlds"])) == 2
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "f.pt"), "--init",
+                                 str(tmp_path / "none.pt")])  # fmt: skip
+    assert result.exit_code == 1 and "checkpoint not found" in result.output, result.output
+    result = runner.invoke(app, ["train", "--config", "i3dloc_general", "--data", str(worlds[0]),
+                                 "--out", str(tmp_path / "g.pt"), "--init",
+                                 str(tmp_path / "m.pt")])  # fmt: skip
+    assert result.exit_code == 1 and "does not fit the train config's model" in result.output
+    assert "Traceback" not in result.output

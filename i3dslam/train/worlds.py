@@ -39,6 +39,8 @@ def is_dataset_folder(path: Path) -> bool:
 
 def world_files(path: Path) -> list[Path]:
     """The world ``.npz`` files that ``path`` names (itself, or those of its folder)."""
+    if not path.exists():
+        raise DataError(f"{path}: dataset folder not found")
     if path.is_file() and path.suffix == ".npz":
         return [path]
     if path.is_dir():
@@ -153,6 +155,8 @@ def gather_samples(
     if len(set(names)) < len(names):
         raise DataError(f"the same world appears twice in --data: {sorted(names)}")
     samples = parts[0] if len(parts) == 1 else concat_samples(parts, names)
+    if len(parts) == 1 and not is_dataset_folder(Path(sources[0])):
+        samples.world_names = names
     if len(parts) > 1:
         logger.info("%d training samples from %d worlds", len(samples), len(parts))
     key = hashlib.sha256("|".join(keys).encode()).hexdigest()[:16] if len(keys) > 1 else keys[0]

@@ -1,0 +1,31 @@
+# Fine-tuning a general model on a user's site: i3dslam train --init CKPT --data MYSITE
+# --config finetune. Short, low learning rates; the model block must be the checkpoint's
+# (here: i3dloc_general's), only the condition classifier may differ in size.
+model:
+  name: i3dloc
+  range_scale_m: 30.0  # range inputs are range / this (must be the checkpoint's)
+  transfer:
+    input_norm: local_contrast  # as i3dloc_general
+    channels: [8, 16]  # as i3dloc_general
+    code_channels: 8  # as i3dloc_general
+    decoder_channels: [8, 8]  # as i3dloc_general
+    disc_channels: [8, 16]  # as i3dloc_general
+  spherical:
+    channels: [8, 16, 32]  # as i3dloc_general
+    lmax: [16, 8, 8]  # as i3dloc_general
+    grids: [[16, 32], [16, 32], [16, 32]]  # as i3dloc_general
+loss:
+  transfer_terms: recon_gan  # as i3dloc_general
+  weight_recon_range: 5.0  # as i3dloc_general
+  weight_gan: 0.02  # as i3dloc_general
+data:
+  sample_spacing_m: 1.0  # one sample per metre of each train traversal of the site
+  rotation_step_deg: 30  # 12 cached yaw rotations per sample
+  d_pos_m: 5.0  # positives: other traversals within this
+  d_neg_m: 20.0  # negatives: beyond this
+tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10, negatives: in_batch}  # as general
+transfer_stage: {epochs: 1, samples_per_epoch: 600, batch_size: 16, lr: 0.0005}  # short stage 1
+descriptor_stage: {epochs: 4, batch_size: 16, lr: 0.0002}  # a few epochs at 0.4x the lr
+augment: {enabled: true, relight_probability: 0.8}  # as i3dloc_general
+seed: 0  # tuples and augmentation
+threads: 1  # torch CPU threads per process
