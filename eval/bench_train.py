@@ -41,8 +41,9 @@ def timed(fn) -> float:
     return time.perf_counter() - t0
 
 
-def stage_rates(trainer: Trainer, steps: int, profile: bool) -> dict:
-    """Samples/s of each stage over ``steps`` batches (after one warm-up batch)."""
+def stage_rates(trainer: Trainer, steps: int, profile: bool, repeats: int = 1) -> dict:
+    """Samples/s of each stage over ``steps`` batches (after one warm-up batch); the best of
+    ``repeats`` timings (the timeit convention: on a shared CPU the least disturbed one)."""
     cfg = trainer.config
     out: dict = {}
     stages = {"transfer": cfg.transfer_stage, "descriptor": cfg.descriptor_stage}
@@ -72,7 +73,7 @@ def stage_rates(trainer: Trainer, steps: int, profile: bool) -> dict:
                 sort_by="self_cpu_time_total", row_limit=15
             )
         else:
-            seconds = timed(lambda: epoch(lambda n=1: None))
+            seconds = min(timed(lambda: epoch(lambda n=1: None)) for _ in range(repeats))
         out[f"{name}_samples_per_s"] = steps * stage.batch_size / seconds
         out[f"{name}_ms_per_step"] = 1e3 * seconds / steps
         trainer.config = cfg
@@ -121,6 +122,7 @@ def main() -> None:
     parser.add_argument("--samples-file", type=Path, default=None, help="a samples .npz")
     parser.add_argument("--steps", type=int, default=10, help="timed batches per stage")
     parser.add_argument("--threads", type=int, default=None, help="default: the config's")
+    parser.add_argument("--repeats", type=int, default=1, help="best of this many timings")
     parser.add_argument("--profile", action="store_true", help="torch.profiler tables")
     parser.add_argument("--out", type=Path, default=None, help="folder for bench_train.json")
     parser.add_argument("--recall", type=Path, default=None, help="checkpoint to evaluate")
@@ -142,7 +144,7 @@ def main() -> None:
               "load_avg_1min": os.getloadavg()[0], "torch": torch.__version__}  # fmt: skip
     result["mining_s"] = timed(trainer.mine_hard_negatives)
     result["loading_ms_per_descriptor_step"] = loading_rate(trainer, args.steps)
-    result |= stage_rates(trainer, args.steps, args.profile)
+    result |= stage_rates(trainer, args.steps, args.profile, args.repeats)
     d = config.descriptor_stage
     n2 = d.samples_per_epoch or len(trainer.sampler.anchors)
     t = config.transfer_stage

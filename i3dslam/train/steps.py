@@ -6,7 +6,7 @@ step's whole forward, up to its scalar loss, lives in one ``forward`` here:
     TransferStep(x, y, labels)           -> L_Transfer                       (stage 1)
     JointStep(x, y, labels, counts, ...) -> L_Joint = L_Transfer + L_Domain + L_View (stage 2)
 
-Both also return the detached loss terms and the range predictions y_hat of their anchors,
+p_theta2(y) is encoded only when L_M needs it. Both also return the detached loss terms and the range predictions y_hat of their anchors,
 on which the discriminator D_beta is stepped separately (its own optimizer and wrapper).
 
 ``JointStep`` takes tuples in the order ``[anchors B, rotated B*R, positives B*P,
@@ -34,7 +34,7 @@ class TransferStep(nn.Module):
     def forward(self, x: torch.Tensor, y: torch.Tensor, labels: torch.Tensor):
         """``x [B x 3 x H x W]``, ``y [B x 1 x H x W]``, labels ``[B]`` -> (total, terms,
         y_hat ``[B x 1 x H x W]`` detached)."""
-        out = self.model.transfer_forward(x, y)
+        out = self.model.transfer_forward(x, y if self.loss.uses_mi else None)
         terms = transfer_loss(out, x, y, labels, self.loss)
         total = terms.pop("total")
         return total, {k: v.detach() for k, v in terms.items()}, out["range_pred"].detach()
@@ -101,7 +101,7 @@ class JointStep(nn.Module):
         terms: dict[str, torch.Tensor] = {}
         transfer_total, range_pred = None, None
         if model.has_transfer:
-            out = model.transfer_forward(x[:B], y[:B])
+            out = model.transfer_forward(x[:B], y[:B] if cfg.uses_mi else None)
             t_terms = transfer_loss(out, x[:B], y[:B], labels, cfg)
             transfer_total = t_terms.pop("total")
             terms.update(t_terms)
@@ -119,6 +119,12 @@ class JointStep(nn.Module):
             cand_x, cand_y = cand_x[cand.to(x.device)], cand_y[cand.to(x.device)]
             idx, keep = choose_negatives(xa.detach(), cand_y.detach(), neg_mask, neg_noise,
                                          self.n_neg)  # fmt: skip
+            if not len(keep):  # no anchor of this batch has a negative in it: no tuple loss
+                zero = 0.0 * (desc_x.sum() + desc_y.sum())
+                terms |= {"view": zero, "domain": zero}
+                total = joint_loss(transfer_total, zero, zero, cfg)
+                detached = {k: v.detach() for k, v in terms.items()}
+                return total, detached, None if range_pred is None else range_pred.detach()
             xn, yn = cand_x[idx], cand_y[idx]
             xa, ya = xa[keep], ya[keep]
             xr, yr, xp, yp = (t[keep] if t is not None else None for t in (xr, yr, xp, yp))
