@@ -6,8 +6,9 @@ step's whole forward, up to its scalar loss, lives in one ``forward`` here:
     TransferStep(x, y, labels)           -> L_Transfer                       (stage 1)
     JointStep(x, y, labels, counts, ...) -> L_Joint = L_Transfer + L_Domain + L_View (stage 2)
 
-p_theta2(y) is encoded only when L_M needs it. Both also return the detached loss terms and the range predictions y_hat of their anchors,
-on which the discriminator D_beta is stepped separately (its own optimizer and wrapper).
+p_theta2(y) is encoded only when L_M needs it. Both also return the detached loss terms
+and the range predictions y_hat of their anchors, on which the discriminator D_beta is
+stepped separately (its own optimizer and wrapper).
 
 ``JointStep`` takes tuples in the order ``[anchors B, rotated B*R, positives B*P,
 negatives B*N]``. With ``in_batch`` negatives (``TupleConfig.negatives``) the tuples come
