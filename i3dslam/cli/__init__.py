@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 
-from . import data, demo, localize, models, vo  # noqa: F401  (registers the commands)
+from . import data, demo, localize, models, samples, vo  # noqa: F401  (registers the commands)
 from .common import app
 
 

@@ -240,6 +240,22 @@ _INDOOR = [
         noise_sigma=3.0,
         exposure=1.2,
     ),
+    Condition(
+        "indoor_evening",
+        "indoors in the evening: cool fluorescent ceiling lamps, dim dusk at the windows",
+        True,
+        sun_rgb=(0.0, 0.0, 0.0),
+        ambient_rgb=(0.12, 0.12, 0.15),
+        shadows=False,
+        ground_bounce_rgb=(0.05, 0.05, 0.06),
+        fog_visibility_m=float("inf"),
+        lamps_on=True,
+        lamp_rgb=(0.85, 0.92, 1.0),
+        lamp_intensity=4.0,
+        emissive_night=True,
+        noise_sigma=2.0,
+        exposure=1.0,
+    ),
 ]
 
 CONDITIONS: dict[str, Condition] = {c.name: c for c in _OUTDOOR + _INDOOR}

@@ -93,9 +93,14 @@ class _TriangleTable:
 
 
 def _triangle_table(
-    meshes: list[TriangleMesh], condition: Condition, atlas: TextureAtlas, width: int
+    meshes: list[TriangleMesh],
+    condition: Condition,
+    atlas: TextureAtlas,
+    width: int,
+    material_tint: np.ndarray | None = None,
 ) -> _TriangleTable:
-    """Shading attributes of all triangles of ``meshes`` in order (global triangle ids)."""
+    """Shading attributes of all triangles of ``meshes`` in order (global triangle ids);
+    ``material_tint`` ``[n_materials, 3]`` multiplies the albedo of each material."""
     verts = np.concatenate([m.vertices[m.triangles] for m in meshes]).astype(np.float64)
     mats = np.concatenate([m.material_ids for m in meshes]).astype(np.int64)
     objs = np.concatenate([m.object_ids for m in meshes]).astype(np.int64)
@@ -116,6 +121,8 @@ def _triangle_table(
         snowy[mat], emis_n[mat], emis_d[mat] = ms.takes_snow, ms.emissive_night, ms.emissive_day
         spec[mat], veg[mat] = ms.specular, ms.vegetation
     mats = np.clip(mats, 0, n_mat - 1)
+    if material_tint is not None:
+        albedo = albedo * np.asarray(material_tint, np.float64).reshape(n_mat, 3)
 
     r = [_hash_unit(objs, salt) for salt in range(6)]
     tint_amp = np.where(veg[mats] > 0, 0.25, 0.12)
@@ -171,7 +178,8 @@ class EquirectRenderer:
     storey. ``seed`` fixes textures, white balance, exposure drift and noise: the same
     inputs always give identical bytes. ``threads`` changes only speed: 0 casts rays on
     all cores and shades on two threads, 1 keeps a frame on one core (for several render
-    processes sharing the cores).
+    processes sharing the cores). ``material_tint`` ``[n_materials, 3]`` (a world's
+    ``World.material_tint``) multiplies material albedos; None keeps them as defined.
     """
 
     def __init__(
@@ -185,6 +193,7 @@ class EquirectRenderer:
         dynamic_mesh: TriangleMesh | None = None,
         floor_height_m: float = 0.0,
         threads: int = 0,
+        material_tint: np.ndarray | None = None,
     ) -> None:
         import open3d as o3d
 
@@ -203,7 +212,9 @@ class EquirectRenderer:
         for geom_id, off in offsets:
             self._tri_offsets[geom_id] = off
         self._atlas = _shared_atlas(seed)
-        self._table = _triangle_table(meshes, condition, self._atlas, width) if meshes else None
+        self._table = None
+        if meshes:
+            self._table = _triangle_table(meshes, condition, self._atlas, width, material_tint)
         self._bearings = _bearings_f32(width, height)
         self._primary = PrimaryRays(meshes, self._bearings, width, height) if meshes else None
         self._sun = sun_direction(condition).astype(np.float32)

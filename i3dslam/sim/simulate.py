@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import SimConfig, WorldName, save_config
+from ..config import LidarConfig, SimConfig, WorldName, save_config
 from ..dataset import CameraMeta, DatasetWriter, RigMeta, SequenceMeta, SequenceWriter
 from ..errors import ConfigError, DataError, SimulationError
 from ..geometry import Trajectory
@@ -63,11 +63,11 @@ def _prepare_output(out_dir: Path, overwrite: bool) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
 
 
-def build_map(
-    world: World, config: SimConfig, seed: int, writer: DatasetWriter, progress: Progress
-) -> Path:
-    """Mapping traversal with the LiDAR -> ``map/map.pcd`` and ``map/lidar_poses.tum``."""
-    lidar_cfg = config.lidar
+def lidar_map(
+    world: World, lidar_cfg: LidarConfig, seed: int, progress: Progress
+) -> tuple[np.ndarray, Trajectory]:
+    """Mapping traversal with the LiDAR (its own cars and people) -> map points ``[N, 3]``
+    (world, voxel-downsampled) and the LiDAR poses ``T_world_lidar``."""
     T_world_lidar = mapping_trajectory(
         world, lidar_cfg.mount_height_m, lidar_cfg.scan_spacing_m, seed=seed
     )
@@ -83,7 +83,17 @@ def build_map(
         progress=advance,
     )
     log.info("map: %d scans -> %d points", len(T_world_lidar), len(points))
-    rig = RigMeta(camera_height_above_lidar_m=config.camera.eye_height_m - lidar_cfg.mount_height_m)
+    return points, T_world_lidar
+
+
+def build_map(
+    world: World, config: SimConfig, seed: int, writer: DatasetWriter, progress: Progress
+) -> Path:
+    """Mapping traversal with the LiDAR -> ``map/map.pcd`` and ``map/lidar_poses.tum``."""
+    points, T_world_lidar = lidar_map(world, config.lidar, seed, progress)
+    rig = RigMeta(
+        camera_height_above_lidar_m=config.camera.eye_height_m - config.lidar.mount_height_m
+    )
     return writer.write_map(points, T_world_lidar, rig)
 
 
@@ -137,6 +147,7 @@ def render_traversal(
             world, seed=derive_seed(seed, _STREAM_DYNAMICS, traversal_index)
         ),
         floor_height_m=world.floor_height_m,
+        material_tint=world.material_tint,
     )
     advance = progress.task(f"render {writer.root.name}", len(traj))
     workers = min(config.workers, len(traj))

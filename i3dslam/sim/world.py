@@ -23,6 +23,23 @@ class DynamicSlot:
 
 
 @dataclass(frozen=True)
+class WorldStyle:
+    """What a world builder varies beyond its seed's layout (``sim/variety.py`` draws it).
+
+    The defaults reproduce the worlds of the presets exactly (every factor is 1, nothing is
+    re-tinted or swapped). ``material_tint`` ``[n_materials, 3]`` multiplies each material's
+    albedo in the renderer; ``material_swap`` maps material ids to others (e.g. grass ground
+    to dirt) after the world is built.
+    """
+
+    building_height_scale: float = 1.0
+    vegetation_density: float = 1.0
+    furniture_density: float = 1.0
+    material_tint: np.ndarray | None = None
+    material_swap: tuple[tuple[int, int], ...] = ()
+
+
+@dataclass(frozen=True)
 class World:
     """A static world plus what traversals need to move through it.
 
@@ -36,6 +53,7 @@ class World:
       subset of them (cars, people), so they differ between traversals.
     * ``indoor``: indoor worlds use the indoor conditions (window light, ceiling lamps).
     * ``floor_height_m``: storey height for indoor worlds (lamps light only their storey).
+    * ``material_tint``: per-material albedo factors ``[n_materials, 3]`` (None: as defined).
     """
 
     name: str
@@ -48,6 +66,7 @@ class World:
     dynamic_slots: list[DynamicSlot] = field(default_factory=list)
     indoor: bool = False
     floor_height_m: float = 0.0
+    material_tint: np.ndarray | None = None
 
     def route_length_m(self) -> float:
         seg = np.linalg.norm(np.diff(self.route_xyz, axis=0), axis=1).sum()

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..materials import Material
 from ..mesh import MeshBuilder
-from ..world import DynamicSlot, World
+from ..world import DynamicSlot, World, WorldStyle
 from .objects import (
     add_bench,
     add_bin,
@@ -70,8 +70,9 @@ def _loop_xy(rng: np.random.Generator, length_m: float) -> np.ndarray:
     return ctrl * (length_m / perimeter)
 
 
-def build_campus(seed: int, route_length_m: float) -> World:
-    """The campus world with a closed route of ``route_length_m`` (deterministic in ``seed``)."""
+def build_campus(seed: int, route_length_m: float, style: WorldStyle = WorldStyle()) -> World:
+    """The campus world with a closed route of ``route_length_m`` (deterministic in ``seed``
+    and ``style``; the default style gives the preset worlds)."""
     rng = np.random.default_rng([seed, 101])
     xy = resample_polyline(_loop_xy(rng, route_length_m), ROUTE_SPACING_M, closed=True)
     route = Route(np.column_stack([xy, np.zeros(len(xy))]), closed=True)
@@ -117,14 +118,15 @@ def build_campus(seed: int, route_length_m: float) -> World:
         s += rng.uniform(5.6, 7.5)
 
     # Buildings on both sides; heights drift along the loop so districts differ.
+    k = style.building_height_scale
     n_bld = place_buildings_along(
-        builder, rng, placer, (0.0, L), +1.0, (6.0, 20.0), (4.0, 16.0), flat, (1.0, 10.0)
+        builder, rng, placer, (0.0, L), +1.0, (6.0, 20.0), (4.0, 16.0), flat, (1.0, 10.0), k
     )
     n_bld += place_buildings_along(
-        builder, rng, placer, (0.0, L), -1.0, (13.5, 22.0), (5.0, 20.0), flat, (1.0, 8.0)
+        builder, rng, placer, (0.0, L), -1.0, (13.5, 22.0), (5.0, 20.0), flat, (1.0, 8.0), k
     )
     n_bld += place_buildings_along(
-        builder, rng, placer, (0.0, L), -1.0, (30.0, 40.0), (8.0, 30.0), flat
+        builder, rng, placer, (0.0, L), -1.0, (30.0, 40.0), (8.0, 30.0), flat, (2.0, 14.0), k
     )
 
     # Fences: wooden inside, metal along the far sidewalk.
@@ -156,7 +158,7 @@ def build_campus(seed: int, route_length_m: float) -> World:
             q = route.offset_xy([s + 1.6], [2.7])[0]
             if placer.claim(disc_samples(q, 0.35), 2.3):
                 add_bin(builder, [q[0], q[1], 0.0])
-        s += rng.uniform(25.0, 55.0)
+        s += rng.uniform(25.0, 55.0) / style.furniture_density
 
     # People standing by the path and on the far sidewalk.
     s = rng.uniform(0.0, 5.0)
@@ -201,7 +203,7 @@ def build_campus(seed: int, route_length_m: float) -> World:
                 builder.add_box(
                     [p[0], p[1], 0.3], [run, 0.4, rng.uniform(0.5, 1.0)], Material.CONCRETE, yaw_c
                 )
-        s += rng.uniform(8.0, 22.0)
+        s += rng.uniform(8.0, 22.0) / style.furniture_density
 
     # Vegetation: an avenue outside, groves and lawns inside (density drifts along the loop).
     density = 0.5 + 0.5 * smooth_noise_1d(np.arange(0.0, L + 1.0, 1.0), rng, 40.0, 160.0)
@@ -213,7 +215,7 @@ def build_campus(seed: int, route_length_m: float) -> World:
             add_tree(builder, rng, [p[0], p[1], 0.0], rng.uniform(7.0, 11.0), False)
             n_trees += 1
         s += rng.uniform(7.0, 10.0)
-    for _ in range(int(L / 0.6)):
+    for _ in range(int(L / 0.6 * style.vegetation_density)):
         s = rng.uniform(0.0, L)
         if rng.random() > 0.2 + 0.8 * density[int(s)]:
             continue
@@ -227,7 +229,7 @@ def build_campus(seed: int, route_length_m: float) -> World:
         if placer.claim(disc_samples(p, 0.8), clearance):
             add_tree(builder, rng, [p[0], p[1], 0.0], height, rng.random() < 0.3)
             n_trees += 1
-    for _ in range(int(L / 2.0)):
+    for _ in range(int(L / 2.0 * style.vegetation_density)):
         s = rng.uniform(0.0, L)
         r = rng.uniform(0.5, 1.3)
         clearance = WALK_HALF_WIDTH_M + 0.3 + 1.2 * r

@@ -19,7 +19,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..materials import Material
 from ..mesh import MeshBuilder
-from ..world import DynamicSlot, World
+from ..world import DynamicSlot, World, WorldStyle
 from .objects import (
     add_bush,
     add_fence,
@@ -162,8 +162,9 @@ def _plan_route(seed: int, length_xy_m: float):
     return rng, xy, z, s_street, terrain
 
 
-def build_largescale(seed: int, route_length_m: float) -> World:
-    """The large-scale world with an open route of ``route_length_m`` (deterministic)."""
+def build_largescale(seed: int, route_length_m: float, style: WorldStyle = WorldStyle()) -> World:
+    """The large-scale world with an open route of ``route_length_m`` (deterministic in
+    ``seed`` and ``style``; the default style gives the preset worlds)."""
     # Hills lengthen the route in 3D: plan it once, then rescale its horizontal length.
     rng, xy, z, s_street, terrain = _plan_route(seed, route_length_m)
     length_3d = polyline_arclength(np.column_stack([xy, z]), closed=False)[-1]
@@ -219,6 +220,7 @@ def build_largescale(seed: int, route_length_m: float) -> World:
             (5.0, 22.0),
             ground,
             (1.0, 8.0),
+            style.building_height_scale,
         )
         place_buildings_along(
             builder,
@@ -230,10 +232,12 @@ def build_largescale(seed: int, route_length_m: float) -> World:
             (5.0, 22.0),
             ground,
             (1.0, 8.0),
+            style.building_height_scale,
         )
         place_buildings_along(
-            builder, rng, placer, (0.0, s_street), +1.0, (26.0, 36.0), (8.0, 30.0), ground
-        )
+            builder, rng, placer, (0.0, s_street), +1.0, (26.0, 36.0), (8.0, 30.0), ground,
+            (2.0, 14.0), style.building_height_scale,
+        )  # fmt: skip
         s = rng.uniform(0.0, 10.0)
         while s < s_street:
             lat = rng.uniform(3.0, 4.5) if rng.random() < 0.5 else rng.uniform(-11.6, -10.4)
@@ -246,7 +250,7 @@ def build_largescale(seed: int, route_length_m: float) -> World:
             p = route.offset_xy([s], [rng.choice([2.8, -12.6])])[0]
             if placer.claim(disc_samples(p, 0.7), 2.3):
                 add_sign(builder, ground3(p), float(route.yaw_rad([s])[0]), rng)
-            s += rng.uniform(15.0, 40.0)
+            s += rng.uniform(15.0, 40.0) / style.furniture_density
 
     # ---- trail part: dirt path, forest patches, meadows, bushes, rocks, a few fences.
     if L - s_street > 1.0:
@@ -254,7 +258,7 @@ def build_largescale(seed: int, route_length_m: float) -> World:
     s_all = np.arange(0.0, L + 1.0, 1.0)
     forest = 0.5 + 0.5 * smooth_noise_1d(s_all, rng, 80.0, 400.0)
     n_trees = 0
-    n_attempts = int(max(L - s_wild, 0.0) * 2.0)
+    n_attempts = int(max(L - s_wild, 0.0) * 2.0 * style.vegetation_density)
     for _ in range(n_attempts):
         s = rng.uniform(s_wild, L)
         dens = forest[int(s)]
@@ -270,7 +274,7 @@ def build_largescale(seed: int, route_length_m: float) -> World:
         if placer.claim(disc_samples(p, 1.0), clearance):
             add_tree(builder, rng, ground3(p), height, rng.random() < 0.5)
             n_trees += 1
-    for _ in range(int(max(L - s_wild, 0.0) * 0.8)):
+    for _ in range(int(max(L - s_wild, 0.0) * 0.8 * style.vegetation_density)):
         s = rng.uniform(s_wild, L)
         r = rng.uniform(0.4, 1.4)
         clearance = WALK_HALF_WIDTH_M + 0.2 + 1.2 * r

@@ -381,12 +381,14 @@ def place_buildings_along(
     height_range_m: tuple[float, float],
     ground_z: Callable[[np.ndarray], np.ndarray],
     gap_range_m: tuple[float, float] = (2.0, 14.0),
+    height_scale: float = 1.0,
 ) -> int:
     """A frontage of buildings on one ``side`` (+1 left, -1 right) of the route.
 
     Setback (path centre to the near facade), size, height, gaps and facade vary per
     building so that places look different. ``ground_z`` maps points ``[M, 2]`` to ground
-    heights ``[M]``. Returns how many buildings were placed.
+    heights ``[M]``; ``height_scale`` multiplies every height. Returns how many buildings
+    were placed.
     """
     route = placer.route
     s, s_end = s_range_m[0] + rng.uniform(0.0, 6.0), s_range_m[1]
@@ -395,7 +397,7 @@ def place_buildings_along(
         length, depth = rng.uniform(9.0, 32.0), rng.uniform(7.0, 18.0)
         setback = rng.uniform(*setback_range_m)
         tall = rng.random() < 0.15
-        height = rng.uniform(*height_range_m) * (1.6 if tall else 1.0)
+        height = rng.uniform(*height_range_m) * (1.6 if tall else 1.0) * height_scale
         for _ in range(3):
             s_c = s + length / 2.0
             centre = route.offset_xy([s_c], [side * (setback + depth / 2.0)])[0]
