@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 import yaml
+from typer.testing import CliRunner
 
+from i3dslam.cli import app
 from i3dslam.config import CONFIG_DIR, load_config
 from i3dslam.errors import ConfigError
 from i3dslam.loc.inputs import image_input, range_input
@@ -168,3 +170,12 @@ def test_default_style_keeps_the_preset_world_and_variety_changes_it(tiny_config
     varied = build_world("campus", 3, 40.0, draw_style(tiny_config.variety, 3))
     assert varied.material_tint is not None and preset.material_tint is None
     assert varied.static_mesh.n_triangles != preset.static_mesh.n_triangles
+
+
+def test_cli_rejects_unknown_split_and_world_in_one_line(tmp_path):
+    general = str(CONFIG_DIR / "sim" / "general.yaml")
+    for args, message in ((["--split", "tune"], "--split tune"), (["--worlds", "moon"], "moon")):
+        result = CliRunner().invoke(app, ["samples", "--config", general, "--out", str(tmp_path),
+                                          *args])  # fmt: skip
+        assert result.exit_code == 1 and message in result.output
+        assert "Traceback" not in result.output
