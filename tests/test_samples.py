@@ -173,7 +173,7 @@ def test_default_style_keeps_the_preset_world_and_variety_changes_it(tiny_config
 
 
 def test_cli_rejects_unknown_split_and_world_in_one_line(tmp_path):
-    general = str(CONFIG_DIR / "sim" / "general.yaml")
+    general = "general"  # a preset name works from any folder
     for args, message in ((["--split", "tune"], "--split tune"), (["--worlds", "moon"], "moon")):
         result = CliRunner().invoke(app, ["samples", "--config", general, "--out", str(tmp_path),
                                           *args])  # fmt: skip

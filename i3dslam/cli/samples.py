@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from ..config import preset_path
 from ..errors import ConfigError
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
@@ -14,7 +15,7 @@ from .common import RichProgress, app, console, handle_errors, progress_bar
 @app.command()
 @handle_errors
 def samples(
-    config: Path = typer.Option(Path("configs/sim/general.yaml"), help="seed splits and settings"),
+    config: str = typer.Option("general", help="sim preset name (configs/sim/) or a YAML path"),
     split: str = typer.Option("train", help="train, val or test: whose seeds to generate"),
     out: Path = typer.Option(..., help="folder of <world>_<seed>.npz files"),
     worlds: str = typer.Option(None, help="comma-separated world types (default: all)"),
@@ -27,7 +28,7 @@ def samples(
 
     if split not in SPLITS:
         raise ConfigError(f"--split {split}: choose one of {', '.join(SPLITS)}")
-    cfg = load_samples_config(config)
+    cfg = load_samples_config(preset_path("sim", config))
     names = worlds.split(",") if worlds else None
     if names and (bad := [w for w in names if w not in cfg.worlds]):
         raise ConfigError(f"--worlds: {', '.join(bad)} not in {config}")
