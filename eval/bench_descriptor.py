@@ -49,9 +49,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=64, help="the batched size")
     parser.add_argument(
-        "--threads", type=int, default=1,
+        "--threads",
+        type=int,
+        default=1,
         help="torch threads; on a busy shared CPU 2 threads stall at batch 1 (spin-waits)",
-    )  # fmt: skip
+    )
     parser.add_argument("--min-time-s", type=float, default=1.0, help="per measurement")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", type=Path, default=None, help="folder for bench_descriptor.json")
@@ -106,9 +108,17 @@ def main() -> None:
         )
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        result = {"height": H, "width": W, "threads": args.threads, "device": args.device,
-                  "batch": b, "torch": torch.__version__, "load_avg_1min": os.getloadavg()[0],
-                  "cpu_count": os.cpu_count(), "rows": rows}  # fmt: skip
+        result = {
+            "height": H,
+            "width": W,
+            "threads": args.threads,
+            "device": args.device,
+            "batch": b,
+            "torch": torch.__version__,
+            "load_avg_1min": os.getloadavg()[0],
+            "cpu_count": os.cpu_count(),
+            "rows": rows,
+        }
         path = args.out / "bench_descriptor.json"
         path.write_text(json.dumps(result, indent=2))
         print(f"\nwrote {path}")

@@ -30,11 +30,21 @@ from pathlib import Path
 
 import numpy as np
 
-FRAME_FAULTS = ("clean", "dropped 20%", "blackout 5 s", "blackout 10 s", "frozen 30 frames",
-                "corrupt frame")  # fmt: skip
+FRAME_FAULTS = (
+    "clean",
+    "dropped 20%",
+    "blackout 5 s",
+    "blackout 10 s",
+    "frozen 30 frames",
+    "corrupt frame",
+)
 PRIOR_FAULTS = ("outliers 30%", "outliers 50%", "burst 30% at start", "burst 30% in middle")
-TARGET_RATIO = {"outliers 30%": 1.1, "outliers 50%": 1.3, "burst 30% at start": 2.0,
-                "burst 30% in middle": 2.0}  # fmt: skip
+TARGET_RATIO = {
+    "outliers 30%": 1.1,
+    "outliers 50%": 1.3,
+    "burst 30% at start": 2.0,
+    "burst 30% in middle": 2.0,
+}
 
 
 def cli(*args: str) -> tuple[int, str]:
@@ -53,11 +63,15 @@ def simulate_dataset(out: Path, frames: int) -> Path:
     if (out / "splits.yaml").is_file():
         return out
     config = load_preset("sim", "tiny", SimConfig)
-    campus = config.worlds["campus"].model_copy(update={
-        "route_length_m": 1.3 * frames / config.camera.rate_hz * config.camera.speed_mps,
-        "traversals": TraversalPlan(train=[], eval=["sunny_noon"])})  # fmt: skip
-    config = config.model_copy(update={"worlds": {"campus": campus},
-                                       "max_frames_per_traversal": frames})  # fmt: skip
+    campus = config.worlds["campus"].model_copy(
+        update={
+            "route_length_m": 1.3 * frames / config.camera.rate_hz * config.camera.speed_mps,
+            "traversals": TraversalPlan(train=[], eval=["sunny_noon"]),
+        }
+    )
+    config = config.model_copy(
+        update={"worlds": {"campus": campus}, "max_frames_per_traversal": frames}
+    )
     return simulate("campus", config, 0, out, overwrite=True)
 
 
@@ -129,8 +143,9 @@ def score(gt, fused_path: Path, vo_dir: Path, n_frames: int, after_sec: float | 
     vo, _ = read_vo_trajectory(vo_dir)
     if len(vo) > 3:
         ref, est = sync.associate_trajectories(gt.to_evo(), vo.to_evo(), max_diff=0.01)
-        travelled = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(
-            ref.positions_xyz, axis=0), axis=1))])  # fmt: skip
+        travelled = np.concatenate(
+            [[0], np.cumsum(np.linalg.norm(np.diff(ref.positions_xyz, axis=0), axis=1))]
+        )
         est.align(ref, correct_scale=True, n=max(3, int(np.searchsorted(travelled, 30.0))))
         row["vo_ape_first30m_m"] = _rmse(est.positions_xyz - ref.positions_xyz)
     if not fused_path.is_file() or not fused_path.read_text().strip():
@@ -174,9 +189,17 @@ def run_row(fault: str, seq_dir: Path, work: Path, clean_vo: Path | None, seed: 
     np.savetxt(row_dir / "segments.txt", segment_ids, fmt="%d")
     fused = row_dir / "fused.tum"
     fused.unlink(missing_ok=True)
-    row["fuse_exit"], msg = cli("fuse", "--odometry", str(vo_dir / "vo.tum"), "--priors",
-                                str(priors), "--segments", str(row_dir / "segments.txt"),
-                                "--out", str(fused))  # fmt: skip
+    row["fuse_exit"], msg = cli(
+        "fuse",
+        "--odometry",
+        str(vo_dir / "vo.tum"),
+        "--priors",
+        str(priors),
+        "--segments",
+        str(row_dir / "segments.txt"),
+        "--out",
+        str(fused),
+    )
     row["message"] = msg if row["fuse_exit"] else ""
     stats = json.loads((vo_dir / "vo_stats.json").read_text())
     row["skipped_frames"] = sum(stats.get("skipped_frames", {}).values())
@@ -202,9 +225,11 @@ def _fmt(value, pattern: str = "{:.2f}") -> str:
 
 def table(rows: list[dict]) -> str:
     clean = rows[0]
-    lines = ["| fault | exit (vo / fuse) | localized | fused APE (m) | x clean | VO APE, "
-             "first-30 m Sim(3) (m) | after the fault (m) | target | note |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| fault | exit (vo / fuse) | localized | fused APE (m) | x clean | VO APE, "
+        "first-30 m Sim(3) (m) | after the fault (m) | target | note |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         ratio = None
         if r.get("fused_ape_m") is not None and clean.get("fused_ape_m"):
@@ -213,13 +238,16 @@ def table(rows: list[dict]) -> str:
         after = _fmt(r.get("after_m"))
         if r.get("clean_after_m") is not None:
             after += f" (clean {r['clean_after_m']:.2f})"
-        note = r["message"] or (f"{r['skipped_frames']} frames skipped"
-                                if r.get("skipped_frames") else "")  # fmt: skip
-        lines.append(f"| {r['fault']} | {r['vo_exit']} / {_fmt(r['fuse_exit'], '{}')} | "
-                     f"{_fmt(r.get('localized'), '{:.0%}')} | {_fmt(r.get('fused_ape_m'))} | "
-                     f"{_fmt(ratio)} | {_fmt(r.get('vo_ape_first30m_m'))} | {after} | "
-                     f"{target} {'' if ok is None else ('met' if ok else 'MISSED')} | "
-                     f"{note.replace('|', '/')} |")  # fmt: skip
+        note = r["message"] or (
+            f"{r['skipped_frames']} frames skipped" if r.get("skipped_frames") else ""
+        )
+        lines.append(
+            f"| {r['fault']} | {r['vo_exit']} / {_fmt(r['fuse_exit'], '{}')} | "
+            f"{_fmt(r.get('localized'), '{:.0%}')} | {_fmt(r.get('fused_ape_m'))} | "
+            f"{_fmt(ratio)} | {_fmt(r.get('vo_ape_first30m_m'))} | {after} | "
+            f"{target} {'' if ok is None else ('met' if ok else 'MISSED')} | "
+            f"{note.replace('|', '/')} |"
+        )
     return "\n".join(lines)
 
 
@@ -229,8 +257,11 @@ def _target(r: dict, ratio: float | None) -> tuple[str, bool | None]:
         limit = TARGET_RATIO[fault]
         return f"<= {limit}x clean", ratio is not None and ratio <= limit
     if fault.startswith("frozen"):
-        ok = r.get("skipped_frames", 0) >= 29 and r.get("after_m") is not None and (
-            r["after_m"] <= r.get("clean_after_m", np.inf) + 0.5)  # fmt: skip
+        ok = (
+            r.get("skipped_frames", 0) >= 29
+            and r.get("after_m") is not None
+            and (r["after_m"] <= r.get("clean_after_m", np.inf) + 0.5)
+        )
         return "skipped, after <= clean + 0.5 m", ok
     if fault == "corrupt frame":
         return "exit 1, one line", r["vo_exit"] == 1
@@ -267,7 +298,8 @@ def main() -> None:
         if r.get("after_sec") is not None and clean_fused.is_file():
             gt = read_tum(seq_dir / "poses_gt.tum")
             r["clean_after_m"] = score(gt, clean_fused, clean_vo, len(gt), r["after_sec"])[
-                "after_m"]  # fmt: skip
+                "after_m"
+            ]
     text = f"Faults injected into {seq_dir}\n\n{table(rows)}\n"
     (args.out / "bench_faults.md").write_text(text)
     (args.out / "bench_faults.json").write_text(json.dumps(rows, indent=1, default=float))

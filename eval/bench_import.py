@@ -56,15 +56,17 @@ def write_bag(path: Path, ros: int, jpegs: list[bytes]) -> Path:
         ser = store.serialize_cdr
     T = store.types
     with writer:
-        conn = writer.add_connection("/cam/compressed", "sensor_msgs/msg/CompressedImage",
-                                     typestore=store)  # fmt: skip
+        conn = writer.add_connection(
+            "/cam/compressed", "sensor_msgs/msg/CompressedImage", typestore=store
+        )
         for k, data in enumerate(jpegs):
             t_ns = 1_700_000_000_000_000_000 + k * 100_000_000
             stamp = T["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9)
             extra = {"seq": k} if ros == 1 else {}
             header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="cam", **extra)
-            msg = T["sensor_msgs/msg/CompressedImage"](header=header, format="jpeg",
-                                                       data=np.frombuffer(data, np.uint8))
+            msg = T["sensor_msgs/msg/CompressedImage"](
+                header=header, format="jpeg", data=np.frombuffer(data, np.uint8)
+            )
             writer.write(conn, t_ns, ser(msg, conn.msgtype))
     return path
 
@@ -73,17 +75,23 @@ def bench_rosbag(work: Path, n_frames: int) -> dict:
     from i3dslam.io.rosbag import import_rosbag
 
     jpegs = _frames(n_frames)
-    result = {"frames": n_frames, "frame_size": f"{W}x{H}",
-              "mean_jpeg_kb": float(np.mean([len(j) for j in jpegs]) / 1024)}  # fmt: skip
+    result = {
+        "frames": n_frames,
+        "frame_size": f"{W}x{H}",
+        "mean_jpeg_kb": float(np.mean([len(j) for j in jpegs]) / 1024),
+    }
     for ros, name in ((1, "ros1.bag"), (2, "ros2")):
         bag = write_bag(work / name, ros, jpegs)
         load = os.getloadavg()[0]
         start, cpu = time.perf_counter(), time.process_time()
         import_rosbag([bag], work / "ds", "/cam/compressed", name=f"ros{ros}", overwrite=True)
         wall = time.perf_counter() - start
-        result[f"ros{ros}"] = {"wall_sec": wall, "fps": n_frames / wall,
-                               "cpu_fps": n_frames / (time.process_time() - cpu),
-                               "load_avg_1min": load}  # fmt: skip
+        result[f"ros{ros}"] = {
+            "wall_sec": wall,
+            "fps": n_frames / wall,
+            "cpu_fps": n_frames / (time.process_time() - cpu),
+            "load_avg_1min": load,
+        }
     return result
 
 
@@ -119,19 +127,30 @@ def bench_map(work: Path, n_points: int) -> dict:
         write_las(las, n_points)
         print(f"wrote {las} in {time.perf_counter() - start:.0f} s", file=sys.stderr)
     load = os.getloadavg()[0]
-    code = ("import sys, time; from i3dslam.io.pointcloud import import_map;"
-            " t = time.perf_counter(); import_map(sys.argv[1], sys.argv[2], voxel_m=0.1);"
-            " print(time.perf_counter() - t)")  # fmt: skip
-    proc = subprocess.run([sys.executable, "-c", code, str(las), str(work / "map_ds")],
-                          check=True, capture_output=True, text=True)  # fmt: skip
+    code = (
+        "import sys, time; from i3dslam.io.pointcloud import import_map;"
+        " t = time.perf_counter(); import_map(sys.argv[1], sys.argv[2], voxel_m=0.1);"
+        " print(time.perf_counter() - t)"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(las), str(work / "map_ds")],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     from i3dslam.map_io import read_map_pcd
 
     n_voxels = len(read_map_pcd(work / "map_ds" / "map" / "map.pcd"))
-    return {"points": n_points, "las_mb": las.stat().st_size / 2**20, "voxel_m": 0.1,
-            "voxels": n_voxels, "wall_sec": float(proc.stdout.split()[-1]),
-            "cpu_sec": _child_cpu_sec(),
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
-            "load_avg_1min": load}  # fmt: skip
+    return {
+        "points": n_points,
+        "las_mb": las.stat().st_size / 2**20,
+        "voxel_m": 0.1,
+        "voxels": n_voxels,
+        "wall_sec": float(proc.stdout.split()[-1]),
+        "cpu_sec": _child_cpu_sec(),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+        "load_avg_1min": load,
+    }
 
 
 def main() -> None:
@@ -143,8 +162,9 @@ def main() -> None:
     parser.add_argument("--skip-map", action="store_true")
     args = parser.parse_args()
     for stale in ("ros1.bag", "ros2", "ds", "map_ds"):
-        shutil.rmtree(args.work / stale, ignore_errors=True) if (args.work / stale).is_dir() \
-            else (args.work / stale).unlink(missing_ok=True)  # fmt: skip
+        shutil.rmtree(args.work / stale, ignore_errors=True) if (args.work / stale).is_dir() else (
+            args.work / stale
+        ).unlink(missing_ok=True)
     args.work.mkdir(parents=True, exist_ok=True)
     result = {"cpus": os.cpu_count(), "rosbag": bench_rosbag(args.work, args.frames)}
     if not args.skip_map:

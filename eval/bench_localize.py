@@ -38,8 +38,12 @@ from i3dslam.dataset import Dataset
 from i3dslam.errors import I3dslamError
 from i3dslam.evaluation.formatting import fmt
 
-TARGETS = {"ape_ratio_max": 0.1, "fused_ape_max_m": 2.0, "realtime_min": 2.0,
-           "peak_rss_max_mb": 1536.0}  # fmt: skip
+TARGETS = {
+    "ape_ratio_max": 0.1,
+    "fused_ape_max_m": 2.0,
+    "realtime_min": 2.0,
+    "peak_rss_max_mb": 1536.0,
+}
 
 
 def _sequences(data: Path, names: list[str] | None) -> list[Path]:
@@ -75,8 +79,10 @@ def _oracle(sequence, lidar_poses):
         def __init__(self):
             super().__init__(64, 64, len(keys))
             self.dummy = torch.nn.Parameter(torch.zeros(1))
-            self.position_of = {key(image_input(sequence.load_image(i))): p
-                                for i, p in enumerate(sequence.poses_gt.positions_xyz)}  # fmt: skip
+            self.position_of = {
+                key(image_input(sequence.load_image(i))): p
+                for i, p in enumerate(sequence.poses_gt.positions_xyz)
+            }
 
         def _describe_images(self, x):
             return torch.from_numpy(np.stack([code(self.position_of[key(xi.numpy())]) for xi in x]))
@@ -106,8 +112,15 @@ def run_one(args: dict) -> dict:
         db = MapDatabase.load(args["db"])
         model, _, _ = load_checkpoint(args["ckpt"], config.device)
     start = time.perf_counter()
-    run_dir = localize(seq, db, model, config, Path(args["out"]) / seq.name, gt=seq.poses_gt,
-                       max_frames=args["max_frames"])  # fmt: skip
+    run_dir = localize(
+        seq,
+        db,
+        model,
+        config,
+        Path(args["out"]) / seq.name,
+        gt=seq.poses_gt,
+        max_frames=args["max_frames"],
+    )
     wall_sec = time.perf_counter() - start
     m = json.loads((run_dir / "metrics.json").read_text())
     timing = json.loads((run_dir / "timing.json").read_text())
@@ -134,14 +147,18 @@ def run_one(args: dict) -> dict:
 
 
 def markdown(rows: list[dict], summary: dict, title: str) -> str:
-    lines = [f"## {title}", "",
-             "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | online APE (m) | "
-             "ratio | localized | real time | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"## {title}",
+        "",
+        "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | online APE (m) | "
+        "ratio | localized | real time | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         ms = r["mean_ms"]
-        stages = "/".join(fmt(ms[k]["mean"], ".1f") for k in ("vo", "descriptor", "retrieval",
-                                                            "backend"))  # fmt: skip
+        stages = "/".join(
+            fmt(ms[k]["mean"], ".1f") for k in ("vo", "descriptor", "retrieval", "backend")
+        )
         lines.append(
             f"| {r['sequence']} | {r['condition']} | {fmt(r['vo_ape_sim3_m'], '.2f')} | "
             f"{fmt(r['fused_ape_m'], '.2f')} | {fmt(r['fused_online_ape_m'], '.2f')} | "
@@ -174,21 +191,38 @@ def summarize(rows: list[dict]) -> dict:
         and vo is not None
         and fused <= min(TARGETS["fused_ape_max_m"], TARGETS["ape_ratio_max"] * vo)
     )
-    return {"fused_ape_mean_m": fused, "vo_ape_mean_m": vo,
-            "localized_fraction_mean": mean("localized_fraction"), "realtime_min": rt,
-            "peak_rss_max_mb": rss, "targets": TARGETS,
-            "meets": {"ape": ape_ok, "realtime": rt is not None and rt >= TARGETS["realtime_min"],
-                      "rss": rss <= TARGETS["peak_rss_max_mb"]}}  # fmt: skip
+    return {
+        "fused_ape_mean_m": fused,
+        "vo_ape_mean_m": vo,
+        "localized_fraction_mean": mean("localized_fraction"),
+        "realtime_min": rt,
+        "peak_rss_max_mb": rss,
+        "targets": TARGETS,
+        "meets": {
+            "ape": ape_ok,
+            "realtime": rt is not None and rt >= TARGETS["realtime_min"],
+            "rss": rss <= TARGETS["peak_rss_max_mb"],
+        },
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, required=True, help="dataset folder")
     parser.add_argument("--db", type=Path, help="map database (.npz)")
-    parser.add_argument("--ckpt", type=Path, default=Path(__file__).resolve().parent.parent
-                        / "i3dslam" / "checkpoints" / "i3dloc_small.pt")  # fmt: skip
-    parser.add_argument("--config", type=Path, default=Path(__file__).resolve().parent.parent
-                        / "configs" / "localize" / "default.yaml")  # fmt: skip
+    parser.add_argument(
+        "--ckpt",
+        type=Path,
+        default=Path(__file__).resolve().parent.parent
+        / "i3dslam"
+        / "checkpoints"
+        / "i3dloc_small.pt",
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=Path(__file__).resolve().parent.parent / "configs" / "localize" / "default.yaml",
+    )
     parser.add_argument("--sequences", nargs="*", help="traversal names (default: eval split)")
     parser.add_argument("--max-frames", type=int, default=None)
     parser.add_argument("--oracle", action="store_true", help="perfect place recognition")
@@ -200,20 +234,29 @@ def main() -> None:
     rows = []
     ctx = mp.get_context("spawn")  # a fresh process per traversal: its own peak RSS
     for seq_dir in _sequences(args.data, args.sequences):
-        job = {"sequence": str(seq_dir), "data": str(args.data), "db": args.db, "ckpt": args.ckpt,
-               "config": args.config, "oracle": args.oracle, "max_frames": args.max_frames,
-               "out": str(args.out)}  # fmt: skip
+        job = {
+            "sequence": str(seq_dir),
+            "data": str(args.data),
+            "db": args.db,
+            "ckpt": args.ckpt,
+            "config": args.config,
+            "oracle": args.oracle,
+            "max_frames": args.max_frames,
+            "out": str(args.out),
+        }
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
             rows.append(pool.submit(run_one, job).result())
-        print(f"{seq_dir.name}: fused {fmt(rows[-1]['fused_ape_m'], '.2f')} m, VO "
-              f"{fmt(rows[-1]['vo_ape_sim3_m'], '.2f')} m", flush=True)  # fmt: skip
+        print(
+            f"{seq_dir.name}: fused {fmt(rows[-1]['fused_ape_m'], '.2f')} m, VO "
+            f"{fmt(rows[-1]['vo_ape_sim3_m'], '.2f')} m",
+            flush=True,
+        )
     summary = summarize(rows)
     title = "bench_localize" + (" (ORACLE retrieval: diagnostic)" if args.oracle else "")
     text = markdown(rows, summary, f"{title}: {args.data}, load {os.getloadavg()[0]:.1f}")
     print(text)
     (args.out / "bench_localize.md").write_text(text)
-    payload = {"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows,
-               "summary": summary}  # fmt: skip
+    payload = {"args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "summary": summary}
     (args.out / "bench_localize.json").write_text(json.dumps(payload, indent=1))
 
 

@@ -26,8 +26,9 @@ from i3dslam.sim.worlds import build_world
 
 def cpu_seconds() -> float:
     """User + system CPU time of this process and of its reaped children (render workers)."""
-    own, children = (resource.getrusage(who) for who in (resource.RUSAGE_SELF,
-                                                         resource.RUSAGE_CHILDREN))  # fmt: skip
+    own, children = (
+        resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+    )
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
@@ -43,12 +44,18 @@ def main() -> None:
     args = parser.parse_args()
 
     base = load_preset("sim", "paper", SimConfig)
-    config = base.model_copy(update={"workers": args.workers,
-                                     "max_frames_per_traversal": args.max_frames})  # fmt: skip
-    result: dict = {"world": args.world, "route_length_m": args.route_length_m,
-                    "condition": args.condition, "workers": args.workers,
-                    "width": config.camera.width, "height": config.camera.height,
-                    "rate_hz": config.camera.rate_hz}  # fmt: skip
+    config = base.model_copy(
+        update={"workers": args.workers, "max_frames_per_traversal": args.max_frames}
+    )
+    result: dict = {
+        "world": args.world,
+        "route_length_m": args.route_length_m,
+        "condition": args.condition,
+        "workers": args.workers,
+        "width": config.camera.width,
+        "height": config.camera.height,
+        "rate_hz": config.camera.rate_hz,
+    }
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         world = build_world(args.world, args.seed, args.route_length_m)
@@ -60,14 +67,20 @@ def main() -> None:
         build_map(world, config, args.seed, writer, NoProgress())
         result["lidar_mapping_s"] = time.perf_counter() - t0
 
-        meta = SequenceMeta(world=args.world, condition=args.condition,
-                            camera=CameraMeta(width=config.camera.width,
-                                              height=config.camera.height,
-                                              rate_hz=config.camera.rate_hz))  # fmt: skip
+        meta = SequenceMeta(
+            world=args.world,
+            condition=args.condition,
+            camera=CameraMeta(
+                width=config.camera.width,
+                height=config.camera.height,
+                rate_hz=config.camera.rate_hz,
+            ),
+        )
         seq = writer.sequence("bench", meta, config.png_compression)
         t0, cpu0 = time.perf_counter(), cpu_seconds()
-        traj = render_traversal(world, args.condition, 0, False, config, args.seed, seq,
-                                NoProgress())  # fmt: skip
+        traj = render_traversal(
+            world, args.condition, 0, False, config, args.seed, seq, NoProgress()
+        )
         seq.finish(traj)
         render_s, render_cpu_s = time.perf_counter() - t0, cpu_seconds() - cpu0
         result["frames"] = len(traj)

@@ -60,9 +60,12 @@ def stage_rates(trainer: Trainer, steps: int, profile: bool, repeats: int = 1) -
         trainer.config = cfg.model_copy(update={f"{name}_stage": per})
         epoch(lambda n=1: None)  # warm-up
         trainer.config = cfg.model_copy(
-            update={f"{name}_stage": stage.model_copy(
-                update={"samples_per_epoch": steps * stage.batch_size})}
-        )  # fmt: skip
+            update={
+                f"{name}_stage": stage.model_copy(
+                    update={"samples_per_epoch": steps * stage.batch_size}
+                )
+            }
+        )
         if profile:
             from torch.profiler import ProfilerActivity
             from torch.profiler import profile as torch_profile
@@ -107,8 +110,10 @@ def recall_main(args) -> None:
     print(f"\nSample recall within {args.radius_m} m, {args.recall}\n")
     print("| world | map | queries | recall@1 | recall@1% |\n|---|---:|---:|---:|---:|")
     for name, r in result.items():
-        print(f"| {name} | {r.get('map', '')} | {r.get('queries', '')} | "
-              f"{100 * r['recall@1']:.1f} % | {100 * r['recall@1%']:.1f} % |")  # fmt: skip
+        print(
+            f"| {name} | {r.get('map', '')} | {r.get('queries', '')} | "
+            f"{100 * r['recall@1']:.1f} % | {100 * r['recall@1%']:.1f} % |"
+        )
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "recall_samples.json").write_text(json.dumps(result, indent=2))
@@ -140,8 +145,13 @@ def main() -> None:
     else:
         samples = synthetic_world(args.samples, args.traversals, size)
     trainer = Trainer(config, samples, torch.device(config.device))
-    result = {"config": args.config, "samples": len(samples), "threads": torch.get_num_threads(),
-              "load_avg_1min": os.getloadavg()[0], "torch": torch.__version__}  # fmt: skip
+    result = {
+        "config": args.config,
+        "samples": len(samples),
+        "threads": torch.get_num_threads(),
+        "load_avg_1min": os.getloadavg()[0],
+        "torch": torch.__version__,
+    }
     result["mining_s"] = timed(trainer.mine_hard_negatives)
     result["loading_ms_per_descriptor_step"] = loading_rate(trainer, args.steps)
     result |= stage_rates(trainer, args.steps, args.profile, args.repeats)
@@ -149,17 +159,22 @@ def main() -> None:
     n2 = d.samples_per_epoch or len(trainer.sampler.anchors)
     t = config.transfer_stage
     n1 = t.samples_per_epoch or len(samples)
-    est = (t.epochs * n1 / result.get("transfer_samples_per_s", float("inf"))
-           + d.epochs * (n2 / result["descriptor_samples_per_s"] + result["mining_s"]))  # fmt: skip
+    est = t.epochs * n1 / result.get("transfer_samples_per_s", float("inf")) + d.epochs * (
+        n2 / result["descriptor_samples_per_s"] + result["mining_s"]
+    )
     result["estimated_run_min"] = est / 60
-    print(f"\nTraining throughput, preset {args.config}, {len(samples)} samples, "
-          f"{result['threads']} threads, load {result['load_avg_1min']:.1f}\n")  # fmt: skip
+    print(
+        f"\nTraining throughput, preset {args.config}, {len(samples)} samples, "
+        f"{result['threads']} threads, load {result['load_avg_1min']:.1f}\n"
+    )
     print("| stage 1 samples/s | stage 2 tuples/s | stage-2 loading ms/step | mining s | run min |")
     print("|---:|---:|---:|---:|---:|")
-    print(f"| {result.get('transfer_samples_per_s', float('nan')):.1f} "
-          f"| {result['descriptor_samples_per_s']:.1f} "
-          f"| {result['loading_ms_per_descriptor_step']:.1f} | {result['mining_s']:.1f} "
-          f"| {result['estimated_run_min']:.1f} |")  # fmt: skip
+    print(
+        f"| {result.get('transfer_samples_per_s', float('nan')):.1f} "
+        f"| {result['descriptor_samples_per_s']:.1f} "
+        f"| {result['loading_ms_per_descriptor_step']:.1f} | {result['mining_s']:.1f} "
+        f"| {result['estimated_run_min']:.1f} |"
+    )
     for key in ("transfer_profile", "descriptor_profile"):
         if key in result:
             print(f"\n{key}\n{result[key]}")

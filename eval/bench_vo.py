@@ -46,8 +46,9 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
     run_dir = run_vo(seq, config, out / seq.name, max_frames=max_frames)
     stats = json.loads((run_dir / "vo_stats.json").read_text())
     n = stats["frames"]  # the ground truth of the frames run: tracked_fraction counts them
-    gt = write_tum(run_dir / "poses_gt.tum", Trajectory(seq.poses_gt.t_sec[:n],
-                                                         seq.poses_gt.T_world_cam[:n]))  # fmt: skip
+    gt = write_tum(
+        run_dir / "poses_gt.tum", Trajectory(seq.poses_gt.t_sec[:n], seq.poses_gt.T_world_cam[:n])
+    )
     metrics = evaluate_vo(run_dir, gt)
     o = metrics["overall"]
     return {
@@ -72,9 +73,11 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
 
 
 def markdown(rows: list[dict], complete: bool) -> str:
-    head = ("| sequence | condition | frames | tracked | segments | APE Sim(3) (m) | "
-            "RPE (% / 10 m) | fps (wall) | fps (wall, I/O) | fps (CPU) | fps (CPU, I/O) | "
-            "load 1 min |")  # fmt: skip
+    head = (
+        "| sequence | condition | frames | tracked | segments | APE Sim(3) (m) | "
+        "RPE (% / 10 m) | fps (wall) | fps (wall, I/O) | fps (CPU) | fps (CPU, I/O) | "
+        "load 1 min |"
+    )
     lines = [head, "|" + "---|" * 12]
     for r in rows:
         lines.append(
@@ -117,9 +120,12 @@ def main() -> None:
     for seq in sequences:
         row = bench_sequence(seq, config, args.out, args.max_frames)
         rows.append(row)
-        print(f"{seq.name}: tracked {row['tracked_fraction']:.0%}, {row['segments']} segments, "
-              f"APE {fmt(row['ape_sim3_m'])} m, RPE {fmt(row['rpe_percent_10m'], '.2f')} %, "
-              f"{row['fps']:.1f} fps, {row['fps_cpu']:.1f} per CPU s", flush=True)  # fmt: skip
+        print(
+            f"{seq.name}: tracked {row['tracked_fraction']:.0%}, {row['segments']} segments, "
+            f"APE {fmt(row['ape_sim3_m'])} m, RPE {fmt(row['rpe_percent_10m'], '.2f')} %, "
+            f"{row['fps']:.1f} fps, {row['fps_cpu']:.1f} per CPU s",
+            flush=True,
+        )
     day = [r for r in rows if r["condition"] in DAY and r["rpe_percent_10m"] is not None]
     summary = {
         "dataset": str(args.data),

@@ -53,10 +53,15 @@ def colmap_trajectory(
     extraction.sift.max_num_features = 4000
     timings = {}
     t0 = time.perf_counter()
-    pycolmap.extract_features(database, seq.root / "images", image_names=names,
-                              camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader,
-                              extraction_options=extraction,
-                              device=pycolmap.Device.cpu)  # fmt: skip
+    pycolmap.extract_features(
+        database,
+        seq.root / "images",
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=reader,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
     timings["extract_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     pycolmap.match_sequential(
@@ -87,8 +92,13 @@ def colmap_trajectory(
         poses.append(invert_pose(T_cam_world))
     order = np.argsort(t_sec)
     traj = Trajectory(np.asarray(t_sec)[order], np.asarray(poses)[order])
-    return {"registered": len(traj), "models": len(models), "points3D": best.num_points3D(),
-            "trajectory": traj, **timings}  # fmt: skip
+    return {
+        "registered": len(traj),
+        "models": len(models),
+        "points3D": best.num_points3D(),
+        "trajectory": traj,
+        **timings,
+    }
 
 
 def at_times(traj: Trajectory, t_sec: np.ndarray) -> Trajectory:
@@ -121,9 +131,15 @@ def main() -> None:
     colmap = colmap_trajectory(seq, frames, args.out / "colmap", args.threads)
     colmap["total_s"] = time.perf_counter() - t0
     colmap_traj = colmap.pop("trajectory")
-    result = {"sequence": str(args.sequence), "condition": seq.meta.condition, "frames": n,
-              "step": args.step, "images": len(frames), "load_average_1min": os.getloadavg()[0],
-              "colmap": colmap}  # fmt: skip
+    result = {
+        "sequence": str(args.sequence),
+        "condition": seq.meta.condition,
+        "frames": n,
+        "step": args.step,
+        "images": len(frames),
+        "load_average_1min": os.getloadavg()[0],
+        "colmap": colmap,
+    }
     if colmap_traj is not None and len(colmap_traj) >= 3:
         write_tum(args.out / "colmap.tum", colmap_traj)
         res = ape(gt, colmap_traj, alignment="sim3")

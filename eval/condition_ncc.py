@@ -37,12 +37,26 @@ def ncc(a: np.ndarray, b: np.ndarray) -> float:
     return float((a * b).sum() / (np.sqrt((a * a).sum() * (b * b).sum()) + 1e-12))
 
 
-def measure(world_name: str, route_length_m: float, conditions: list[str], n_poses: int,
-            width: int, seed: int) -> dict:  # fmt: skip
+def measure(
+    world_name: str,
+    route_length_m: float,
+    conditions: list[str],
+    n_poses: int,
+    width: int,
+    seed: int,
+) -> dict:
     world = build_world(world_name, seed, route_length_m)
-    traj = camera_trajectory(world, rate_hz=10.0, speed_mps=1.2, eye_height_m=1.6,
-                             roll_pitch_jitter_deg=2.0, casual_yaw_deg=15.0,
-                             lateral_offset_m=1.0, reverse=False, seed=seed)  # fmt: skip
+    traj = camera_trajectory(
+        world,
+        rate_hz=10.0,
+        speed_mps=1.2,
+        eye_height_m=1.6,
+        roll_pitch_jitter_deg=2.0,
+        casual_yaw_deg=15.0,
+        lateral_offset_m=1.0,
+        reverse=False,
+        seed=seed,
+    )
     poses = traj.T_world_cam[np.linspace(0, len(traj) - 1, n_poses).astype(int)]
     dynamics = dynamic_objects_mesh(world, seed=seed)
     from i3dslam.sim.conditions import get_condition
@@ -51,30 +65,44 @@ def measure(world_name: str, route_length_m: float, conditions: list[str], n_pos
     ranges = {}
     for name in conditions:
         for cam_seed in (1, 2):
-            renderer = EquirectRenderer(world.static_mesh, get_condition(name), width, width // 2,
-                                        seed=cam_seed, lamps_xyz=world.lamps_xyz,
-                                        dynamic_mesh=dynamics,
-                                        floor_height_m=world.floor_height_m)  # fmt: skip
+            renderer = EquirectRenderer(
+                world.static_mesh,
+                get_condition(name),
+                width,
+                width // 2,
+                seed=cam_seed,
+                lamps_xyz=world.lamps_xyz,
+                dynamic_mesh=dynamics,
+                floor_height_m=world.floor_height_m,
+            )
             images[name, cam_seed] = [grey64(renderer.render(T, i)) for i, T in enumerate(poses)]
             if cam_seed == 1:
                 ranges[name] = np.stack([renderer.range_image(T) for T in poses])
-    same = {c: float(np.mean([ncc(a, b) for a, b in zip(images[c, 1], images[c, 2])]))
-            for c in conditions}  # fmt: skip
+    same = {
+        c: float(np.mean([ncc(a, b) for a, b in zip(images[c, 1], images[c, 2])]))
+        for c in conditions
+    }
     cross = {
         f"{c}|{d}": float(np.mean([ncc(a, b) for a, b in zip(images[c, 1], images[d, 1])]))
-        for i, c in enumerate(conditions) for d in conditions[i + 1:]
-    }  # fmt: skip
+        for i, c in enumerate(conditions)
+        for d in conditions[i + 1 :]
+    }
     ref = ranges[conditions[0]]
     same_miss = {c: np.array_equal(np.isinf(r), np.isinf(ref)) for c, r in ranges.items()}
     finite = np.isfinite(ref)
     geometry_diff = max(float(np.abs(r[finite] - ref[finite]).max()) for r in ranges.values())
     if not all(same_miss.values()):
         geometry_diff = float("inf")
-    return {"world": world_name, "n_poses": n_poses, "render_width": width,
-            "same_condition_ncc": same, "cross_condition_ncc": cross,
-            "mean_same_condition_ncc": float(np.mean(list(same.values()))),
-            "mean_cross_condition_ncc": float(np.mean(list(cross.values()))),
-            "max_range_image_difference_m": geometry_diff}  # fmt: skip
+    return {
+        "world": world_name,
+        "n_poses": n_poses,
+        "render_width": width,
+        "same_condition_ncc": same,
+        "cross_condition_ncc": cross,
+        "mean_same_condition_ncc": float(np.mean(list(same.values()))),
+        "mean_cross_condition_ncc": float(np.mean(list(cross.values()))),
+        "max_range_image_difference_m": geometry_diff,
+    }
 
 
 def main() -> None:
@@ -92,9 +120,11 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "condition_ncc.json").write_text(json.dumps(results, indent=2))
     for r in results:
-        print(f"## {r['world']}: mean NCC same condition {r['mean_same_condition_ncc']:.3f}, "
-              f"across conditions {r['mean_cross_condition_ncc']:.3f}, "
-              f"max range-image difference {r['max_range_image_difference_m']:.3g} m")  # fmt: skip
+        print(
+            f"## {r['world']}: mean NCC same condition {r['mean_same_condition_ncc']:.3f}, "
+            f"across conditions {r['mean_cross_condition_ncc']:.3f}, "
+            f"max range-image difference {r['max_range_image_difference_m']:.3g} m"
+        )
         print("| condition | same-condition NCC | mean NCC vs other conditions |")
         print("|---|---|---|")
         for c, s in r["same_condition_ncc"].items():

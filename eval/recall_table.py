@@ -79,8 +79,9 @@ def main() -> None:
             variants[f"{name} + rerank"] = RerankConfig(top_k=args.rerank_k)
         for row, rerank in variants.items():
             folder = args.out / row.replace(" + ", "_")
-            results[row] = evaluate_recall(dataset, model, folder, args.query_spacing,
-                                           method=row, rerank=rerank)  # fmt: skip
+            results[row] = evaluate_recall(
+                dataset, model, folder, args.query_spacing, method=row, rerank=rerank
+            )
             print(f"{row}: {json.dumps(results[row]['overall'])}", flush=True)
     if not results:
         raise SystemExit("no checkpoints given and none shipped")

@@ -52,8 +52,13 @@ def query_rows(
         found = db.query_batch(desc, reranking.top_k if use_rerank else 1, centers, radius)
         if use_rerank:
             found = [rerank(f, y, db.range_db, reranking.weight) for f, y in zip(found, range_pred)]
-        out[mode] = np.array([[f.distances[0], np.linalg.norm(f.positions_xyz[0, :2] - p[:2])]
-                              for f, p in zip(found, p_true) if len(f.distances)])  # fmt: skip
+        out[mode] = np.array(
+            [
+                [f.distances[0], np.linalg.norm(f.positions_xyz[0, :2] - p[:2])]
+                for f, p in zip(found, p_true)
+                if len(f.distances)
+            ]
+        )
     return out
 
 
@@ -62,8 +67,10 @@ def table(rows: np.ndarray) -> dict[str, dict[str, float]]:
     res = {}
     for thr in THRESHOLDS:
         kept = rows[:, 0] < thr
-        res[f"{thr:g}"] = {"kept": float(kept.mean()),
-                           "precision": float(ok[kept].mean()) if kept.any() else None}  # fmt: skip
+        res[f"{thr:g}"] = {
+            "kept": float(kept.mean()),
+            "precision": float(ok[kept].mean()) if kept.any() else None,
+        }
     return res
 
 
@@ -90,8 +97,10 @@ def main() -> None:
             seq, db, model, args.every, RerankConfig(top_k=args.rerank_k)
         ).items():
             result[name][mode] = table(rows)
-            cells = " | ".join(f"<{k}: {v['kept']:.2f} / {v['precision'] or 0:.2f}"
-                               for k, v in result[name][mode].items())  # fmt: skip
+            cells = " | ".join(
+                f"<{k}: {v['kept']:.2f} / {v['precision'] or 0:.2f}"
+                for k, v in result[name][mode].items()
+            )
             print(f"{name} {mode:6s} kept / precision  {cells}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1))

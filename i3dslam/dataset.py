@@ -88,8 +88,10 @@ def read_timestamps(path: Path) -> np.ndarray:
     t_sec = rows[:, 0]
     bad = np.flatnonzero(np.diff(t_sec) <= 0.0)
     if len(bad):
-        raise DataError(f"{path}:{line_numbers[bad[0] + 1]}: timestamp {t_sec[bad[0] + 1]} "
-                        f"does not increase (previous {t_sec[bad[0]]})")  # fmt: skip
+        raise DataError(
+            f"{path}:{line_numbers[bad[0] + 1]}: timestamp {t_sec[bad[0] + 1]} "
+            f"does not increase (previous {t_sec[bad[0]]})"
+        )
     return t_sec
 
 
@@ -141,8 +143,10 @@ class Sequence:
     def require_gt(self, purpose: str = "this command") -> Trajectory:
         """The ground truth, or a ``DataError`` naming the missing file."""
         if self.poses_gt is None:
-            raise DataError(f"{self.root / 'poses_gt.tum'}: {purpose} needs ground truth, "
-                            "but this sequence has none")  # fmt: skip
+            raise DataError(
+                f"{self.root / 'poses_gt.tum'}: {purpose} needs ground truth, "
+                "but this sequence has none"
+            )
         return self.poses_gt
 
     def image_path(self, index: int) -> Path:
@@ -159,8 +163,10 @@ class Sequence:
             raise DataError(f"{path}: missing or unreadable image")
         want = (self.meta.camera.height, self.meta.camera.width)
         if bgr.shape[:2] != want:
-            raise DataError(f"{path}: image is {bgr.shape[1]}x{bgr.shape[0]}, meta.yaml says "
-                            f"{want[1]}x{want[0]}")  # fmt: skip
+            raise DataError(
+                f"{path}: image is {bgr.shape[1]}x{bgr.shape[0]}, meta.yaml says "
+                f"{want[1]}x{want[0]}"
+            )
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
     def verify_images(self, advance: Callable[[int], None] | None = None) -> None:
@@ -185,19 +191,23 @@ class Sequence:
             t_sec = poses.t_sec
         else:
             raise DataError(f"{times_path}: frame timestamps not found (nor poses_gt.tum)")
-        image_files = _list_images(root / "images", len(t_sec), times_path.name
-                                   if times_path.is_file() else gt_path.name)  # fmt: skip
+        image_files = _list_images(
+            root / "images", len(t_sec), times_path.name if times_path.is_file() else gt_path.name
+        )
         return Sequence(root.name, root, meta, t_sec, poses, image_files)
 
 
 def _check_same_times(gt_path: Path, t_gt: np.ndarray, times_path: Path, t_sec: np.ndarray):
     if len(t_gt) != len(t_sec):
-        raise DataError(f"{gt_path}: {len(t_gt)} poses but {len(t_sec)} frames in "
-                        f"{times_path.name}")  # fmt: skip
+        raise DataError(
+            f"{gt_path}: {len(t_gt)} poses but {len(t_sec)} frames in {times_path.name}"
+        )
     bad = np.flatnonzero(np.abs(t_gt - t_sec) > _TIME_TOLERANCE_SEC)
     if len(bad):
-        raise DataError(f"{gt_path}: pose {bad[0]} at t={t_gt[bad[0]]:.6f} s, but frame "
-                        f"{bad[0]} of {times_path.name} at t={t_sec[bad[0]]:.6f} s")  # fmt: skip
+        raise DataError(
+            f"{gt_path}: pose {bad[0]} at t={t_gt[bad[0]]:.6f} s, but frame "
+            f"{bad[0]} of {times_path.name} at t={t_sec[bad[0]]:.6f} s"
+        )
 
 
 def _list_images(image_dir: Path, n_frames: int, times_name: str) -> list[str]:
@@ -210,8 +220,9 @@ def _list_images(image_dir: Path, n_frames: int, times_name: str) -> list[str]:
     for i in range(n_frames):
         found = [image_name(i, sfx) for sfx in IMAGE_SUFFIXES if image_name(i, sfx) in present]
         if not found:
-            raise DataError(f"{image_dir / image_name(i)}: missing image ({times_name} has "
-                            f"{n_frames} frames)")  # fmt: skip
+            raise DataError(
+                f"{image_dir / image_name(i)}: missing image ({times_name} has {n_frames} frames)"
+            )
         if len(found) > 1:
             raise DataError(f"{image_dir / found[0]}: frame {i} is there as {' and '.join(found)}")
         names.append(found[0])
@@ -256,8 +267,10 @@ class Dataset:
         splits = read_yaml(root / "splits.yaml", Splits)
         both = sorted(set(splits.train) & set(splits.eval))
         if both:
-            raise DataError(f"{root / 'splits.yaml'}: sequence '{both[0]}' is in both train "
-                            "and eval (evaluation would score frames it trained on)")  # fmt: skip
+            raise DataError(
+                f"{root / 'splits.yaml'}: sequence '{both[0]}' is in both train "
+                "and eval (evaluation would score frames it trained on)"
+            )
         seq_root = root / "sequences"
         sequences = {}
         for name in [*splits.train, *splits.eval]:
@@ -268,8 +281,7 @@ class Dataset:
             raise DataError(f"{root / 'map' / 'map.pcd'}: map file not found")
         rig_path = root / "map" / "rig.yaml"
         rig = read_yaml(rig_path, RigMeta) if rig_path.is_file() else RigMeta()
-        dataset = Dataset(root, splits, sequences, read_tum(root / "map" / "lidar_poses.tum"),
-                          rig)  # fmt: skip
+        dataset = Dataset(root, splits, sequences, read_tum(root / "map" / "lidar_poses.tum"), rig)
         if load_map:
             dataset.map_points()
         return dataset
@@ -287,9 +299,14 @@ class SequenceWriter:
         # Huffman-only with the SUB filter: rendered frames are noisy, so OpenCV's adaptive
         # filter choice and LZ matching gain nothing (encode 46 -> 28 ms, decode 15 -> 11 ms,
         # files 12 % smaller; still lossless)
-        self.png_params = [cv2.IMWRITE_PNG_COMPRESSION, png_compression,
-                           cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
-                           cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]  # fmt: skip
+        self.png_params = [
+            cv2.IMWRITE_PNG_COMPRESSION,
+            png_compression,
+            cv2.IMWRITE_PNG_STRATEGY,
+            cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+            cv2.IMWRITE_PNG_FILTER,
+            cv2.IMWRITE_PNG_FILTER_SUB,
+        ]
         (root / "images").mkdir(parents=True, exist_ok=True)
 
     def write_image(self, index: int, rgb: np.ndarray) -> Path:

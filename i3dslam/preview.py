@@ -26,8 +26,9 @@ PREVIEW_MAX_RANGE_M = 30.0
 def colorize_range(range_m: np.ndarray, max_range_m: float) -> np.ndarray:
     """Range image ``[H, W]`` (0 = empty) -> ``[H, W, 3]`` uint8 RGB, near = warm, empty black."""
     scaled = np.clip(1.0 - range_m / max_range_m, 0.0, 1.0)
-    rgb = cv2.cvtColor(cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_TURBO),
-                       cv2.COLOR_BGR2RGB)  # fmt: skip
+    rgb = cv2.cvtColor(
+        cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB
+    )
     rgb[range_m <= 0] = 0
     return rgb
 
@@ -38,8 +39,9 @@ def _tile(rgb: np.ndarray, label: str) -> np.ndarray:
         body = cv2.resize(rgb, (TILE_W, TILE_H), interpolation=cv2.INTER_NEAREST)
     tile = np.zeros((TILE_H + LABEL_H, TILE_W, 3), np.uint8)
     tile[LABEL_H:] = body
-    cv2.putText(tile, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                cv2.LINE_AA)  # fmt: skip
+    cv2.putText(
+        tile, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+    )
     return tile
 
 
@@ -74,8 +76,9 @@ def preview_sheet(dataset: Dataset, frame: int | None = None, columns: int = 3) 
     return np.vstack([np.hstack(tiles[r * columns : (r + 1) * columns]) for r in range(rows)])
 
 
-def write_preview(dataset_dir: str | Path, out_png: str | Path | None = None,
-                  frame: int | None = None) -> Path:  # fmt: skip
+def write_preview(
+    dataset_dir: str | Path, out_png: str | Path | None = None, frame: int | None = None
+) -> Path:
     """Validate ``dataset_dir``, write its preview sheet (default ``DATASET/preview.png``)."""
     dataset = Dataset.open(dataset_dir)
     out_png = Path(out_png) if out_png else Path(dataset_dir) / "preview.png"

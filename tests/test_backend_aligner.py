@@ -32,7 +32,7 @@ def test_segment_aligns_once_priors_pin_the_scale():
     _buffer(aligner, priors, 6)  # 2 priors: too few to try
     assert aligner.alignments_due() == []
     _buffer(aligner, noisy_priors(gt, outlier_share=0.2, seed=3), 60)
-    (segment, decision), = aligner.alignments_due()
+    ((segment, decision),) = aligner.alignments_due()
     assert segment is aligner.segments[0] and segment.buffered == []
     assert decision.alignment.scale == pytest.approx(1.0 / VO_SCALE, rel=0.1)
     inliers = [p for p, ok in zip(decision.priors, decision.inlier_mask) if ok]
@@ -58,8 +58,10 @@ def _wrongly_aligned(accepted_kf_ids: list[int]):
     segment = aligner.segments[0]
     segment.aligned = True
     priors = noisy_priors(gt, every=2)
-    segment.challengers = [(int(t), p, float(s)) for t, p, s in
-                           zip(priors.t_sec, priors.position_world_m, priors.sigma_m)]  # fmt: skip
+    segment.challengers = [
+        (int(t), p, float(s))
+        for t, p, s in zip(priors.t_sec, priors.position_world_m, priors.sigma_m)
+    ]
     segment.accepted_kf_ids = accepted_kf_ids
     return aligner, gt, vo
 

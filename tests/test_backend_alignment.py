@@ -34,9 +34,14 @@ def test_ransac_rejects_gross_outliers():
     bad = rng.random(40) < 0.4
     p_world[bad] += rng.uniform(15.0, 60.0, (int(bad.sum()), 3))
     alignment = ransac_umeyama(
-        p_vo, p_world, np.full(40, 0.5), threshold_m=2.0, iterations=200, min_inliers=5,
+        p_vo,
+        p_world,
+        np.full(40, 0.5),
+        threshold_m=2.0,
+        iterations=200,
+        min_inliers=5,
         min_spread_ratio=0.05,
-    )  # fmt: skip
+    )
     assert alignment is not None
     np.testing.assert_array_equal(alignment.inlier_mask, ~bad)
     assert alignment.scale == pytest.approx(0.5, rel=0.02)
@@ -46,9 +51,14 @@ def test_ransac_rejects_gross_outliers():
 def test_ransac_refuses_collinear():
     p_vo = np.outer(np.arange(20.0), [1.0, 0.0, 0.0])
     alignment = ransac_umeyama(
-        p_vo, 2.0 * p_vo, np.ones(20), threshold_m=2.0, iterations=50, min_inliers=5,
+        p_vo,
+        2.0 * p_vo,
+        np.ones(20),
+        threshold_m=2.0,
+        iterations=50,
+        min_inliers=5,
         min_spread_ratio=0.03,
-    )  # fmt: skip
+    )
     assert alignment is None
 
 
@@ -90,15 +100,25 @@ def test_gravity_aware_alignment_of_a_straight_path():
     kwargs = dict(threshold_m=2.0, iterations=100, min_inliers=5, min_spread_ratio=0.03)
     # Without the up direction a straight line leaves a rotation free: refused.
     assert ransac_umeyama(p_vo, p_world, np.ones(20), **kwargs) is None
-    alignment = ransac_umeyama(p_vo, p_world, np.ones(20), up_vo=np.array([0.0, -1.0, 0.0]),
-                               max_rel_std=0.1, **kwargs)  # fmt: skip
+    alignment = ransac_umeyama(
+        p_vo, p_world, np.ones(20), up_vo=np.array([0.0, -1.0, 0.0]), max_rel_std=0.1, **kwargs
+    )
     assert alignment is not None and alignment.n_inliers == 20
     np.testing.assert_allclose(alignment.R_world_vo, R_true, atol=1e-9)
     assert alignment.scale == pytest.approx(0.5)
     # Too short a stretch of 1 m priors to pin the scale to 10 %: deferred (6 priors over
     # 5 m: 1 / (1.7 m x sqrt 6) = 24 %); metre-accurate priors over 19 m: 1 / (5.5 x sqrt 20).
-    assert ransac_umeyama(p_vo[:6], p_world[:6], np.ones(6), up_vo=np.array([0.0, -1.0, 0.0]),
-                          max_rel_std=0.1, **kwargs) is None  # fmt: skip
+    assert (
+        ransac_umeyama(
+            p_vo[:6],
+            p_world[:6],
+            np.ones(6),
+            up_vo=np.array([0.0, -1.0, 0.0]),
+            max_rel_std=0.1,
+            **kwargs,
+        )
+        is None
+    )
 
 
 def test_a_hub_retrieval_is_one_vote():
@@ -108,9 +128,16 @@ def test_a_hub_retrieval_is_one_vote():
     p_world = p_world.copy()
     p_world[4:] = [40.0, -30.0, 1.6]  # 8 queries: one hub; 4 distinct right ones
     alignment = ransac_umeyama(
-        p_vo, p_world, np.ones(12), threshold_m=2.0, iterations=100, min_inliers=3,
-        min_spread_ratio=0.03, up_vo=np.array([0.0, -1.0, 0.0]), max_rel_std=1.0,
-    )  # fmt: skip
+        p_vo,
+        p_world,
+        np.ones(12),
+        threshold_m=2.0,
+        iterations=100,
+        min_inliers=3,
+        min_spread_ratio=0.03,
+        up_vo=np.array([0.0, -1.0, 0.0]),
+        max_rel_std=1.0,
+    )
     assert alignment is not None
     np.testing.assert_array_equal(alignment.inlier_mask, np.arange(12) < 4)
     assert alignment.scale == pytest.approx(0.5)

@@ -69,4 +69,3 @@ def test_match_priors_within_tolerance():
     np.testing.assert_array_equal(
         match_priors(np.array([5.0]), np.array([5.01, 6.0]), 0.05), [0, -1]
     )
-

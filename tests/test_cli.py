@@ -14,8 +14,9 @@ def test_list_conditions():
 
 def test_sim_inspect_preview(tmp_path, tiny_config):
     out = tmp_path / "ds"
-    result = runner.invoke(app, ["sim", "--world", "multistory", "--preset", "tiny",
-                                 "--seed", "3", "--out", str(out)])  # fmt: skip
+    result = runner.invoke(
+        app, ["sim", "--world", "multistory", "--preset", "tiny", "--seed", "3", "--out", str(out)]
+    )
     assert result.exit_code == 0, result.output
     result = runner.invoke(app, ["inspect", str(out)])
     assert result.exit_code == 0 and "indoor_night" in result.output
@@ -27,8 +28,9 @@ def test_sim_inspect_preview(tmp_path, tiny_config):
 def test_bad_config_key_is_one_line_exit_1(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("camera: {colour: red}\nworlds: {}\n")
-    result = runner.invoke(app, ["sim", "--world", "campus", "--preset", str(bad),
-                                 "--out", str(tmp_path / "x")])  # fmt: skip
+    result = runner.invoke(
+        app, ["sim", "--world", "campus", "--preset", str(bad), "--out", str(tmp_path / "x")]
+    )
     assert result.exit_code == 1
     assert "camera.colour: unknown key" in result.output
     assert "Traceback" not in result.output

@@ -42,10 +42,14 @@ def inputs(tiny_campus, tmp_path_factory):
         spacing_m=4.0,
         meta={"ckpt": str(ckpt), "ckpt_sha256": checkpoint_fingerprint(ckpt)},
     )
-    db.save(root / "db.npz")  # fmt: skip
+    db.save(root / "db.npz")
     db.desc_db[3] = np.nan  # bypasses the constructor's check, as a foreign writer would
-    np.savez(root / "nan_db.npz", desc_db=db.desc_db, T_world_key=db.T_world_key,
-             meta=np.array(json.dumps({"format_version": 1})))  # fmt: skip
+    np.savez(
+        root / "nan_db.npz",
+        desc_db=db.desc_db,
+        T_world_key=db.T_world_key,
+        meta=np.array(json.dumps({"format_version": 1})),
+    )
     (root / "empty_db.npz").write_bytes(b"")
     payload = torch.load(ckpt, weights_only=True)
     torch.save({**payload, "dtype": "nn"}, root / "dtype.pt")
@@ -58,13 +62,19 @@ def inputs(tiny_campus, tmp_path_factory):
     y_down = make_pose(R_YDOWN_ZUP, np.zeros(3))
     for name, T_map_world in (("priors", np.eye(4)), ("priors_ydown", y_down)):
         g = Trajectory(gt.t_sec, T_map_world @ gt.T_world_cam)
-        write_priors(root / f"{name}.txt", PriorSet(g.t_sec[::4], g.positions_xyz[::4],
-                                                    np.ones(len(g.t_sec[::4]))))  # fmt: skip
+        write_priors(
+            root / f"{name}.txt",
+            PriorSet(g.t_sec[::4], g.positions_xyz[::4], np.ones(len(g.t_sec[::4]))),
+        )
     nan_rig = root / "nan_rig"
     shutil.copytree(tiny_campus, nan_rig)
     (nan_rig / "map" / "rig.yaml").write_text("camera_height_above_lidar_m: .nan\n")
-    return {"ds": str(tiny_campus), "seq": str(tiny_campus / "sequences" / "eval_00_night"),
-            "nan_rig": str(nan_rig), **{p.stem: str(p) for p in root.iterdir()}}  # fmt: skip
+    return {
+        "ds": str(tiny_campus),
+        "seq": str(tiny_campus / "sequences" / "eval_00_night"),
+        "nan_rig": str(nan_rig),
+        **{p.stem: str(p) for p in root.iterdir()},
+    }
 
 
 def command(name: str, i: dict, out: str, **opt) -> list[str]:
@@ -92,8 +102,13 @@ def command(name: str, i: dict, out: str, **opt) -> list[str]:
 
 def bad_inputs():
     """``(id, command, options (values name keys of `inputs`), expected text)``."""
-    config_flag = {"vo": "config", "localize": "config", "fuse": "config", "sim": "preset",
-                   "train": "config"}  # fmt: skip
+    config_flag = {
+        "vo": "config",
+        "localize": "config",
+        "fuse": "config",
+        "sim": "preset",
+        "train": "config",
+    }
     for name, flag in config_flag.items():
         yield f"{name}-latin1-yaml", name, {flag: "latin1"}, "not UTF-8 text"
         yield f"{name}-broken-yaml", name, {flag: "broken"}, "not valid YAML (line"
@@ -162,8 +177,9 @@ def test_output_paths_are_checked_before_any_work(name, inputs, tmp_path):
         _assert_one_line_failure(command(name, inputs, str(wrong)), "is a file", wrong)
     blocker = tmp_path / "blocker"
     blocker.write_text("a file")
-    _assert_one_line_failure(command(name, inputs, str(blocker / "sub" / "out")),
-                             "is a file, not a folder", blocker)  # fmt: skip
+    _assert_one_line_failure(
+        command(name, inputs, str(blocker / "sub" / "out")), "is a file, not a folder", blocker
+    )
     if name in ("vo", "localize", "sim"):
         prev = tmp_path / "prev"
         _earlier_results(prev, name)

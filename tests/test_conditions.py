@@ -20,9 +20,17 @@ from i3dslam.sim.render import EquirectRenderer
 
 W, H = 128, 64
 REQUIRED_OUTDOOR = {
-    "sunny_noon", "sunny_morning", "overcast", "dusk", "night", "fog", "rain", "snow",
-    "autumn", "winter",
-}  # fmt: skip
+    "sunny_noon",
+    "sunny_morning",
+    "overcast",
+    "dusk",
+    "night",
+    "fog",
+    "rain",
+    "snow",
+    "autumn",
+    "winter",
+}
 
 
 def tiny_town() -> tuple[TriangleMesh, np.ndarray]:

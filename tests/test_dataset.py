@@ -13,14 +13,19 @@ def make_dataset(root, n_frames=4, names=("train_00_a", "eval_00_b")):
     rng = np.random.default_rng(0)
     writer.write_map(rng.uniform(-5, 5, size=(100, 3)).astype(np.float32), toy_trajectory(5))
     for name in names:
-        meta = SequenceMeta(world="campus", condition=name.split("_")[-1],
-                            camera=CameraMeta(width=W, height=H, rate_hz=10.0), seed=1)  # fmt: skip
+        meta = SequenceMeta(
+            world="campus",
+            condition=name.split("_")[-1],
+            camera=CameraMeta(width=W, height=H, rate_hz=10.0),
+            seed=1,
+        )
         seq = writer.sequence(name, meta)
         for i in range(n_frames):
             seq.write_image(i, rng.integers(0, 255, size=(H, W, 3), dtype=np.uint8))
         seq.finish(toy_trajectory(n_frames))
-    writer.write_splits([n for n in names if n.startswith("train")],
-                        [n for n in names if n.startswith("eval")])  # fmt: skip
+    writer.write_splits(
+        [n for n in names if n.startswith("train")], [n for n in names if n.startswith("eval")]
+    )
     return root
 
 
@@ -109,8 +114,9 @@ def test_bad_splits_and_meta(tmp_path):
 def test_rig_file_is_optional_and_validated(tmp_path):
     root = make_dataset(tmp_path / "ds")
     assert Dataset.open(root).rig.camera_height_above_lidar_m is None
-    DatasetWriter(root).write_map(np.ones((3, 3), np.float32), toy_trajectory(5),
-                                  RigMeta(camera_height_above_lidar_m=-0.2))  # fmt: skip
+    DatasetWriter(root).write_map(
+        np.ones((3, 3), np.float32), toy_trajectory(5), RigMeta(camera_height_above_lidar_m=-0.2)
+    )
     assert Dataset.open(root).rig.camera_height_above_lidar_m == pytest.approx(-0.2)
     (root / "map" / "rig.yaml").write_text("camera_height_above_lidar_m: high\n")
     with pytest.raises(DataError, match=r"rig.yaml: camera_height_above_lidar_m"):

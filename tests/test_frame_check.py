@@ -15,8 +15,15 @@ def _frames(n, seed=0):
 def test_repeated_black_and_mistimed_frames_are_found_and_counted():
     frames = _frames(6)
     check = FrameCheck()
-    stream = [(frames[0], 0.0), (frames[1], 0.1), (frames[1].copy(), 0.2), (frames[1], 0.3),
-              (np.zeros_like(frames[0]), 0.4), (frames[2], 0.4), (frames[3], 0.6)]  # fmt: skip
+    stream = [
+        (frames[0], 0.0),
+        (frames[1], 0.1),
+        (frames[1].copy(), 0.2),
+        (frames[1], 0.3),
+        (np.zeros_like(frames[0]), 0.4),
+        (frames[2], 0.4),
+        (frames[3], 0.6),
+    ]
     reasons = [check.check(img, t, i) for i, (img, t) in enumerate(stream)]
     assert reasons[0] is None and reasons[1] is None and reasons[6] is None
     assert "frozen" in reasons[2] and "frozen" in reasons[3]

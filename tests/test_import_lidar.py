@@ -20,9 +20,13 @@ def courtyard():
     import open3d as o3d
 
     rng = np.random.default_rng(0)
-    boxes = [((40, 30, 0.2), (-20, -15, -0.2)), ((40, 0.5, 4), (-20, 15, 0)),
-             ((40, 0.5, 4), (-20, -15.5, 0)), ((0.5, 30, 4), (20, -15, 0)),
-             ((0.5, 30, 4), (-20.5, -15, 0))]  # fmt: skip
+    boxes = [
+        ((40, 30, 0.2), (-20, -15, -0.2)),
+        ((40, 0.5, 4), (-20, 15, 0)),
+        ((40, 0.5, 4), (-20, -15.5, 0)),
+        ((0.5, 30, 4), (20, -15, 0)),
+        ((0.5, 30, 4), (-20.5, -15, 0)),
+    ]
     path_xy = drive().T_world_cam[:, :2, 3]
     while len(boxes) < 35:  # pillars clear of the drive
         size, corner = rng.uniform(0.5, 2.0, 2), rng.uniform(-14, 14, 2)
@@ -39,14 +43,23 @@ def drive(n=30, step_m=0.5):
     """A curving drive of ``n`` LiDAR poses (x forward, z up) at 1.2 m, ``step_m`` apart."""
     yaw = np.linspace(0, 0.8, n)
     xy = np.cumsum(step_m * np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0) - [8, 4]
-    T = np.stack([make_pose(Rotation.from_euler("z", y).as_matrix(), [p[0], p[1], 1.2])
-                  for y, p in zip(yaw, xy)])  # fmt: skip
+    T = np.stack(
+        [
+            make_pose(Rotation.from_euler("z", y).as_matrix(), [p[0], p[1], 1.2])
+            for y, p in zip(yaw, xy)
+        ]
+    )
     return Trajectory(np.arange(n) * 0.1, T)
 
 
 def scans_of(traj, seed=0):
-    lidar = SpinningLidar(n_beams=32, min_elevation_deg=-10.0, max_elevation_deg=20.0,
-                          azimuth_resolution_deg=0.4, max_range_m=60.0)  # fmt: skip
+    lidar = SpinningLidar(
+        n_beams=32,
+        min_elevation_deg=-10.0,
+        max_elevation_deg=20.0,
+        azimuth_resolution_deg=0.4,
+        max_range_m=60.0,
+    )
     scene = courtyard()
     rng = np.random.default_rng(seed)
     for t, T in zip(traj.t_sec, traj.T_world_cam):
@@ -59,8 +72,12 @@ WARMUP = 6  # kiss-icp starts from zero velocity: its first steps come out short
 
 def test_map_from_scans_tracks_and_maps(tmp_path):
     traj = drive()
-    path = map_from_scans(scans_of(traj), len(traj), tmp_path / "ds",
-                          LidarOdometryConfig(icp_voxel_m=0.5, max_range_m=60.0))  # fmt: skip
+    path = map_from_scans(
+        scans_of(traj),
+        len(traj),
+        tmp_path / "ds",
+        LidarOdometryConfig(icp_voxel_m=0.5, max_range_m=60.0),
+    )
     est = read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")
     assert len(est) == len(traj) and np.array_equal(est.T_world_cam[0], np.eye(4))
     # after the warm-up, motion is tracked: drift over the remaining 12 m stays small
@@ -87,16 +104,18 @@ def test_cli_map_from_scans(tmp_path, source):
         from i3dslam.dataset import CameraMeta, DatasetWriter, Sequence, SequenceMeta
         from i3dslam.io.rosbag_export import LIDAR_TOPIC, export_rosbag
 
-        meta = SequenceMeta(world="w", condition="c", camera=CameraMeta(width=4, height=2,
-                                                                        rate_hz=10))  # fmt: skip
+        meta = SequenceMeta(
+            world="w", condition="c", camera=CameraMeta(width=4, height=2, rate_hz=10)
+        )
         seq = DatasetWriter(tmp_path / "d").sequence("s", meta)
         seq.write_image(0, np.zeros((2, 4, 3), np.uint8))
         seq.finish(t_sec=np.zeros(1))
         (tmp_path / "scans").rename(seq.root / "scans")
         bag = export_rosbag(Sequence.open(seq.root), tmp_path / "s.bag")
         args = ["--bag", str(bag), "--lidar-topic", LIDAR_TOPIC]
-    result = runner.invoke(app, ["map", "from-scans", *args, "--max-range", "60",
-                                 "--out", str(tmp_path / "ds")])  # fmt: skip
+    result = runner.invoke(
+        app, ["map", "from-scans", *args, "--max-range", "60", "--out", str(tmp_path / "ds")]
+    )
     assert result.exit_code == 0, result.output
     assert len(read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")) == 12
     result = runner.invoke(app, ["map", "from-scans", "--out", str(tmp_path / "x")])
@@ -110,8 +129,10 @@ def test_gt_from_lidar_recovers_the_camera_trajectory(tmp_path):
     from i3dslam.io.pointcloud import voxelize_chunks
 
     mapping = drive(n=30)
-    chunks = (transform_points(T, p[:, :3].astype(np.float64))
-              for T, (_, p) in zip(mapping.T_world_cam, scans_of(mapping)))  # fmt: skip
+    chunks = (
+        transform_points(T, p[:, :3].astype(np.float64))
+        for T, (_, p) in zip(mapping.T_world_cam, scans_of(mapping))
+    )
     map_points, _ = voxelize_chunks(chunks, 0.1, tmp_path)
     traversal = drive(n=20)
     traversal.T_world_cam[:, 1, 3] += 1.0  # a metre to the side of the mapping drive
@@ -123,18 +144,25 @@ def test_gt_from_lidar_recovers_the_camera_trajectory(tmp_path):
     for i in range(len(t_frames)):
         writer.write_image(i, np.zeros((2, 4, 3), np.uint8))
     writer.finish(t_sec=t_frames)
-    T_guess = traversal.T_world_cam[0] @ make_pose(Rotation.from_euler("z", 2, degrees=True)
-                                                   .as_matrix(), [0.3, -0.2, 0.05])  # fmt: skip
-    traj = gt_from_lidar(Sequence.open(writer.root), scans_of(traversal, seed=1), map_points,
-                         invert_pose(T_lidar_cam), T_guess)  # fmt: skip
+    T_guess = traversal.T_world_cam[0] @ make_pose(
+        Rotation.from_euler("z", 2, degrees=True).as_matrix(), [0.3, -0.2, 0.05]
+    )
+    traj = gt_from_lidar(
+        Sequence.open(writer.root),
+        scans_of(traversal, seed=1),
+        map_points,
+        invert_pose(T_lidar_cam),
+        T_guess,
+    )
     from i3dslam.io.rosbag import interpolate_poses
 
     T_true = interpolate_poses(traversal.t_sec, traversal.T_world_cam, t_frames) @ T_lidar_cam
     err_m = np.linalg.norm(traj.T_world_cam[:, :3, 3] - T_true[:, :3, 3], axis=1)
     assert np.sqrt(np.mean(err_m**2)) <= 0.05, err_m
     seq = Sequence.open(writer.root)
-    assert seq.poses_gt is not None and np.allclose(seq.poses_gt.T_world_cam, traj.T_world_cam,
-                                                    atol=1e-6)  # fmt: skip
+    assert seq.poses_gt is not None and np.allclose(
+        seq.poses_gt.T_world_cam, traj.T_world_cam, atol=1e-6
+    )
 
 
 def test_cli_gt_from_lidar_bad_input(tmp_path):
@@ -146,8 +174,16 @@ def test_cli_gt_from_lidar_bad_input(tmp_path):
     writer.finish(t_sec=np.zeros(1))
     (tmp_path / "T.txt").write_text("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
     eye = str(tmp_path / "T.txt")
-    args = ["gt", "from-lidar", str(tmp_path / "ds"), "walk", "--extrinsic", eye,
-            "--initial-pose", eye]  # fmt: skip
+    args = [
+        "gt",
+        "from-lidar",
+        str(tmp_path / "ds"),
+        "walk",
+        "--extrinsic",
+        eye,
+        "--initial-pose",
+        eye,
+    ]
     result = runner.invoke(app, args)
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert "walk/scans/timestamps.txt: timestamps file not found" in result.output

@@ -44,8 +44,9 @@ def write_e57(path, points):
     import pye57
 
     e57 = pye57.E57(str(path), mode="w")
-    e57.write_scan_raw({"cartesianX": points[:, 0], "cartesianY": points[:, 1],
-                        "cartesianZ": points[:, 2]})  # fmt: skip
+    e57.write_scan_raw(
+        {"cartesianX": points[:, 0], "cartesianY": points[:, 1], "cartesianZ": points[:, 2]}
+    )
     del e57
     return path
 
@@ -100,8 +101,13 @@ def test_transform_and_poses_move_together(tmp_path):
     (tmp_path / "T.txt").write_text("\n".join(" ".join(map(str, r)) for r in T_world_map))
     traj = toy_trajectory(4)
     write_tum(tmp_path / "poses.tum", traj)
-    import_map(write_las(tmp_path / "m.las", points), tmp_path / "ds", 0.5, tmp_path / "T.txt",
-               tmp_path / "poses.tum")  # fmt: skip
+    import_map(
+        write_las(tmp_path / "m.las", points),
+        tmp_path / "ds",
+        0.5,
+        tmp_path / "T.txt",
+        tmp_path / "poses.tum",
+    )
     moved = points @ T_world_map[:3, :3].T + T_world_map[:3, 3]
     got = read_map_pcd(tmp_path / "ds" / "map" / "map.pcd")
     assert same_cloud(got, reference_voxels(moved, 0.5))
@@ -143,10 +149,12 @@ def test_bad_maps_give_one_clear_error(tmp_path):
 
 def test_cli_map_import(tmp_path):
     las = write_las(tmp_path / "m.laz", cloud())
-    result = runner.invoke(app, ["map", "import", str(las), "--voxel", "0.5",
-                                 "--out", str(tmp_path / "ds")])  # fmt: skip
+    result = runner.invoke(
+        app, ["map", "import", str(las), "--voxel", "0.5", "--out", str(tmp_path / "ds")]
+    )
     assert result.exit_code == 0, result.output
     assert len(read_map_pcd(tmp_path / "ds" / "map" / "map.pcd")) == len(
-        reference_voxels(cloud(), 0.5))
+        reference_voxels(cloud(), 0.5)
+    )
     result = runner.invoke(app, ["map", "import", str(tmp_path / "none.las"), "--out", "x"])
     assert result.exit_code == 1 and "none.las: map file not found" in result.output

@@ -47,16 +47,22 @@ def write_raw_image_bag(path, ros, encoding, frames, t0=100.0, odometry=None):
         for i, pixels in enumerate(frames):
             t = t0 + 0.1 * i
             pixels = pixels.reshape(pixels.shape[0], pixels.shape[1], -1)
-            msg = T["sensor_msgs/msg/Image"](header=_header(store, ros, t), height=pixels.shape[0],
-                                             width=pixels.shape[1], encoding=encoding,
-                                             is_bigendian=0, step=pixels.shape[1] * pixels.shape[2],
-                                             data=pixels.reshape(-1))  # fmt: skip
+            msg = T["sensor_msgs/msg/Image"](
+                header=_header(store, ros, t),
+                height=pixels.shape[0],
+                width=pixels.shape[1],
+                encoding=encoding,
+                is_bigendian=0,
+                step=pixels.shape[1] * pixels.shape[2],
+                data=pixels.reshape(-1),
+            )
             writer.write(conn, int(t * 1e9), ser(msg, conn.msgtype))
         if odometry is not None:
             conn = writer.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=store)
             for t, T_pose in odometry:
-                writer.write(conn, int(t * 1e9), ser(_odometry(store, ros, t, T_pose),
-                                                     conn.msgtype))  # fmt: skip
+                writer.write(
+                    conn, int(t * 1e9), ser(_odometry(store, ros, t, T_pose), conn.msgtype)
+                )
     return path
 
 
@@ -67,27 +73,34 @@ def _odometry(store, ros, t, T_pose):
     x, y, z, w = Rotation.from_matrix(T_pose[:3, :3]).as_quat()
     pose = T["geometry_msgs/msg/Pose"](
         position=T["geometry_msgs/msg/Point"](x=T_pose[0, 3], y=T_pose[1, 3], z=T_pose[2, 3]),
-        orientation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
+        orientation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+    )
     cov = np.zeros(36)
-    twist = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0),
-                                         angular=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0))
+    twist = T["geometry_msgs/msg/Twist"](
+        linear=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0),
+        angular=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0),
+    )
     return T["nav_msgs/msg/Odometry"](
-        header=_header(store, ros, t, "map"), child_frame_id="base",
+        header=_header(store, ros, t, "map"),
+        child_frame_id="base",
         pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
-        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov))
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=cov),
+    )
 
 
 # --------------------------------------------------------------------------- round trips
 
 
-@pytest.mark.parametrize(("ros", "storage", "suffix"),
-                         [(1, "sqlite3", ".bag"), (2, "sqlite3", ""), (2, "mcap", "")])
+@pytest.mark.parametrize(
+    ("ros", "storage", "suffix"), [(1, "sqlite3", ".bag"), (2, "sqlite3", ""), (2, "mcap", "")]
+)
 def test_sim_export_import_round_trip(tiny_campus, tmp_path, ros, storage, suffix):
     (native,) = Dataset.open(tiny_campus, load_map=False).split("eval")
     assert (native.root / "timestamps.txt").is_file()  # the simulator writes frame times
     bag = export_rosbag(native, tmp_path / f"trav{suffix}", ros=ros, storage=storage)
-    seq_dir = import_rosbag([bag], tmp_path / "imported", IMAGE_TOPIC, pose_topic=POSE_TOPIC,
-                            name="night")  # fmt: skip
+    seq_dir = import_rosbag(
+        [bag], tmp_path / "imported", IMAGE_TOPIC, pose_topic=POSE_TOPIC, name="night"
+    )
     seq = Sequence.open(seq_dir)
     assert len(seq) == len(native) and seq.meta.camera.width == native.meta.camera.width
     assert np.abs(seq.t_sec - native.t_sec).max() < 1e-6
@@ -131,8 +144,16 @@ def test_scans_round_trip_as_pointcloud2(tmp_path):
 def test_window_selects_frames(tmp_path):
     native = _tiny_sequence(tmp_path, n=10, with_scans=False)
     bag = export_rosbag(native, tmp_path / "b.bag", ros=1)
-    seq = Sequence.open(import_rosbag([bag], tmp_path / "out", IMAGE_TOPIC, pose_topic=POSE_TOPIC,
-                                      start_sec=0.25, duration_sec=0.3))  # fmt: skip
+    seq = Sequence.open(
+        import_rosbag(
+            [bag],
+            tmp_path / "out",
+            IMAGE_TOPIC,
+            pose_topic=POSE_TOPIC,
+            start_sec=0.25,
+            duration_sec=0.3,
+        )
+    )
     assert np.allclose(seq.t_sec, [0.3, 0.4, 0.5])
     assert np.allclose(seq.poses_gt.T_world_cam, native.poses_gt.T_world_cam[3:6], atol=1e-9)
 
@@ -150,8 +171,9 @@ def test_raw_images_become_rgb(tmp_path, ros, encoding):
     seq = Sequence.open(import_rosbag([bag], tmp_path / "out", "/cam/image_raw"))
     assert np.allclose(seq.t_sec, [100.0, 100.1, 100.2])
     for i, pixels in enumerate(frames):
-        want = {"rgb8": pixels, "bgr8": pixels[:, :, ::-1],
-                "mono8": np.repeat(pixels, 3, axis=2)}[encoding]  # fmt: skip
+        want = {"rgb8": pixels, "bgr8": pixels[:, :, ::-1], "mono8": np.repeat(pixels, 3, axis=2)}[
+            encoding
+        ]
         assert np.array_equal(seq.load_image(i), want)
 
 
@@ -172,8 +194,9 @@ def test_odometry_is_interpolated_at_frame_times(tmp_path):
     odom = [(99.95, poses[0]), (100.1, poses[1]), (100.3, poses[2])]
     frames = [np.zeros((H, W, 3), np.uint8)] * 3
     bag = write_raw_image_bag(tmp_path / "b.bag", 1, "rgb8", frames, odometry=odom)
-    seq = Sequence.open(import_rosbag([bag], tmp_path / "out", "/cam/image_raw",
-                                      pose_topic="/odom"))  # fmt: skip
+    seq = Sequence.open(
+        import_rosbag([bag], tmp_path / "out", "/cam/image_raw", pose_topic="/odom")
+    )
     assert np.allclose(seq.poses_gt.T_world_cam[1], poses[1], atol=1e-9)  # exact time: copied
     mid = interpolate_poses(np.array([100.1, 100.3]), poses[1:], np.array([100.2]))[0]
     assert np.allclose(seq.poses_gt.T_world_cam[2], mid, atol=1e-9)
@@ -191,11 +214,17 @@ def test_odometry_is_interpolated_at_frame_times(tmp_path):
 def test_bad_bags_give_one_clear_error(tmp_path):
     frames = [np.zeros((H, W, 3), np.uint8)] * 2
     bag = write_raw_image_bag(tmp_path / "b.bag", 1, "rgb8", frames)
-    with pytest.raises(DataError, match=r"b.bag: no topic '/camera'; the bag has: "
-                                         r"/cam/image_raw \(sensor_msgs/msg/Image\)"):
+    with pytest.raises(
+        DataError,
+        match=r"b.bag: no topic '/camera'; the bag has: "
+        r"/cam/image_raw \(sensor_msgs/msg/Image\)",
+    ):
         import_rosbag([bag], tmp_path / "out", "/camera")
-    with pytest.raises(DataError, match=r"topic '/cam/image_raw' is sensor_msgs/msg/Image, "
-                                         r"expected geometry_msgs"):
+    with pytest.raises(
+        DataError,
+        match=r"topic '/cam/image_raw' is sensor_msgs/msg/Image, "
+        r"expected geometry_msgs",
+    ):
         import_rosbag([bag], tmp_path / "out", "/cam/image_raw", pose_topic="/cam/image_raw")
     depth = write_raw_image_bag(tmp_path / "d.bag", 1, "16UC1", [np.zeros((H, W, 2), np.uint8)])
     with pytest.raises(DataError, match=r"d.bag: /cam/image_raw: image encoding '16UC1' is not"):
@@ -218,16 +247,31 @@ def test_cli_import_export_and_errors(tmp_path):
     result = runner.invoke(app, ["export", "rosbag", str(tmp_path / "ds"), "s", "--out", str(bag)])
     assert result.exit_code == 0, result.output
     out = tmp_path / "imported"
-    result = runner.invoke(app, ["import", "rosbag", str(bag), "--image-topic", IMAGE_TOPIC,
-                                 "--pose-topic", POSE_TOPIC, "--out", str(out)])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "import",
+            "rosbag",
+            str(bag),
+            "--image-topic",
+            IMAGE_TOPIC,
+            "--pose-topic",
+            POSE_TOPIC,
+            "--out",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "5 frames 16x8 at 10.00 Hz, with ground truth" in result.output
-    assert Sequence.open(out / "sequences" / "s").image_path(0).read_bytes() == \
-        native.image_path(0).read_bytes()  # fmt: skip
+    assert (
+        Sequence.open(out / "sequences" / "s").image_path(0).read_bytes()
+        == native.image_path(0).read_bytes()
+    )
     result = runner.invoke(app, ["inspect", str(out / "sequences" / "s")])
     assert result.exit_code == 0 and "rosbag:s.bag" in result.output, result.output
-    result = runner.invoke(app, ["import", "rosbag", str(bag), "--image-topic", "/x",
-                                 "--out", str(out), "--name", "t"])  # fmt: skip
+    result = runner.invoke(
+        app, ["import", "rosbag", str(bag), "--image-topic", "/x", "--out", str(out), "--name", "t"]
+    )
     assert result.exit_code == 1 and "Traceback" not in result.output
     assert f"{bag}: no topic '/x'; the bag has: /camera/image/compressed" in result.output
 
@@ -244,8 +288,9 @@ def test_recording_without_ground_truth_runs_vo_and_localize(tiny_campus, tmp_pa
     bag = export_rosbag(native, tmp_path / "night", ros=2)
     seq_dir = import_rosbag([bag], tmp_path / "rec", IMAGE_TOPIC, name="night")
     assert not (seq_dir / "poses_gt.tum").exists()
-    result = runner.invoke(app, ["vo", str(seq_dir), "--out", str(tmp_path / "vo"),
-                                 "--max-frames", "12"])  # fmt: skip
+    result = runner.invoke(
+        app, ["vo", str(seq_dir), "--out", str(tmp_path / "vo"), "--max-frames", "12"]
+    )
     assert result.exit_code == 0, result.output
     assert len((tmp_path / "vo" / "vo.tum").read_text().splitlines()) > 0
     torch.manual_seed(0)
@@ -255,8 +300,21 @@ def test_recording_without_ground_truth_runs_vo_and_localize(tiny_campus, tmp_pa
     db = build_map_database(Dataset.open(tiny_campus), model.eval(), spacing_m=4.0)
     db_path = db.save(tmp_path / "db.npz")
     out = tmp_path / "loc"
-    result = runner.invoke(app, ["localize", str(seq_dir), "--db", str(db_path), "--ckpt",
-                                 str(ckpt), "--out", str(out), "--max-frames", "12"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "localize",
+            str(seq_dir),
+            "--db",
+            str(db_path),
+            "--ckpt",
+            str(ckpt),
+            "--out",
+            str(out),
+            "--max-frames",
+            "12",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert (out / "fused.tum").is_file() and not (out / "poses_gt.tum").exists()
     result = runner.invoke(app, ["eval", str(out), "--gt", str(seq_dir / "poses_gt.tum")])

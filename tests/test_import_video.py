@@ -21,8 +21,9 @@ def write_video(path, n_frames=6, width=W, height=H, rate=10, fmt=None):
     stream = container.add_stream("libx264", rate=rate)
     stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
     for k in range(n_frames):
-        frame = av.VideoFrame.from_ndarray(np.full((height, width, 3), 40 * k, np.uint8),
-                                           format="rgb24")  # fmt: skip
+        frame = av.VideoFrame.from_ndarray(
+            np.full((height, width, 3), 40 * k, np.uint8), format="rgb24"
+        )
         for packet in stream.encode(frame):
             container.mux(packet)
     for packet in stream.encode():
@@ -71,10 +72,12 @@ def test_bad_videos(tmp_path):
 def test_cli_import_video(tmp_path):
     video = write_video(tmp_path / "v.mp4")
     out = tmp_path / "ds"
-    result = runner.invoke(app, ["import", "video", str(video), "--every", "3", "--out", str(out),
-                                 "--name", "walk"])  # fmt: skip
+    result = runner.invoke(
+        app, ["import", "video", str(video), "--every", "3", "--out", str(out), "--name", "walk"]
+    )
     assert result.exit_code == 0, result.output
     assert "2 frames 64x32" in result.output and "without ground truth" in result.output
-    result = runner.invoke(app, ["import", "video", str(video), "--out", str(out), "--name",
-                                 "walk"])  # fmt: skip
+    result = runner.invoke(
+        app, ["import", "video", str(video), "--out", str(out), "--name", "walk"]
+    )
     assert result.exit_code == 1 and "sequence exists already" in result.output

@@ -7,7 +7,7 @@ import pytest
 from i3dslam.geometry import invert_pose, make_pose, transform_points
 from i3dslam.vo.config import KeyframeConfig, RefineConfig
 from i3dslam.vo.features import Features
-from i3dslam.vo.keyframes import KeyframeInserter, _lowest_layer, level_keyframes
+from i3dslam.vo.keyframes import KeyframeInserter, level_keyframes, lowest_layer
 from i3dslam.vo.local_map import LocalMap, MapKeyframe
 from i3dslam.vo.results import Keyframe
 
@@ -94,8 +94,8 @@ def test_lowest_layer_finds_the_ground_below_points_on_low_objects():
     objects = 1.6 - rng.uniform(0.2, 0.8, 400)
     heights = np.r_[ground, objects]
     assert abs(np.median(heights) - 1.6) > 0.015 * 1.6
-    assert _lowest_layer(heights, 0.1) == pytest.approx(1.6, rel=0.005)
-    assert _lowest_layer(ground, 0.1) == pytest.approx(1.6, rel=0.005)
+    assert lowest_layer(heights, 0.1) == pytest.approx(1.6, rel=0.005)
+    assert lowest_layer(ground, 0.1) == pytest.approx(1.6, rel=0.005)
 
 
 def test_level_keyframes_flags_a_flight_of_stairs_in_any_frame_and_scale():

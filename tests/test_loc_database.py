@@ -98,8 +98,9 @@ def test_recorded_checkpoint_is_compared_with_the_one_in_use(tmp_path, caplog):
     used.write_bytes(b"weights a")
     other.write_bytes(b"weights b")
     meta = {"ckpt": str(used), "ckpt_sha256": checkpoint_fingerprint(used)}
-    db = MapDatabase.load(MapDatabase(toy_db(5).desc_db, toy_db(5).T_world_key, meta).save(
-        tmp_path / "db.npz"))  # fmt: skip
+    db = MapDatabase.load(
+        MapDatabase(toy_db(5).desc_db, toy_db(5).T_world_key, meta).save(tmp_path / "db.npz")
+    )
     db.check_checkpoint(used)
     with pytest.raises(DataError, match="db.npz: built with checkpoint .*--allow-other-ckpt"):
         db.check_checkpoint(other)

@@ -129,8 +129,11 @@ def test_prior_sigma_is_monotonic_in_confidence():
 
 
 def test_distinct_margin_skips_neighbouring_keyframes():
-    found = Retrieval(np.arange(4), np.array([[0, 0, 0], [1, 0, 0], [9, 0, 0], [20, 0, 0.0]]),
-                      np.array([0.2, 0.25, 0.6, 0.9]))  # fmt: skip
+    found = Retrieval(
+        np.arange(4),
+        np.array([[0, 0, 0], [1, 0, 0], [9, 0, 0], [20, 0, 0.0]]),
+        np.array([0.2, 0.25, 0.6, 0.9]),
+    )
     assert distinct_margin(found, 5.0) == pytest.approx(0.4)  # vs the keyframe 9 m away
     assert distinct_margin(found, 50.0) == np.inf
     assert distinct_margin(Retrieval(np.arange(1), np.zeros((1, 3)), np.zeros(1)), 5.0) == np.inf

@@ -45,8 +45,10 @@ def walk(n: int = 150, seed: int = 0) -> Trajectory:
     rng = np.random.default_rng(seed)
     yaw = np.cumsum(np.convolve(rng.normal(0.0, 0.1, n), np.ones(9) / 9, mode="same"))
     xy = np.cumsum(np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0)
-    T = [make_pose(R_world_cam_from_yaw_pitch_roll(y, 0.0, 0.0), [p[0], p[1], 1.6])
-         for y, p in zip(yaw, xy)]  # fmt: skip
+    T = [
+        make_pose(R_world_cam_from_yaw_pitch_roll(y, 0.0, 0.0), [p[0], p[1], 1.6])
+        for y, p in zip(yaw, xy)
+    ]
     return Trajectory(np.arange(n, dtype=float), np.stack(T))
 
 
@@ -61,12 +63,33 @@ def test_localize_cli_end_to_end(tiny_campus, tiny_model_files, tmp_path):
     ckpt, db = tiny_model_files
     seq = tiny_campus / "sequences" / "train_00_sunny_noon"
     out = tmp_path / "run"
-    result = runner.invoke(app, ["localize", str(seq), "--db", str(db), "--ckpt", str(ckpt),
-                                 "--out", str(out), "--max-frames", "30"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "localize",
+            str(seq),
+            "--db",
+            str(db),
+            "--ckpt",
+            str(ckpt),
+            "--out",
+            str(out),
+            "--max-frames",
+            "30",
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "frames localized" in result.output and "real time" in result.output
-    for name in ("fused.tum", "vo.tum", "priors.txt", "timing.json", "metrics.json",
-                 "localize_config.yaml", "trajectory_top.png", "ape_colormap.png"):  # fmt: skip
+    for name in (
+        "fused.tum",
+        "vo.tum",
+        "priors.txt",
+        "timing.json",
+        "metrics.json",
+        "localize_config.yaml",
+        "trajectory_top.png",
+        "ape_colormap.png",
+    ):
         assert (out / name).is_file(), name
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["n_frames"] == 30 and metrics["n_localized"] <= 30
@@ -106,9 +129,20 @@ def test_fuse_cli_recovers_the_trajectory_despite_outliers(tmp_path):
     write_tum(tmp_path / "odom.tum", odometry_of(gt))
     (tmp_path / "segments.txt").write_text("\n".join(["0"] * len(gt)) + "\n")
     out = tmp_path / "fused.tum"
-    result = runner.invoke(app, ["fuse", "--odometry", str(tmp_path / "odom.tum"),
-                                 "--priors", str(tmp_path / "priors.txt"), "--out", str(out),
-                                 "--segments", str(tmp_path / "segments.txt")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "fuse",
+            "--odometry",
+            str(tmp_path / "odom.tum"),
+            "--priors",
+            str(tmp_path / "priors.txt"),
+            "--out",
+            str(out),
+            "--segments",
+            str(tmp_path / "segments.txt"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert "inliers" in result.output and "scale" in result.output
     fused = read_tum(out)
@@ -130,15 +164,28 @@ def test_malformed_inputs_name_the_line(tmp_path):
     bad_segments.write_text("0\n0\nzero\n")
 
     def fuse(odom, priors, *extra):
-        return runner.invoke(app, ["fuse", "--odometry", str(odom), "--priors", str(priors),
-                                   "--out", str(tmp_path / "f.tum"), *extra])  # fmt: skip
+        return runner.invoke(
+            app,
+            [
+                "fuse",
+                "--odometry",
+                str(odom),
+                "--priors",
+                str(priors),
+                "--out",
+                str(tmp_path / "f.tum"),
+                *extra,
+            ],
+        )
 
     for result, where in (
         (fuse(bad_odom, tmp_path / "priors.txt"), "bad_odom.tum:3"),
         (fuse(tmp_path / "odom.tum", bad_priors), "bad_priors.txt:3"),
-        (fuse(tmp_path / "odom.tum", tmp_path / "priors.txt", "--segments", str(bad_segments)),
-         "segments.txt:3"),
-    ):  # fmt: skip
+        (
+            fuse(tmp_path / "odom.tum", tmp_path / "priors.txt", "--segments", str(bad_segments)),
+            "segments.txt:3",
+        ),
+    ):
         assert result.exit_code == 1, result.output
         assert where in result.output and "Traceback" not in result.output
 
@@ -147,10 +194,12 @@ def test_missing_database_or_checkpoint_is_one_line(tiny_campus, tiny_model_file
     ckpt, db = tiny_model_files
     seq = str(tiny_campus / "sequences" / "train_00_sunny_noon")
     out = str(tmp_path / "run")
-    result = runner.invoke(app, ["localize", seq, "--db", str(tmp_path / "no.npz"),
-                                 "--ckpt", str(ckpt), "--out", out])  # fmt: skip
+    result = runner.invoke(
+        app, ["localize", seq, "--db", str(tmp_path / "no.npz"), "--ckpt", str(ckpt), "--out", out]
+    )
     assert result.exit_code == 1 and "map database not found" in result.output
-    result = runner.invoke(app, ["localize", seq, "--db", str(db),
-                                 "--ckpt", str(tmp_path / "no.pt"), "--out", out])  # fmt: skip
+    result = runner.invoke(
+        app, ["localize", seq, "--db", str(db), "--ckpt", str(tmp_path / "no.pt"), "--out", out]
+    )
     assert result.exit_code == 1 and "checkpoint not found" in result.output
     assert "Traceback" not in result.output

@@ -29,8 +29,13 @@ from i3dslam.pipelines.localize_eval import evaluate_and_plot
 
 # The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it)
 # whatever their spread (pinning the scale to the default 10 % would take most of it).
-SMALL_ROUTE = {"backend": {"min_priors_for_alignment": 4, "min_inliers_for_alignment": 3,
-                           "max_alignment_rel_std": 10.0}}  # fmt: skip
+SMALL_ROUTE = {
+    "backend": {
+        "min_priors_for_alignment": 4,
+        "min_inliers_for_alignment": 3,
+        "max_alignment_rel_std": 10.0,
+    }
+}
 
 
 def place_code(position_xyz: np.ndarray, keys_xyz: np.ndarray, width_m: float = 2.0):
@@ -86,8 +91,9 @@ def oracle_run(campus, oracle_db, tmp_path_factory):
         errors.append(error_m)
 
     out_dir = tmp_path_factory.mktemp("oracle")
-    out = localize(seq, db, OracleModel(seq, keys), config, out_dir, gt=seq.poses_gt,
-                   on_frame=on_frame)  # fmt: skip
+    out = localize(
+        seq, db, OracleModel(seq, keys), config, out_dir, gt=seq.poses_gt, on_frame=on_frame
+    )
     scores = evaluate_and_plot(out, seq.poses_gt, seq.name)
     return seq, out, steps, errors, scores
 
@@ -133,17 +139,28 @@ def test_no_pose_before_the_segment_is_aligned(oracle_run):
 
 def test_run_folder_files_parse(oracle_run):
     seq, out, steps, _, scores = oracle_run
-    for name in ("fused.tum", "fused_online.tum", "fused_keyframes.tum", "vo.tum", "priors.txt",
-                 "timing.json", "metrics.json", "eval.json", "localize_config.yaml",
-                 "trajectory_top.png", "ape_colormap.png"):  # fmt: skip
+    for name in (
+        "fused.tum",
+        "fused_online.tum",
+        "fused_keyframes.tum",
+        "vo.tum",
+        "priors.txt",
+        "timing.json",
+        "metrics.json",
+        "eval.json",
+        "localize_config.yaml",
+        "trajectory_top.png",
+        "ape_colormap.png",
+    ):
         assert (out / name).is_file(), name
     timing = json.loads((out / "timing.json").read_text())
     assert set(timing["per_stage_ms"]) == set(STAGES)
     assert timing["n_frames"] == len(timing["frames"]) == len(seq)
     assert timing["realtime_factor"] > 0 and timing["rate_hz"] == seq.meta.camera.rate_hz
     priors = read_priors(out / "priors.txt")
-    assert len(priors) == sum(s.retrieval is not None and s.retrieval.prior is not None
-                              for s in steps)  # fmt: skip
+    assert len(priors) == sum(
+        s.retrieval is not None and s.retrieval.prior is not None for s in steps
+    )
     config = load_config(out / "localize_config.yaml", LocalizeConfig)
     assert config.vo.reference_width == seq.meta.camera.width  # resolved for the frames
     metrics = json.loads((out / "metrics.json").read_text())
@@ -159,8 +176,16 @@ def test_untrackable_sequence_gets_no_pose(campus, oracle_db, tmp_path):
     seq = campus.sequences["eval_00_night"]  # too dark for the tiny VO: never initializes
     steps = []
     model, config = OracleModel(seq, keys), LocalizeConfig()
-    out = localize(seq, db, model, config, tmp_path / "night", gt=seq.poses_gt,
-                   on_frame=lambda s, _: steps.append(s), max_frames=15)  # fmt: skip
+    out = localize(
+        seq,
+        db,
+        model,
+        config,
+        tmp_path / "night",
+        gt=seq.poses_gt,
+        on_frame=lambda s, _: steps.append(s),
+        max_frames=15,
+    )
     assert len(steps) == 15 and not any(s.localized for s in steps)
     assert (out / "fused.tum").read_text() == ""
     metrics = json.loads((out / "metrics.json").read_text())
@@ -180,8 +205,13 @@ def test_database_of_another_model_is_refused(campus, oracle_db):
 def test_vo_keyframes_cross_to_the_localizer_as_values(campus, oracle_db):
     db, keys = oracle_db
     seq = campus.sequences["train_00_sunny_noon"]
-    loc = get_localizer(LocalizeConfig.model_validate(SMALL_ROUTE), OracleModel(seq, keys), db,
-                        seq.meta.camera.width, seq.meta.camera.height)  # fmt: skip
+    loc = get_localizer(
+        LocalizeConfig.model_validate(SMALL_ROUTE),
+        OracleModel(seq, keys),
+        db,
+        seq.meta.camera.width,
+        seq.meta.camera.height,
+    )
     steps = [loc.step(seq.load_image(i), float(seq.poses_gt.t_sec[i])) for i in range(len(seq))]
     new = [k for s in steps for k in s.vo.new_keyframes]
     assert [k.kf_id for k in new] == list(range(len(new))) and len(new) >= 5  # each once

@@ -65,11 +65,15 @@ def test_foreign_and_mismatched_checkpoints(tmp_path):
 # Descriptors of the shipped checkpoints on seeded random inputs, first 4 entries of each
 # (computed before the range scale joined ModelConfig and the spherical layers changed path).
 SHIPPED_DESCRIPTORS = {
-    "i3dloc": ([[-0.03043, -0.01598, 0.03608, 0.02409], [-0.01348, -0.06141, -0.03989, -0.08386]],
-               [[0.00122, -0.05512, 0.00302, -0.03887], [0.08004, -0.04853, -0.11549, -0.05105]]),
-    "netvlad": ([[-0.03592, -0.04463, -0.00114, 0.09542], [-0.05662, -0.04119, 0.00053, 0.04347]],
-                [[0.01684, 0.01558, -0.02659, 0.03094], [0.02703, 0.00698, -0.02364, 0.0375]]),
-}  # fmt: skip
+    "i3dloc": (
+        [[-0.03043, -0.01598, 0.03608, 0.02409], [-0.01348, -0.06141, -0.03989, -0.08386]],
+        [[0.00122, -0.05512, 0.00302, -0.03887], [0.08004, -0.04853, -0.11549, -0.05105]],
+    ),
+    "netvlad": (
+        [[-0.03592, -0.04463, -0.00114, 0.09542], [-0.05662, -0.04119, 0.00053, 0.04347]],
+        [[0.01684, 0.01558, -0.02659, 0.03094], [0.02703, 0.00698, -0.02364, 0.0375]],
+    ),
+}
 
 
 @pytest.mark.parametrize("method", sorted(SHIPPED_DESCRIPTORS))

@@ -22,8 +22,7 @@ def test_local_contrast_norm_removes_gain_offset_and_colour_cast():
 def test_local_contrast_norm_commutes_with_yaw():
     x = torch.rand(1, 3, 32, 64)
     norm = LocalContrastNorm()
-    assert torch.allclose(norm(torch.roll(x, 9, dims=3)), torch.roll(norm(x), 9, dims=3),
-                          atol=1e-6)  # fmt: skip
+    assert torch.allclose(norm(torch.roll(x, 9, dims=3)), torch.roll(norm(x), 9, dims=3), atol=1e-6)
 
 
 def test_model_with_normalized_image_input():

@@ -23,7 +23,7 @@ def test_report_schema(tiny_campus, tmp_path):
     saved = json.loads((tmp_path / "recall.json").read_text())
     assert saved == json.loads(json.dumps(result))
     assert set(saved["overall"]) >= {"recall@1", "recall@1%"}
-    (name, seq), = saved["per_sequence"].items()  # fmt: skip
+    ((name, seq),) = saved["per_sequence"].items()
     assert name == "eval_00_night" and seq["condition"] == "night" and seq["n_queries"] > 3
     assert all(
         0.0 <= r[k] <= 1.0 for r in (saved["overall"], seq) for k in ("recall@1", "recall@1%")

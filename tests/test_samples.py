@@ -164,8 +164,9 @@ def test_compiled_projector_equals_map_projector():
 
 def test_default_style_keeps_the_preset_world_and_variety_changes_it(tiny_config):
     preset = build_world("campus", 3, 40.0)
-    default = build_world("campus", 3, 40.0, draw_style(tiny_config.variety.model_copy(
-        update={"enabled": False}), 3))  # fmt: skip
+    default = build_world(
+        "campus", 3, 40.0, draw_style(tiny_config.variety.model_copy(update={"enabled": False}), 3)
+    )
     assert preset.static_mesh.vertices.tobytes() == default.static_mesh.vertices.tobytes()
     varied = build_world("campus", 3, 40.0, draw_style(tiny_config.variety, 3))
     assert varied.material_tint is not None and preset.material_tint is None
@@ -175,7 +176,8 @@ def test_default_style_keeps_the_preset_world_and_variety_changes_it(tiny_config
 def test_cli_rejects_unknown_split_and_world_in_one_line(tmp_path):
     general = "general"  # a preset name works from any folder
     for args, message in ((["--split", "tune"], "--split tune"), (["--worlds", "moon"], "moon")):
-        result = CliRunner().invoke(app, ["samples", "--config", general, "--out", str(tmp_path),
-                                          *args])  # fmt: skip
+        result = CliRunner().invoke(
+            app, ["samples", "--config", general, "--out", str(tmp_path), *args]
+        )
         assert result.exit_code == 1 and message in result.output
         assert "Traceback" not in result.output

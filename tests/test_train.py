@@ -17,8 +17,9 @@ from i3dslam.train.trainer import state_path
 
 def tiny_config(**stages):
     config = load_train_config("tiny")
-    return config.model_copy(update={k: getattr(config, k).model_copy(update=v)
-                                     for k, v in stages.items()})  # fmt: skip
+    return config.model_copy(
+        update={k: getattr(config, k).model_copy(update=v) for k, v in stages.items()}
+    )
 
 
 @pytest.fixture(scope="module")
@@ -87,10 +88,12 @@ def test_interrupted_run_resumes_to_the_same_weights(tiny_campus, trained, run_d
 
 def test_baseline_skips_the_transfer_stage(tiny_campus, run_dir):
     config = load_train_config("tiny")
-    config = config.model_copy(update={
-        "model": config.model.model_copy(update={"name": "netvlad"}),
-        "descriptor_stage": config.descriptor_stage.model_copy(update={"epochs": 1}),
-    })  # fmt: skip
+    config = config.model_copy(
+        update={
+            "model": config.model.model_copy(update={"name": "netvlad"}),
+            "descriptor_stage": config.descriptor_stage.model_copy(update={"epochs": 1}),
+        }
+    )
     _, model_config, extra = load_checkpoint(train(tiny_campus, config, run_dir / "nv.pt"))
     assert model_config.name == "netvlad"
     assert extra["epochs"] == {"transfer": 0, "descriptor": 1}

@@ -34,8 +34,9 @@ def test_sky_is_the_only_part_randomized():
     x, ranges = _batch()
     empty = empty_above_horizon(ranges)
     out = randomize_sky(x, empty, AugmentConfig(sky_probability=1.0), np.random.default_rng(1))
-    assert np.array_equal(out[~np.broadcast_to(empty, x.shape)],
-                          x[~np.broadcast_to(empty, x.shape)])  # fmt: skip
+    assert np.array_equal(
+        out[~np.broadcast_to(empty, x.shape)], x[~np.broadcast_to(empty, x.shape)]
+    )
     assert not np.allclose(out[:, :, :4], x[:, :, :4])
     assert out.min() >= 0.0 and out.max() <= 1.0
     same = randomize_sky(x, empty, AugmentConfig(sky_probability=0.0), np.random.default_rng(1))

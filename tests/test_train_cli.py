@@ -21,20 +21,52 @@ def ckpt(tiny_campus, tmp_path_factory):
     config["transfer_stage"]["epochs"] = 1
     config["descriptor_stage"]["epochs"] = 1
     (out / "tiny1.yaml").write_text(yaml.safe_dump(config))
-    result = runner.invoke(app, ["train", "--data", str(tiny_campus), "--config",
-                                 str(out / "tiny1.yaml"), "--out", str(out / "m.pt")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "train",
+            "--data",
+            str(tiny_campus),
+            "--config",
+            str(out / "tiny1.yaml"),
+            "--out",
+            str(out / "m.pt"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     return out / "m.pt"
 
 
 def test_map_build_and_recall(tiny_campus, ckpt, tmp_path):
-    result = runner.invoke(app, ["map", "build", "--data", str(tiny_campus), "--ckpt", str(ckpt),
-                                 "--out", str(tmp_path / "db.npz")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "map",
+            "build",
+            "--data",
+            str(tiny_campus),
+            "--ckpt",
+            str(ckpt),
+            "--out",
+            str(tmp_path / "db.npz"),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert (tmp_path / "db.npz").is_file() and "keyframes (i3dloc)" in result.output
-    result = runner.invoke(app, ["recall", "--data", str(tiny_campus), "--ckpt", str(ckpt),
-                                 "--out", str(tmp_path / "rec"),
-                                 "--rerank-weight", "3"])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "recall",
+            "--data",
+            str(tiny_campus),
+            "--ckpt",
+            str(ckpt),
+            "--out",
+            str(tmp_path / "rec"),
+            "--rerank-weight",
+            "3",
+        ],
+    )
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "rec" / "recall.json").read_text())
     assert report["method"] == "i3dloc" and "eval_00_night" in report["per_sequence"]
@@ -50,24 +82,37 @@ def test_clear_errors(tiny_campus, ckpt, tmp_path, monkeypatch):
 
     out = str(tmp_path / "x")
     assert "dataset folder not found" in run("recall", "--data", str(tmp_path / "no"), "--out", out)
-    assert "dataset folder not found" in run("train", "--data", str(tmp_path / "no"),
-                                             "--config", "tiny", "--out", out + ".pt")  # fmt: skip
+    assert "dataset folder not found" in run(
+        "train", "--data", str(tmp_path / "no"), "--config", "tiny", "--out", out + ".pt"
+    )
     bad = tmp_path / "bad.pt"
     bad.write_bytes(ckpt.read_bytes()[:300])
-    assert "not a readable checkpoint" in run("map", "build", "--data", str(tiny_campus),
-                                              "--ckpt", str(bad), "--out", out)  # fmt: skip
-    assert "not 'netvlad'" in run("recall", "--data", str(tiny_campus), "--ckpt", str(ckpt),
-                                  "--method", "netvlad", "--out", out)  # fmt: skip
-    assert "no train preset 'nope'" in run("train", "--data", str(tiny_campus), "--config",
-                                           "nope", "--out", out + ".pt")  # fmt: skip
+    assert "not a readable checkpoint" in run(
+        "map", "build", "--data", str(tiny_campus), "--ckpt", str(bad), "--out", out
+    )
+    assert "not 'netvlad'" in run(
+        "recall",
+        "--data",
+        str(tiny_campus),
+        "--ckpt",
+        str(ckpt),
+        "--method",
+        "netvlad",
+        "--out",
+        out,
+    )
+    assert "no train preset 'nope'" in run(
+        "train", "--data", str(tiny_campus), "--config", "nope", "--out", out + ".pt"
+    )
     from i3dslam.models import checkpoint
 
     monkeypatch.setattr(checkpoint, "CHECKPOINT_DIR", tmp_path)  # nothing shipped there
     assert "no shipped checkpoint for method 'i3dnet'" in run(
         "recall", "--data", str(tiny_campus), "--method", "i3dnet", "--out", out
     )
-    assert "unknown method 'vgg'" in run("recall", "--data", str(tiny_campus), "--method", "vgg",
-                                         "--out", out)  # fmt: skip
+    assert "unknown method 'vgg'" in run(
+        "recall", "--data", str(tiny_campus), "--method", "vgg", "--out", out
+    )
 
 
 def test_train_on_world_files_and_init_errors(tmp_path):
@@ -79,17 +124,36 @@ def test_train_on_world_files_and_init_errors(tmp_path):
     config["transfer_stage"] |= {"epochs": 1, "samples_per_epoch": 8}
     config["descriptor_stage"] |= {"epochs": 1, "samples_per_epoch": 8}
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
-    args = ["train", "--config", str(tmp_path / "c.yaml"), "--data", str(worlds[0]),
-            "--data", str(worlds[1])]  # fmt: skip
+    args = [
+        "train",
+        "--config",
+        str(tmp_path / "c.yaml"),
+        "--data",
+        str(worlds[0]),
+        "--data",
+        str(worlds[1]),
+    ]
     result = runner.invoke(app, [*args, "--out", str(tmp_path / "m.pt")])
     assert result.exit_code == 0, result.output
     _, _, extra = load_checkpoint(tmp_path / "m.pt")
     assert extra["n_samples"] == 48 and len(json.loads(extra["worlds"])) == 2
-    result = runner.invoke(app, [*args, "--out", str(tmp_path / "f.pt"), "--init",
-                                 str(tmp_path / "none.pt")])  # fmt: skip
+    result = runner.invoke(
+        app, [*args, "--out", str(tmp_path / "f.pt"), "--init", str(tmp_path / "none.pt")]
+    )
     assert result.exit_code == 1 and "checkpoint not found" in result.output, result.output
-    result = runner.invoke(app, ["train", "--config", "i3dloc_general", "--data", str(worlds[0]),
-                                 "--out", str(tmp_path / "g.pt"), "--init",
-                                 str(tmp_path / "m.pt")])  # fmt: skip
+    result = runner.invoke(
+        app,
+        [
+            "train",
+            "--config",
+            "i3dloc_general",
+            "--data",
+            str(worlds[0]),
+            "--out",
+            str(tmp_path / "g.pt"),
+            "--init",
+            str(tmp_path / "m.pt"),
+        ],
+    )
     assert result.exit_code == 1 and "does not fit the train config's model" in result.output
     assert "Traceback" not in result.output

@@ -20,12 +20,17 @@ from i3dslam.train.worlds import synthetic_world
 
 def tiny_config(negatives: str = "sampled"):
     c = load_train_config("tiny")
-    return c.model_copy(update={
-        "transfer_stage": c.transfer_stage.model_copy(update={"epochs": 1, "samples_per_epoch": 8}),
-        "descriptor_stage": c.descriptor_stage.model_copy(
-            update={"epochs": 2, "samples_per_epoch": 8}),
-        "tuples": c.tuples.model_copy(update={"negatives": negatives}),
-    })  # fmt: skip
+    return c.model_copy(
+        update={
+            "transfer_stage": c.transfer_stage.model_copy(
+                update={"epochs": 1, "samples_per_epoch": 8}
+            ),
+            "descriptor_stage": c.descriptor_stage.model_copy(
+                update={"epochs": 2, "samples_per_epoch": 8}
+            ),
+            "tuples": c.tuples.model_copy(update={"negatives": negatives}),
+        }
+    )
 
 
 def _free_port() -> int:
@@ -35,8 +40,13 @@ def _free_port() -> int:
 
 
 def _env(rank: int, world_size: int, port: int) -> None:
-    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank),
-                      WORLD_SIZE=str(world_size), LOCAL_RANK=str(rank))  # fmt: skip
+    os.environ.update(
+        MASTER_ADDR="127.0.0.1",
+        MASTER_PORT=str(port),
+        RANK=str(rank),
+        WORLD_SIZE=str(world_size),
+        LOCAL_RANK=str(rank),
+    )
 
 
 def _one_step_worker(rank: int, world_size: int, port: int, out: str) -> None:
@@ -72,8 +82,9 @@ def test_two_gloo_ranks_hold_the_same_weights_after_a_step(tmp_path):
 def test_one_rank_under_ddp_matches_the_single_process_trainer(tmp_path):
     data = synthetic_world(32, 4, seed=2).save(tmp_path / "world_a.npz", "k")
     plain = train(data, tiny_config(), tmp_path / "plain" / "m.pt")
-    mp.spawn(_train_worker, args=(1, _free_port(), str(data), str(tmp_path / "ddp" / "m.pt")),
-             nprocs=1)  # fmt: skip
+    mp.spawn(
+        _train_worker, args=(1, _free_port(), str(data), str(tmp_path / "ddp" / "m.pt")), nprocs=1
+    )
     a, _, extra_a = load_checkpoint(plain)
     b, _, extra_b = load_checkpoint(tmp_path / "ddp" / "m.pt")
     assert extra_b["world_size"] == 1 and len(extra_a["history"]) == len(extra_b["history"])

@@ -39,8 +39,9 @@ def test_init_keeps_all_but_the_condition_classifier_of_another_site(tmp_path):
 
 def test_init_from_another_architecture_is_one_clear_error(tmp_path):
     config = load_train_config("tiny")
-    other = config.model.model_copy(update={"spherical": config.model.spherical.model_copy(
-        update={"channels": (4, 4)})})  # fmt: skip
+    other = config.model.model_copy(
+        update={"spherical": config.model.spherical.model_copy(update={"channels": (4, 4)})}
+    )
     ckpt = save_checkpoint(tmp_path / "src.pt", get_model(other), other)
     with pytest.raises(ConfigError, match=r"src.pt: --init checkpoint does not fit .*spherical"):
         Trainer(config, synthetic_world(24, 4, seed=3), torch.device("cpu"), init_ckpt=ckpt)

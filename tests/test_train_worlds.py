@@ -20,8 +20,9 @@ def _write_world(path, seed: int, split: str = "train", n: int = 40):
     samples.save(path, f"key{seed}")
     with np.load(path) as f:  # add the meta json the sample generator writes
         arrays = dict(f)
-    np.savez(path, meta=np.array(json.dumps({"world": "campus", "seed": seed, "split": split})),
-             **arrays)  # fmt: skip
+    np.savez(
+        path, meta=np.array(json.dumps({"world": "campus", "seed": seed, "split": split})), **arrays
+    )
     return path
 
 
@@ -57,8 +58,11 @@ def test_tuples_never_pair_places_of_different_worlds(two_worlds):
     # the same coordinates in another world are a negative, never a positive
     twin = a[0] + 40 if world[a[0]] == 0 else a[0] - 40
     assert np.allclose(xyz[twin], xyz[a[0]]) and sampler.is_negative(a[0], twin)
-    hard = hard_negative_candidates(sampler, *(np.random.default_rng(1).normal(
-        size=(2, len(samples), 8)).astype(np.float32)), pool=5)  # fmt: skip
+    hard = hard_negative_candidates(
+        sampler,
+        *(np.random.default_rng(1).normal(size=(2, len(samples), 8)).astype(np.float32)),
+        pool=5,
+    )
     for i, h in enumerate(hard):
         assert sampler.is_negative(np.full(len(h), i), h).all()
 
@@ -81,10 +85,18 @@ def test_test_worlds_are_refused_and_old_caches_load(tmp_path):
         read_world(_write_world(tmp_path / "campus_9.npz", 9, split="test"))
     old = synthetic_world(12, 2, size=16, n_rotations=4)
     names = json.dumps({"sequences": old.sequence_names, "conditions": old.condition_names})
-    np.savez(tmp_path / "old.npz", key=np.array("k"), names=np.array(names), images=old.images,
-             ranges=old.ranges, positions_xyz=old.positions_xyz, sequence_index=old.sequence_index,
-             frame_index=old.frame_index, condition=old.condition,
-             rotations_deg=old.rotations_deg)  # fmt: skip
+    np.savez(
+        tmp_path / "old.npz",
+        key=np.array("k"),
+        names=np.array(names),
+        images=old.images,
+        ranges=old.ranges,
+        positions_xyz=old.positions_xyz,
+        sequence_index=old.sequence_index,
+        frame_index=old.frame_index,
+        condition=old.condition,
+        rotations_deg=old.rotations_deg,
+    )
     loaded = TrainingSamples.load(tmp_path / "old.npz", "k")
     assert (loaded.world_index == 0).all() and np.array_equal(loaded.images, old.images)
     world, _ = read_world(tmp_path / "old.npz")

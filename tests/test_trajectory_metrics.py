@@ -29,8 +29,12 @@ def path_pair(n=300, scale=0.5, noise_m=0.05, seed=0):
 
 
 def evo_cli_stats(gt: Path, est: Path, *flags: str) -> dict:
-    out = subprocess.run([str(EVO_APE), "tum", str(gt), str(est), *flags, "--no_warnings"],
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [str(EVO_APE), "tum", str(gt), str(est), *flags, "--no_warnings"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     stats = {}
     for line in out.splitlines():
         parts = line.split()

@@ -127,13 +127,13 @@ def test_pose_sanity_checks_reject_jumps(day):
     T = vo._T_cam_vo
     ids = vo.map.point_ids_of(vo.map.window(3))
     inlier = np.ones(100, bool)
-    assert vo._implausible(T, T, inlier, ids) is None
+    assert vo.implausibility(T, T, inlier, ids) is None
     turned = make_pose(cv2.Rodrigues(np.array([0.0, 0.6, 0.0]))[0], [0, 0, 0]) @ T
-    assert "pose jump" in vo._implausible(turned, T, inlier, ids)
+    assert "pose jump" in vo.implausibility(turned, T, inlier, ids)
     moved = T.copy()
     moved[:3, 3] += [50.0, 0.0, 0.0]
-    assert "pose jump" in vo._implausible(moved, T, inlier, ids)
-    assert "inconsistent" in vo._implausible(T, T, np.arange(100) < 10, ids)
+    assert "pose jump" in vo.implausibility(moved, T, inlier, ids)
+    assert "inconsistent" in vo.implausibility(T, T, np.arange(100) < 10, ids)
 
 
 def test_cli_vo_and_eval_vo_round_trip(day, tmp_path):

@@ -157,8 +157,11 @@ class SegmentAligner:
             return None
         logger.info(
             "segment %d aligned: scale %.3f m/unit, %d/%d priors agree",
-            segment_id, alignment.scale, alignment.n_inliers, len(segment.buffered),
-        )  # fmt: skip
+            segment_id,
+            alignment.scale,
+            alignment.n_inliers,
+            len(segment.buffered),
+        )
         position_in_segment = {k: i for i, k in enumerate(segment.kf_ids)}
         inliers = [p for p, ok in zip(segment.buffered, alignment.inlier_mask) if ok]
         start = min(position_in_segment[kf_id] for kf_id, _, _ in inliers)
@@ -176,11 +179,17 @@ class SegmentAligner:
         if self.up_axis_cam is not None:  # mean up axis of the cameras, in the VO frame
             up_vo = sum(self.keyframes[k].T_vo_cam[:3, :3] @ self.up_axis_cam for k in kf_ids)
         return ransac_umeyama(
-            p_vo, p_world, sigma_m, threshold_m=cfg.ransac_inlier_threshold_m,
-            iterations=cfg.ransac_iterations, min_inliers=cfg.min_inliers_for_alignment,
-            min_spread_ratio=cfg.min_spread_ratio, with_scale=not self.metric_scale,
-            up_vo=up_vo, max_rel_std=cfg.max_alignment_rel_std,
-        )  # fmt: skip
+            p_vo,
+            p_world,
+            sigma_m,
+            threshold_m=cfg.ransac_inlier_threshold_m,
+            iterations=cfg.ransac_iterations,
+            min_inliers=cfg.min_inliers_for_alignment,
+            min_spread_ratio=cfg.min_spread_ratio,
+            with_scale=not self.metric_scale,
+            up_vo=up_vo,
+            max_rel_std=cfg.max_alignment_rel_std,
+        )
 
     # ------------------------------------------------------------------ relocalization
 
@@ -211,8 +220,11 @@ class SegmentAligner:
         logger.warning(
             "relocalizing VO segment %d: %d rejected priors agree on a pose %.1f m from the "
             "estimate (%d priors accepted meanwhile)",
-            segment.vo_segment_id, alignment.n_inliers, offset_m, support,
-        )  # fmt: skip
+            segment.vo_segment_id,
+            alignment.n_inliers,
+            offset_m,
+            support,
+        )
         self.stats.n_relocalizations += 1
         segment.challengers = []
         new_id = self.new_segment(segment.vo_segment_id)

@@ -100,8 +100,10 @@ def require_gravity(
         return None
     result = check_gravity(odometry, priors, up_axis_cam)
     if result.problems:
-        raise ConfigError(f"{priors_path}: {'; '.join(result.problems)}; the back end assumes "
-                          "a z-up map while up_axis_cam is set: rotate the data to z-up, set "
-                          "up_axis_cam to the body's up axis, or up_axis_cam: null in the "
-                          "back-end config (no gravity assumption)")  # fmt: skip
+        raise ConfigError(
+            f"{priors_path}: {'; '.join(result.problems)}; the back end assumes "
+            "a z-up map while up_axis_cam is set: rotate the data to z-up, set "
+            "up_axis_cam to the body's up axis, or up_axis_cam: null in the "
+            "back-end config (no gravity assumption)"
+        )
     return result

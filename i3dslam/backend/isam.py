@@ -59,11 +59,16 @@ class FusionBackend:
         covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units)."""
         cfg = self.config
         kf, prev = self._aligner.add_keyframe(
-            kf_id, t_sec, segment_id, T_vo_cam, T_prev_cur,
-            lambda T: F.default_vo_cov(T, cfg.odom_sigma_rot_rad, cfg.odom_sigma_trans_rel,
-                                       cfg.odom_sigma_trans_floor),
+            kf_id,
+            t_sec,
+            segment_id,
+            T_vo_cam,
+            T_prev_cur,
+            lambda T: F.default_vo_cov(
+                T, cfg.odom_sigma_rot_rad, cfg.odom_sigma_trans_rel, cfg.odom_sigma_trans_floor
+            ),
             cov_prev_cur,
-        )  # fmt: skip
+        )
         self._smoother.track(kf_id)
         segment = self._aligner.segments[kf.segment_id]
         if segment.aligned:
@@ -208,17 +213,14 @@ class FusionBackend:
             position = segment.kf_ids.index(solved.kf_id)
             if position == 0:  # a relocalized segment's anchor, not yet solved
                 anchor_m2 = self.config.anchor_sigma_trans_m**2 + extra_m2
-                return PositionPrediction(F.center_of(smoother.guess(kf_id)),
-                                          anchor_m2 * np.eye(3))  # fmt: skip
+                return PositionPrediction(F.center_of(smoother.guess(kf_id)), anchor_m2 * np.eye(3))
             S = smoother.guess(solved.kf_id)
             extra_m2 += S.scale() ** 2 * float(np.trace(solved.cov_prev_cur[3:, 3:])) / 3.0
             solved = keyframes[segment.kf_ids[position - 1]]
         if smoother.is_frozen(solved.kf_id):
             solved = keyframes[next(k for k in segment.kf_ids if not smoother.is_frozen(k))]
         cov_m2 = smoother.position_cov_m2(solved.kf_id)
-        return PositionPrediction(
-            F.center_of(smoother.guess(kf_id)), cov_m2 + extra_m2 * np.eye(3)
-        )
+        return PositionPrediction(F.center_of(smoother.guess(kf_id)), cov_m2 + extra_m2 * np.eye(3))
 
     def estimate(self) -> dict[int, np.ndarray]:
         """``kf_id -> T_world_cam`` ``[4, 4]`` of every localized keyframe (costs O(N))."""

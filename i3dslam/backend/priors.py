@@ -42,8 +42,9 @@ def read_priors(path: str | Path) -> PriorSet:
     data, line_numbers = read_numeric_rows(path, 5, "priors (t x y z sigma_m)", what="priors")
     bad = np.flatnonzero(data[:, 4] <= 0.0)
     if len(bad):
-        raise DataError(f"{path}:{line_numbers[bad[0]]}: sigma_m must be positive, "
-                        f"got {data[bad[0], 4]}")  # fmt: skip
+        raise DataError(
+            f"{path}:{line_numbers[bad[0]]}: sigma_m must be positive, got {data[bad[0], 4]}"
+        )
     return PriorSet(data[:, 0], data[:, 1:4], data[:, 4])
 
 
@@ -67,4 +68,3 @@ def match_priors(
     ``t_odom_sec`` ``[N]`` must be increasing.
     """
     return nearest_in_time(t_odom_sec, t_prior_sec, tolerance_sec)
-

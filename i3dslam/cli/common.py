@@ -56,8 +56,12 @@ def one_line(text: str) -> str:
 
 
 def _fail(message: str) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/bold red] {one_line(message)}", highlight=False,
-                      markup=True, soft_wrap=True)  # fmt: skip
+    err_console.print(
+        f"[bold red]error:[/bold red] {one_line(message)}",
+        highlight=False,
+        markup=True,
+        soft_wrap=True,
+    )
     return typer.Exit(1)
 
 

@@ -62,8 +62,17 @@ def _sequence_row(seq, split: str) -> tuple[str, ...]:
     kinds = sorted({Path(n).suffix for n in seq.image_files})
     scans = seq.root / "scans" / "timestamps.txt"
     n_scans = str(sum(1 for _ in scans.open())) if scans.is_file() else "-"
-    return (seq.name, split, seq.meta.source, seq.meta.condition, str(len(seq)), duration,
-            length, f"{cam.width}x{cam.height} {'/'.join(kinds)}", n_scans)  # fmt: skip
+    return (
+        seq.name,
+        split,
+        seq.meta.source,
+        seq.meta.condition,
+        str(len(seq)),
+        duration,
+        length,
+        f"{cam.width}x{cam.height} {'/'.join(kinds)}",
+        n_scans,
+    )
 
 
 @app.command()
@@ -86,8 +95,17 @@ def inspect(
             for seq, _ in rows:
                 seq.verify_images(RichProgress(bar).task(f"decode {seq.name}", len(seq)))
     table = Table(title=title)
-    for col in ("sequence", "split", "source", "condition", "frames", "duration (s)",
-                "gt length (m)", "images", "scans"):  # fmt: skip
+    for col in (
+        "sequence",
+        "split",
+        "source",
+        "condition",
+        "frames",
+        "duration (s)",
+        "gt length (m)",
+        "images",
+        "scans",
+    ):
         table.add_column(col)
     for seq, split in rows:
         table.add_row(*_sequence_row(seq, split))

@@ -29,24 +29,36 @@ def demo(
 
     ckpt = ckpt or shipped_checkpoint("i3dloc")
     with progress_bar() as bar:
-        summary = run_demo(out, ckpt, seed=seed, sim_preset=sim_preset,
-                           progress=RichProgress(bar))  # fmt: skip
+        summary = run_demo(out, ckpt, seed=seed, sim_preset=sim_preset, progress=RichProgress(bar))
     table = Table(title=f"i3dslam demo ({summary['model']}, {out})")
-    for col in ("traversal", "condition", "frames", "localized (fused / online)", "VO APE (Sim3)",
-                "fused APE", "online APE", "real time"):  # fmt: skip
+    for col in (
+        "traversal",
+        "condition",
+        "frames",
+        "localized (fused / online)",
+        "VO APE (Sim3)",
+        "fused APE",
+        "online APE",
+        "real time",
+    ):
         table.add_column(col)
     for row in summary["traversals"]:
         table.add_row(
-            row["traversal"], row["condition"], str(row["frames"]),
+            row["traversal"],
+            row["condition"],
+            str(row["frames"]),
             f"{fmt(row['localized_fraction'], '.0%')} / "
             f"{fmt(row['online_localized_fraction'], '.0%')}",
-            fmt(row["vo_ape_sim3_m"], ".2f", " m"), fmt(row["fused_ape_m"], ".2f", " m"),
+            fmt(row["vo_ape_sim3_m"], ".2f", " m"),
+            fmt(row["fused_ape_m"], ".2f", " m"),
             fmt(row["fused_online_ape_m"], ".2f", " m"),
             f"{fmt(row['realtime_factor'], '.1f', 'x')} / "
             f"{fmt(row['realtime_factor_cpu'], '.1f', 'x')}",
-        )  # fmt: skip
+        )
     console.print(table)
-    console.print("VO APE: Sim(3)-aligned; fused APE: no alignment (map frame), final "
-                  "smoothed estimate; online: each frame's pose when it was output; "
-                  "real time: wall / CPU-time factor at the camera rate")  # fmt: skip
+    console.print(
+        "VO APE: Sim(3)-aligned; fused APE: no alignment (map frame), final "
+        "smoothed estimate; online: each frame's pose when it was output; "
+        "real time: wall / CPU-time factor at the camera rate"
+    )
     console.print(f"runs, plots and metrics in [bold]{out}[/bold]; preview: {summary['preview']}")

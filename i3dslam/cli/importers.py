@@ -21,8 +21,10 @@ def _print_sequence(seq_dir: Path) -> None:
     seq = Sequence.open(seq_dir)
     cam = seq.meta.camera
     gt = "with" if seq.poses_gt is not None else "without"
-    console.print(f"{len(seq)} frames {cam.width}x{cam.height} at {cam.rate_hz:.2f} Hz, "
-                  f"{gt} ground truth -> [bold]{seq_dir}[/bold]")  # fmt: skip
+    console.print(
+        f"{len(seq)} frames {cam.width}x{cam.height} at {cam.rate_hz:.2f} Hz, "
+        f"{gt} ground truth -> [bold]{seq_dir}[/bold]"
+    )
 
 
 @import_app.command("rosbag")
@@ -42,8 +44,18 @@ def import_rosbag(
     from ..io.rosbag import import_rosbag as run_import
 
     with progress_bar() as bar:
-        seq_dir = run_import(bags, out, image_topic, lidar_topic, pose_topic, start, duration,
-                             name, overwrite, RichProgress(bar))  # fmt: skip
+        seq_dir = run_import(
+            bags,
+            out,
+            image_topic,
+            lidar_topic,
+            pose_topic,
+            start,
+            duration,
+            name,
+            overwrite,
+            RichProgress(bar),
+        )
     _print_sequence(seq_dir)
 
 
@@ -80,8 +92,9 @@ def export_rosbag(
 
     seq = Sequence.open(dataset / "sequences" / sequence)
     with progress_bar() as bar:
-        path = run_export(seq, out, 2 if ros2 or mcap else 1, "mcap" if mcap else "sqlite3",
-                          RichProgress(bar))  # fmt: skip
+        path = run_export(
+            seq, out, 2 if ros2 or mcap else 1, "mcap" if mcap else "sqlite3", RichProgress(bar)
+        )
     console.print(f"{len(seq)} frames written to [bold]{path}[/bold]")
 
 
@@ -159,7 +172,15 @@ def gt_from_lidar(
     folder = ScanFolder.open(scans or seq.root / SCAN_DIR)
     map_points = read_map_pcd(dataset / "map" / "map.pcd")
     with progress_bar() as bar:
-        traj = run_gt(seq, folder_scans(folder), map_points, read_transform(extrinsic),
-                      read_transform(initial_pose), progress=RichProgress(bar))  # fmt: skip
-    console.print(f"{len(traj)} camera poses ({traj.path_length_m():.1f} m) -> "
-                  f"[bold]{seq.root / 'poses_gt.tum'}[/bold]")  # fmt: skip
+        traj = run_gt(
+            seq,
+            folder_scans(folder),
+            map_points,
+            read_transform(extrinsic),
+            read_transform(initial_pose),
+            progress=RichProgress(bar),
+        )
+    console.print(
+        f"{len(traj)} camera poses ({traj.path_length_m():.1f} m) -> "
+        f"[bold]{seq.root / 'poses_gt.tum'}[/bold]"
+    )

@@ -67,8 +67,16 @@ def localize(
     with run_folder(out, overwrite) as tmp_dir, progress_bar() as bar:
         task = bar.add_task(f"localize {seq.name}", total=n)
         on_frame = _running_error_text(bar, task, seq.name, with_gt=traj_gt is not None)
-        run_localize(seq, database, model, loc_config, tmp_dir, gt=traj_gt,
-                     on_frame=on_frame, max_frames=max_frames)  # fmt: skip
+        run_localize(
+            seq,
+            database,
+            model,
+            loc_config,
+            tmp_dir,
+            gt=traj_gt,
+            on_frame=on_frame,
+            max_frames=max_frames,
+        )
     scores = None if traj_gt is None else evaluate_and_plot(out, traj_gt, seq.name)
     _print_localize_summary(out, scores)
 
@@ -139,8 +147,9 @@ def fuse(
     segment_ids = None if segments is None else read_segment_ids(segments, len(traj))
     require_gravity(traj, prior_set, backend_config.up_axis_cam, priors)  # z-up map?
     with progress_bar() as bar:
-        result = run_fuse(traj, prior_set, backend_config, odometry_scale, RichProgress(bar),
-                          segment_ids)  # fmt: skip
+        result = run_fuse(
+            traj, prior_set, backend_config, odometry_scale, RichProgress(bar), segment_ids
+        )
     with output_file(out) as tmp_path:
         write_tum(tmp_path, result.trajectory)
     s = result.summary()
@@ -191,22 +200,47 @@ def _print_eval_table(result: dict) -> None:
     from ..evaluation.formatting import fmt
 
     table = Table(title=f"{result['run_dir']} vs {result['gt']}")
-    for col in ("trajectory", "alignment", "poses", "APE rmse (m)", "APE mean (m)",
-                "APE max (m)", f"RPE ({result['delta_m']:g} m, %)", "note"):  # fmt: skip
+    for col in (
+        "trajectory",
+        "alignment",
+        "poses",
+        "APE rmse (m)",
+        "APE mean (m)",
+        "APE max (m)",
+        f"RPE ({result['delta_m']:g} m, %)",
+        "note",
+    ):
         table.add_column(col)
-    for key, label in (("fused", "fused (smoothed)"), ("fused_online", "fused (online)"),
-                       ("fused_keyframes", "fused keyframes")):  # fmt: skip
+    for key, label in (
+        ("fused", "fused (smoothed)"),
+        ("fused_online", "fused (online)"),
+        ("fused_keyframes", "fused keyframes"),
+    ):
         row = result.get(key)
         if row is None:
             continue
         a, r = row["ape"] or {}, row["rpe"] or {}
-        table.add_row(label, "none", str(row["n_poses"]), fmt(a.get("rmse_m")),
-                      fmt(a.get("mean_m")), fmt(a.get("max_m")),
-                      fmt(r.get("mean_percent"), ".2f"), row["note"] or "")  # fmt: skip
+        table.add_row(
+            label,
+            "none",
+            str(row["n_poses"]),
+            fmt(a.get("rmse_m")),
+            fmt(a.get("mean_m")),
+            fmt(a.get("max_m")),
+            fmt(r.get("mean_percent"), ".2f"),
+            row["note"] or "",
+        )
     vo = result["vo"]
-    table.add_row("VO only", "sim3 per segment", str(sum(s["n_poses"] for s in vo["segments"])),
-                  fmt(vo["ape_rmse_m"]), "-", "-", fmt(vo["rpe_percent"], ".2f"),
-                  f"{vo['n_segments']} segment(s)")  # fmt: skip
+    table.add_row(
+        "VO only",
+        "sim3 per segment",
+        str(sum(s["n_poses"] for s in vo["segments"])),
+        fmt(vo["ape_rmse_m"]),
+        "-",
+        "-",
+        fmt(vo["rpe_percent"], ".2f"),
+        f"{vo['n_segments']} segment(s)",
+    )
     console.print(table)
     ratio = result["ape_ratio_fused_to_vo"]
     fraction = result["fused"]["localized_fraction"]

@@ -68,8 +68,9 @@ def train(
     if device is not None:
         cfg = cfg.model_copy(update={"device": device})
     with progress_bar() as bar:
-        path = train_model(data, cfg, out, progress=RichProgress(bar), resume=resume,
-                           init_ckpt=init)  # fmt: skip
+        path = train_model(
+            data, cfg, out, progress=RichProgress(bar), resume=resume, init_ckpt=init
+        )
     console.print(f"checkpoint written to [bold]{path}[/bold]")
 
 
@@ -99,10 +100,18 @@ def map_build(
     dataset = Dataset.open(data)
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
-        db = build_map_database(dataset, model, spacing, progress=RichProgress(bar),
-                                meta={"model_name": config.name, "ckpt": str(path),
-                                      "ckpt_sha256": checkpoint_fingerprint(path)},
-                                height_offset_m=height_offset)  # fmt: skip
+        db = build_map_database(
+            dataset,
+            model,
+            spacing,
+            progress=RichProgress(bar),
+            meta={
+                "model_name": config.name,
+                "ckpt": str(path),
+                "ckpt_sha256": checkpoint_fingerprint(path),
+            },
+            height_offset_m=height_offset,
+        )
     with output_file(out) as tmp_path:
         db.save(tmp_path)
     console.print(f"{len(db)} keyframes ({config.name}) written to [bold]{out}[/bold]")
@@ -138,9 +147,18 @@ def recall(
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
         progress = RichProgress(bar)
-        db = build_map_database(dataset, model, progress=progress,
-                                meta={"model_name": config.name, "ckpt": str(path)})  # fmt: skip
-        result = evaluate_recall(dataset, model, out, query_spacing, progress, database=db,
-                                 method=method or config.name, rerank=rerank)  # fmt: skip
+        db = build_map_database(
+            dataset, model, progress=progress, meta={"model_name": config.name, "ckpt": str(path)}
+        )
+        result = evaluate_recall(
+            dataset,
+            model,
+            out,
+            query_spacing,
+            progress,
+            database=db,
+            method=method or config.name,
+            rerank=rerank,
+        )
     console.print(recall_markdown(result), highlight=False)
     console.print(f"written to [bold]{out}[/bold]")

@@ -38,14 +38,16 @@ def samples(
         overall = bar.add_task(f"{split} worlds", total=len(todo))
         for world, seed in todo:
             before = set(bar.task_ids)
-            path = simulate_samples(world, seed, cfg, out / f"{world}_{seed}.npz", split,
-                                    RichProgress(bar))  # fmt: skip
+            path = simulate_samples(
+                world, seed, cfg, out / f"{world}_{seed}.npz", split, RichProgress(bar)
+            )
             n_samples += _count(path)
             for task_id in set(bar.task_ids) - before:  # keep one line per run, not per world
                 bar.remove_task(task_id)
             bar.advance(overall)
-    console.print(f"{len(todo)} worlds, {n_samples} samples in {out} "
-                  f"({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    console.print(
+        f"{len(todo)} worlds, {n_samples} samples in {out} ({time.perf_counter() - t0:.0f} s)"
+    )
 
 
 def _count(path: Path) -> int:

@@ -57,12 +57,23 @@ def eval_vo(
         table.add_column(col)
     for row in metrics["segments"]:
         note = row["ape_note"] or row["rpe_note"] or ""
-        table.add_row(str(row["segment_id"]), str(row["n_poses"]), f"{row['length_m']:.1f}",
-                      fmt(row["ape_rmse_m"]), fmt(row["rpe_percent"], ".2f"), note)  # fmt: skip
+        table.add_row(
+            str(row["segment_id"]),
+            str(row["n_poses"]),
+            f"{row['length_m']:.1f}",
+            fmt(row["ape_rmse_m"]),
+            fmt(row["rpe_percent"], ".2f"),
+            note,
+        )
     o = metrics["overall"]
-    table.add_row("overall", str(o["n_poses"]), f"{o['tracked_length_m']:.1f}",
-                  fmt(o["ape_rmse_m"]), fmt(o["rpe_percent"], ".2f"),
-                  f"{o['tracked_fraction']:.0%} of frames tracked, length-weighted",
-                  style="bold")  # fmt: skip
+    table.add_row(
+        "overall",
+        str(o["n_poses"]),
+        f"{o['tracked_length_m']:.1f}",
+        fmt(o["ape_rmse_m"]),
+        fmt(o["rpe_percent"], ".2f"),
+        f"{o['tracked_fraction']:.0%} of frames tracked, length-weighted",
+        style="bold",
+    )
     console.print(table)
     console.print(f"metrics written to [bold]{Path(run_dir) / 'vo_metrics.json'}[/bold]")

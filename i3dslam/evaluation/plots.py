@@ -63,8 +63,9 @@ def plot_ape_colormap(
         p = traj_fused.positions_xyz
         ok = np.isfinite(errors_m)
         vmax = float(np.nanpercentile(errors_m, 95)) if ok.any() else 1.0
-        sc = ax.scatter(p[ok, 0], p[ok, 1], c=errors_m[ok], s=6, cmap="viridis", vmin=0.0,
-                        vmax=max(vmax, 1e-3))  # fmt: skip
+        sc = ax.scatter(
+            p[ok, 0], p[ok, 1], c=errors_m[ok], s=6, cmap="viridis", vmin=0.0, vmax=max(vmax, 1e-3)
+        )
         fig.colorbar(sc, ax=ax, label="position error (m)")
     else:
         ax.text(0.5, 0.5, "no localized poses", transform=ax.transAxes, ha="center")

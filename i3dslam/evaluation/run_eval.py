@@ -42,8 +42,12 @@ def evaluate_run(run_dir: str | Path, gt_path: str | Path, delta_m: float = 10.0
         raise DataError(f"{run_dir}: run folder not found")
     traj_gt = read_tum(gt_path)
     _require_shared_times(run_dir, traj_gt, gt_path)
-    result: dict = {"run_dir": str(run_dir), "gt": str(gt_path), "delta_m": delta_m,
-                    "alignment": {"fused": "none", "vo": "sim3 per segment"}}  # fmt: skip
+    result: dict = {
+        "run_dir": str(run_dir),
+        "gt": str(gt_path),
+        "delta_m": delta_m,
+        "alignment": {"fused": "none", "vo": "sim3 per segment"},
+    }
     result["fused"] = _score_map_frame(run_dir / "fused.tum", traj_gt, delta_m)
     for key in ("fused_online", "fused_keyframes"):
         if (run_dir / f"{key}.tum").is_file():
@@ -69,8 +73,14 @@ def _score_map_frame(path: Path, traj_gt: Trajectory, delta_m: float) -> dict:
     """APE and RPE without alignment of a map-frame TUM file; missing / empty -> a note."""
     from evo.core.geometry import GeometryException
 
-    row = {"path": str(path), "n_poses": 0, "localized_fraction": 0.0, "ape": None, "rpe": None,
-           "note": None}  # fmt: skip
+    row = {
+        "path": str(path),
+        "n_poses": 0,
+        "localized_fraction": 0.0,
+        "ape": None,
+        "rpe": None,
+        "note": None,
+    }
     if not path.is_file() or not path.read_text().strip():
         row["note"] = "no localized poses" if path.is_file() else "file not found"
         return row

@@ -117,8 +117,9 @@ def ape(
     metric.process_data((ref, est))
     s = metric.get_all_statistics()
     s = {k: float(v) for k, v in s.items()}
-    return ApeResult(s["rmse"], s["mean"], s["median"], s["max"], s["std"], ref.num_poses,
-                     alignment, scale)  # fmt: skip
+    return ApeResult(
+        s["rmse"], s["mean"], s["median"], s["max"], s["std"], ref.num_poses, alignment, scale
+    )
 
 
 def rpe(
@@ -134,15 +135,20 @@ def rpe(
 
     ref, est = associate(traj_ref, traj_est, max_diff_sec)
     _align(ref, est, alignment)
-    metric = metrics.RPE(metrics.PoseRelation.translation_part, delta=delta_m,
-                         delta_unit=metrics.Unit.meters, all_pairs=False)  # fmt: skip
+    metric = metrics.RPE(
+        metrics.PoseRelation.translation_part,
+        delta=delta_m,
+        delta_unit=metrics.Unit.meters,
+        all_pairs=False,
+    )
     try:
         metric.process_data((ref, est))
     except (FilterException, metrics.MetricsException) as exc:
         raise DataError(f"RPE over {delta_m} m: {exc} (trajectory too short?)") from None
     s = metric.get_all_statistics()
-    return RpeResult(delta_m, s["mean"], s["rmse"], 100.0 * s["mean"] / delta_m,
-                     len(metric.error), alignment)  # fmt: skip
+    return RpeResult(
+        delta_m, s["mean"], s["rmse"], 100.0 * s["mean"] / delta_m, len(metric.error), alignment
+    )
 
 
 def split_by_segment(traj: Trajectory, segment_ids: np.ndarray) -> dict[int, Trajectory]:
@@ -150,5 +156,7 @@ def split_by_segment(traj: Trajectory, segment_ids: np.ndarray) -> dict[int, Tra
     segment_ids = np.asarray(segment_ids)
     if len(segment_ids) != len(traj):
         raise DataError(f"{len(segment_ids)} segment ids for {len(traj)} poses")
-    return {int(s): Trajectory(traj.t_sec[segment_ids == s], traj.T_world_cam[segment_ids == s])
-            for s in np.unique(segment_ids)}  # fmt: skip
+    return {
+        int(s): Trajectory(traj.t_sec[segment_ids == s], traj.T_world_cam[segment_ids == s])
+        for s in np.unique(segment_ids)
+    }

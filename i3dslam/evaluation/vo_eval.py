@@ -65,9 +65,18 @@ def _evaluate_segment(segment_id: int, traj: Trajectory, traj_gt: Trajectory, de
 
     inside = (traj_gt.t_sec >= traj.t_sec[0] - 1e-6) & (traj_gt.t_sec <= traj.t_sec[-1] + 1e-6)
     length_m = Trajectory(traj_gt.t_sec[inside], traj_gt.T_world_cam[inside]).path_length_m()
-    row = {"segment_id": segment_id, "n_poses": len(traj), "length_m": length_m,
-           "ape_rmse_m": None, "ape_scale": None, "rpe_percent": None, "rpe_mean_m": None,
-           "rpe_pairs": 0, "ape_note": None, "rpe_note": None}  # fmt: skip
+    row = {
+        "segment_id": segment_id,
+        "n_poses": len(traj),
+        "length_m": length_m,
+        "ape_rmse_m": None,
+        "ape_scale": None,
+        "rpe_percent": None,
+        "rpe_mean_m": None,
+        "rpe_pairs": 0,
+        "ape_note": None,
+        "rpe_note": None,
+    }
     try:
         result = ape(traj_gt, traj, alignment="sim3")
         row["ape_rmse_m"], row["ape_scale"] = result.rmse_m, result.scale

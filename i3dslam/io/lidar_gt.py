@@ -43,8 +43,14 @@ class MapRegistrationConfig(StrictModel):
 class MapRegistrar:
     """Registers scans (LiDAR frame) to a fixed map: ``refine(points, T_guess) -> T``."""
 
-    def __init__(self, map_points: np.ndarray, normal_radius_m: float, max_correspondence_m: float,
-                 scan_voxel_m: float, crop_radius_m: float) -> None:  # fmt: skip
+    def __init__(
+        self,
+        map_points: np.ndarray,
+        normal_radius_m: float,
+        max_correspondence_m: float,
+        scan_voxel_m: float,
+        crop_radius_m: float,
+    ) -> None:
         import open3d as o3d
 
         self.o3d = o3d
@@ -58,28 +64,42 @@ class MapRegistrar:
     def refine(self, points_lidar: np.ndarray, T_world_guess: np.ndarray) -> np.ndarray:
         """``T_world_lidar`` ``[4, 4]`` of one scan ``[N, 3]``, starting from ``T_world_guess``."""
         o3d = self.o3d
-        near = np.flatnonzero(np.linalg.norm(self.map_xyz - T_world_guess[:3, 3], axis=1)
-                              < self.crop)  # fmt: skip
+        near = np.flatnonzero(
+            np.linalg.norm(self.map_xyz - T_world_guess[:3, 3], axis=1) < self.crop
+        )
         target = self.map_cloud.select_by_index(near)
         source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_lidar))
         source = source.voxel_down_sample(self.scan_voxel)
         result = o3d.pipelines.registration.registration_icp(
-            source, target, self.max_corr, T_world_guess,
+            source,
+            target,
+            self.max_corr,
+            T_world_guess,
             o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-            o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=50))  # fmt: skip
+            o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=50),
+        )
         return np.asarray(result.transformation)
 
 
-def register_scans(scans: Iterable[tuple[float, np.ndarray]], map_points: np.ndarray,
-                   T_world_lidar0: np.ndarray, config: MapRegistrationConfig | None = None,
-                   progress: Progress | None = None) -> Trajectory:  # fmt: skip
+def register_scans(
+    scans: Iterable[tuple[float, np.ndarray]],
+    map_points: np.ndarray,
+    T_world_lidar0: np.ndarray,
+    config: MapRegistrationConfig | None = None,
+    progress: Progress | None = None,
+) -> Trajectory:
     """``T_world_lidar`` per scan: kiss-icp steps, each refined by ICP against the map."""
     config = config or MapRegistrationConfig()
     scans = list(scans)
     advance = (progress or NoProgress()).task("LiDAR odometry", len(scans))
     odom, clouds = lidar_odometry(scans, config.odometry, advance)
-    registrar = MapRegistrar(map_points, config.normal_radius_m, config.max_correspondence_m,
-                             config.scan_voxel_m, config.crop_radius_m)  # fmt: skip
+    registrar = MapRegistrar(
+        map_points,
+        config.normal_radius_m,
+        config.max_correspondence_m,
+        config.scan_voxel_m,
+        config.crop_radius_m,
+    )
     advance = (progress or NoProgress()).task("register scans to the map", len(scans))
     T_world = np.empty_like(odom.T_world_cam)
     T_guess = np.asarray(T_world_lidar0, dtype=np.float64)
@@ -92,21 +112,32 @@ def register_scans(scans: Iterable[tuple[float, np.ndarray]], map_points: np.nda
     return Trajectory(odom.t_sec, T_world)
 
 
-def gt_from_lidar(sequence: Sequence, scans: Iterable[tuple[float, np.ndarray]],
-                  map_points: np.ndarray, T_cam_lidar: np.ndarray, T_world_lidar0: np.ndarray,
-                  config: MapRegistrationConfig | None = None,
-                  progress: Progress | None = None) -> Trajectory:  # fmt: skip
+def gt_from_lidar(
+    sequence: Sequence,
+    scans: Iterable[tuple[float, np.ndarray]],
+    map_points: np.ndarray,
+    T_cam_lidar: np.ndarray,
+    T_world_lidar0: np.ndarray,
+    config: MapRegistrationConfig | None = None,
+    progress: Progress | None = None,
+) -> Trajectory:
     """Register the traversal's scans to the map and write the camera's ``poses_gt.tum``
     (``T_world_cam = T_world_lidar @ T_lidar_cam`` at the frame times) -> the trajectory."""
     lidar = register_scans(scans, map_points, T_world_lidar0, config, progress)
     t_frames = sequence.t_sec
     if t_frames[0] < lidar.t_sec[0] - 1e-6 or t_frames[-1] > lidar.t_sec[-1] + 1e-6:
-        raise DataError(f"{sequence.root}: scans cover {lidar.t_sec[0]:.3f}..{lidar.t_sec[-1]:.3f}"
-                        f" s, frames {t_frames[0]:.3f}..{t_frames[-1]:.3f} s")  # fmt: skip
+        raise DataError(
+            f"{sequence.root}: scans cover {lidar.t_sec[0]:.3f}..{lidar.t_sec[-1]:.3f}"
+            f" s, frames {t_frames[0]:.3f}..{t_frames[-1]:.3f} s"
+        )
     T_world_lidar = interpolate_poses(lidar.t_sec, lidar.T_world_cam, t_frames)
     traj = Trajectory(t_frames, T_world_lidar @ invert_pose(T_cam_lidar))
     write_tum(sequence.root / "poses_gt.tum", traj)
     write_tum(sequence.root / "lidar_poses_registered.tum", lidar)
-    log.info("%s: %d scans registered to the map -> %s", sequence.name, len(lidar),
-             sequence.root / "poses_gt.tum")  # fmt: skip
+    log.info(
+        "%s: %d scans registered to the map -> %s",
+        sequence.name,
+        len(lidar),
+        sequence.root / "poses_gt.tum",
+    )
     return traj

@@ -48,8 +48,9 @@ def kiss_icp(config: LidarOdometryConfig):
     return KissICP(kiss)
 
 
-def lidar_odometry(scans: Iterable[tuple[float, np.ndarray]], config: LidarOdometryConfig,
-                   advance=None) -> tuple[Trajectory, list[np.ndarray]]:  # fmt: skip
+def lidar_odometry(
+    scans: Iterable[tuple[float, np.ndarray]], config: LidarOdometryConfig, advance=None
+) -> tuple[Trajectory, list[np.ndarray]]:
     """Register ``(t_sec, points [N, >=3])`` scans in order -> ``T_world_lidar`` per scan and
     the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
     odometry = kiss_icp(config)
@@ -72,16 +73,26 @@ def _world_chunks(traj: Trajectory, clouds: list[np.ndarray]) -> Iterator[np.nda
         yield transform_points(T_world_lidar, xyz)
 
 
-def map_from_scans(scans: Iterable[tuple[float, np.ndarray]], n_scans: int, out_dir: Path,
-                   config: LidarOdometryConfig | None = None,
-                   progress: Progress | None = None) -> Path:  # fmt: skip
+def map_from_scans(
+    scans: Iterable[tuple[float, np.ndarray]],
+    n_scans: int,
+    out_dir: Path,
+    config: LidarOdometryConfig | None = None,
+    progress: Progress | None = None,
+) -> Path:
     """kiss-icp over ``scans`` -> ``out_dir/map/map.pcd`` + ``map/lidar_poses.tum`` (the
     map frame is the first scan's LiDAR frame); returns the map path."""
     config = config or LidarOdometryConfig()
     advance = (progress or NoProgress()).task("LiDAR odometry", n_scans)
     traj, clouds = lidar_odometry(scans, config, advance)
-    points, n_points = voxelize_chunks(_world_chunks(traj, clouds), config.map_voxel_m,
-                                       Path(out_dir))  # fmt: skip
-    log.info("map from %d scans: %d points -> %d voxels, %.1f m travelled", len(traj),
-             n_points, len(points), traj.path_length_m())  # fmt: skip
+    points, n_points = voxelize_chunks(
+        _world_chunks(traj, clouds), config.map_voxel_m, Path(out_dir)
+    )
+    log.info(
+        "map from %d scans: %d points -> %d voxels, %.1f m travelled",
+        len(traj),
+        n_points,
+        len(points),
+        traj.path_length_m(),
+    )
     return DatasetWriter(out_dir).write_map(points, traj)

@@ -52,13 +52,17 @@ def raw_image_to_rgb(msg) -> np.ndarray:
     """``sensor_msgs/Image`` -> ``[H, W, 3]`` uint8 RGB (rgb8, bgr8, mono8, bayer_*8)."""
     enc = msg.encoding.lower()
     if enc not in RAW_ENCODINGS:
-        raise MessageError(f"image encoding '{msg.encoding}' is not supported "
-                           f"(supported: {', '.join(RAW_ENCODINGS)})")  # fmt: skip
+        raise MessageError(
+            f"image encoding '{msg.encoding}' is not supported "
+            f"(supported: {', '.join(RAW_ENCODINGS)})"
+        )
     channels = 3 if enc in ("rgb8", "bgr8") else 1
     data = np.frombuffer(msg.data, dtype=np.uint8)
     if msg.step < msg.width * channels or len(data) < msg.step * msg.height:
-        raise MessageError(f"image data holds {len(data)} bytes, too few for "
-                           f"{msg.width}x{msg.height} {enc} (step {msg.step})")  # fmt: skip
+        raise MessageError(
+            f"image data holds {len(data)} bytes, too few for "
+            f"{msg.width}x{msg.height} {enc} (step {msg.step})"
+        )
     rows = data[: msg.step * msg.height].reshape(msg.height, msg.step)
     pixels = rows[:, : msg.width * channels].reshape(msg.height, msg.width, channels)
     if enc == "rgb8":
@@ -126,15 +130,20 @@ def pointcloud2_to_xyzi(msg) -> np.ndarray:
         if fields[n].datatype not in _FIELD_DTYPES:
             raise MessageError(f"PointCloud2 field '{n}' has unknown datatype {fields[n].datatype}")
     order = ">" if msg.is_bigendian else "<"
-    dtype = np.dtype({"names": names,
-                      "formats": [order + _FIELD_DTYPES[fields[n].datatype] for n in names],
-                      "offsets": [fields[n].offset for n in names],
-                      "itemsize": msg.point_step})  # fmt: skip
+    dtype = np.dtype(
+        {
+            "names": names,
+            "formats": [order + _FIELD_DTYPES[fields[n].datatype] for n in names],
+            "offsets": [fields[n].offset for n in names],
+            "itemsize": msg.point_step,
+        }
+    )
     n_points = msg.width * msg.height
     data = np.frombuffer(msg.data, dtype=np.uint8)
     if msg.row_step * msg.height > len(data) or msg.point_step * msg.width > msg.row_step:
-        raise MessageError(f"PointCloud2 data holds {len(data)} bytes, too few for "
-                           f"{n_points} points")  # fmt: skip
+        raise MessageError(
+            f"PointCloud2 data holds {len(data)} bytes, too few for {n_points} points"
+        )
     rows = data[: msg.row_step * msg.height].reshape(msg.height, msg.row_step)
     packed = np.ascontiguousarray(rows[:, : msg.point_step * msg.width]).reshape(-1)
     cloud = packed.view(dtype)

@@ -23,7 +23,7 @@ from ..errors import DataError
 from ..geometry import read_tum, transform_points
 from ..map_io import write_map_pcd
 from ..progress import NoProgress, Progress
-from ..sim.lidar import _voxel_keys
+from ..sim.lidar import voxel_keys
 
 log = logging.getLogger(__name__)
 
@@ -42,13 +42,13 @@ def read_transform(path: Path) -> np.ndarray:
         raise DataError(f"{path}: expected a 4x4 matrix, got {T.shape[0]}x{T.shape[1]}")
     R = T[:3, :3]
     if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4):
-        raise DataError(f"{path}: not a rigid transform (rotation not orthonormal or last row "
-                        "not 0 0 0 1)")  # fmt: skip
+        raise DataError(
+            f"{path}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)"
+        )
     return T
 
 
-def iter_point_chunks(path: Path, chunk_points: int = DEFAULT_CHUNK_POINTS
-                      ) -> Iterator[np.ndarray]:  # fmt: skip
+def iter_point_chunks(path: Path, chunk_points: int = DEFAULT_CHUNK_POINTS) -> Iterator[np.ndarray]:
     """Points of a map file as float64 chunks ``[n, 3]`` (file frame)."""
     path = Path(path)
     if not path.is_file():
@@ -101,8 +101,9 @@ def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
         yield points[start : start + chunk_points].astype(np.float64)
 
 
-def _reduce_voxels(keys: np.ndarray, points: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def _reduce_voxels(
+    keys: np.ndarray, points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One chunk -> its sorted unique voxel ``keys`` ``[K]``, point ``sums`` ``[K, 3]`` and
     ``counts`` ``[K]``."""
     order = np.argsort(keys)  # deterministic for equal input, so sums are too
@@ -123,13 +124,20 @@ def _merge_sorted(grid, chunk):
     sums[pos[seen]] += chunk_sums[seen]  # positions are unique: no lost updates
     counts[pos[seen]] += chunk_counts[seen]
     new, at = ~seen, pos[~seen]
-    return (np.insert(keys, at, chunk_keys[new]), np.insert(sums, at, chunk_sums[new], axis=0),
-            np.insert(counts, at, chunk_counts[new]))  # fmt: skip
+    return (
+        np.insert(keys, at, chunk_keys[new]),
+        np.insert(sums, at, chunk_sums[new], axis=0),
+        np.insert(counts, at, chunk_counts[new]),
+    )
 
 
-def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
-                    T_world_map: np.ndarray | None = None,
-                    advance=None) -> tuple[np.ndarray, int]:  # fmt: skip
+def voxelize_chunks(
+    chunks: Iterator[np.ndarray],
+    voxel_m: float,
+    source: Path,
+    T_world_map: np.ndarray | None = None,
+    advance=None,
+) -> tuple[np.ndarray, int]:
     """Voxel centroids ``[M, 3]`` float32 of all chunks (in voxel order: x, then y, then z
     voxel index), and the number of finite input points. Each chunk is reduced to its voxels
     and merged into the running sorted sums as it comes (memory: the voxels plus a chunk)."""
@@ -140,10 +148,11 @@ def voxelize_chunks(chunks: Iterator[np.ndarray], voxel_m: float, source: Path,
         if T_world_map is not None:
             chunk = transform_points(T_world_map, chunk)
         try:
-            chunk_keys = _voxel_keys(chunk, voxel_m)
+            chunk_keys = voxel_keys(chunk, voxel_m)
         except ValueError as exc:
-            raise DataError(f"{source}: {exc}; move the origin near the map with "
-                            "--transform") from None  # fmt: skip
+            raise DataError(
+                f"{source}: {exc}; move the origin near the map with --transform"
+            ) from None
         if len(chunk):
             grid = _merge_sorted(grid, _reduce_voxels(chunk_keys, chunk))
         n_points += len(chunk)
@@ -176,8 +185,9 @@ def import_map(
     T_world_map = None if transform is None else read_transform(transform)
     traj = None if lidar_poses is None else read_tum(lidar_poses)
     advance = (progress or NoProgress()).task(f"import {map_file.name}", 0)
-    points, n_points = voxelize_chunks(iter_point_chunks(map_file, chunk_points), voxel_m,
-                                       map_file, T_world_map, advance)  # fmt: skip
+    points, n_points = voxelize_chunks(
+        iter_point_chunks(map_file, chunk_points), voxel_m, map_file, T_world_map, advance
+    )
     writer = DatasetWriter(out_dir)
     if traj is not None:
         if T_world_map is not None:

@@ -71,8 +71,10 @@ def topic_connections(reader, bags: list[Path], topic: str, allowed: tuple[str, 
         listing = ", ".join(f"{t} ({info.msgtype})" for t, info in sorted(reader.topics.items()))
         raise DataError(f"{_names(bags)}: no topic '{topic}'; the bag has: {listing or 'none'}")
     if conns[0].msgtype not in allowed:
-        raise DataError(f"{_names(bags)}: topic '{topic}' is {conns[0].msgtype}, expected "
-                        f"{' or '.join(allowed)}")  # fmt: skip
+        raise DataError(
+            f"{_names(bags)}: topic '{topic}' is {conns[0].msgtype}, expected "
+            f"{' or '.join(allowed)}"
+        )
     return conns
 
 
@@ -105,8 +107,7 @@ class _FrameSink:
             data = msg.data.tobytes()
             suffix = m.encoded_suffix(data)
             if suffix is None:
-                raise m.MessageError(f"compressed image format '{msg.format}' is not JPEG or "
-                                     "PNG")  # fmt: skip
+                raise m.MessageError(f"compressed image format '{msg.format}' is not JPEG or PNG")
             self._check_size(m.encoded_size(data))
             self.writer.write_encoded(index, data, suffix)
         else:
@@ -120,12 +121,15 @@ class _FrameSink:
             self.size = size
             self.writer.meta = sequence_meta(self.source, *size, np.zeros(1), {})
         elif size != self.size:
-            raise m.MessageError(f"frame {len(self.t_sec)} is {size[0]}x{size[1]}, frame 0 "
-                                 f"{self.size[0]}x{self.size[1]}")  # fmt: skip
+            raise m.MessageError(
+                f"frame {len(self.t_sec)} is {size[0]}x{size[1]}, frame 0 "
+                f"{self.size[0]}x{self.size[1]}"
+            )
 
 
-def _messages(reader, conns: list, start_sec: float | None, duration_sec: float | None
-              ) -> Iterator[tuple[object, int, bytes]]:  # fmt: skip
+def _messages(
+    reader, conns: list, start_sec: float | None, duration_sec: float | None
+) -> Iterator[tuple[object, int, bytes]]:
     start_ns = reader.start_time + (0 if start_sec is None else int(start_sec * 1e9))
     stop_ns = None if duration_sec is None else start_ns + int(duration_sec * 1e9)
     yield from reader.messages(connections=conns, start=start_ns, stop=stop_ns)
@@ -152,15 +156,17 @@ def import_rosbag(
     name = name or bags[0].stem
     source = _names(bags)
     with open_bags(bags) as reader, new_sequence(out_dir, name, overwrite) as writer:
-        roles = {image_topic: IMAGE_TYPES, lidar_topic: (m.POINT_CLOUD2,),
-                 pose_topic: m.POSE_TYPES}  # fmt: skip
-        conns = [c for topic, allowed in roles.items() if topic is not None
-                 for c in topic_connections(reader, bags, topic, allowed)]  # fmt: skip
+        roles = {image_topic: IMAGE_TYPES, lidar_topic: (m.POINT_CLOUD2,), pose_topic: m.POSE_TYPES}
+        conns = [
+            c
+            for topic, allowed in roles.items()
+            if topic is not None
+            for c in topic_connections(reader, bags, topic, allowed)
+        ]
         frames = _FrameSink(writer, source)
         scans = ScanWriter(writer.root / SCAN_DIR) if lidar_topic else None
         pose_t, pose_T = [], []
-        advance = (progress or NoProgress()).task(f"import {name}",
-                                                  sum(c.msgcount for c in conns))  # fmt: skip
+        advance = (progress or NoProgress()).task(f"import {name}", sum(c.msgcount for c in conns))
         try:
             for conn, _, raw in _messages(reader, conns, start_sec, duration_sec):
                 msg = reader.deserialize(raw, conn.msgtype)
@@ -180,9 +186,12 @@ def import_rosbag(
             raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
         t_sec = _check_increasing(source, image_topic, np.asarray(frames.t_sec))
         bag_names = ", ".join(b.name for b in bags)
-        writer.meta = sequence_meta(f"rosbag:{bag_names}", *frames.size, t_sec,
-                                    {"image_topic": image_topic, "lidar_topic": lidar_topic,
-                                     "pose_topic": pose_topic})  # fmt: skip
+        writer.meta = sequence_meta(
+            f"rosbag:{bag_names}",
+            *frames.size,
+            t_sec,
+            {"image_topic": image_topic, "lidar_topic": lidar_topic, "pose_topic": pose_topic},
+        )
         poses_gt = _ground_truth(writer.root, pose_topic, pose_t, pose_T, t_sec)
         if scans is not None:
             scans.finish()
@@ -194,8 +203,10 @@ def import_rosbag(
 def _check_increasing(source: str, topic: str, t_sec: np.ndarray) -> np.ndarray:
     bad = np.flatnonzero(np.diff(t_sec) <= 0)
     if len(bad):
-        raise DataError(f"{source}: {topic}: frame {bad[0] + 1}'s header stamp "
-                        f"{t_sec[bad[0] + 1]:.6f} does not increase")  # fmt: skip
+        raise DataError(
+            f"{source}: {topic}: frame {bad[0] + 1}'s header stamp "
+            f"{t_sec[bad[0] + 1]:.6f} does not increase"
+        )
     return t_sec
 
 
@@ -210,8 +221,15 @@ def _ground_truth(seq_dir: Path, topic, pose_t, pose_T, t_sec) -> Trajectory | N
     t_ref, T_ref = t_ref[keep], T_ref[keep]
     if t_sec[0] < t_ref[0] - 1e-9 or t_sec[-1] > t_ref[-1] + 1e-9:
         path = write_tum(seq_dir / "poses_recorded.tum", Trajectory(t_ref, T_ref))
-        log.warning("%s covers %.3f..%.3f s, frames %.3f..%.3f s: no ground truth; poses kept "
-                    "in %s", topic, t_ref[0], t_ref[-1], t_sec[0], t_sec[-1], path)  # fmt: skip
+        log.warning(
+            "%s covers %.3f..%.3f s, frames %.3f..%.3f s: no ground truth; poses kept in %s",
+            topic,
+            t_ref[0],
+            t_ref[-1],
+            t_sec[0],
+            t_sec[-1],
+            path,
+        )
         return None
     return Trajectory(t_sec, interpolate_poses(t_ref, T_ref, t_sec))
 
@@ -221,8 +239,7 @@ def bag_scans(bags: list[Path], lidar_topic: str) -> tuple[int, Iterator[tuple[f
     intensity)`` scans in time order (header stamps), read one at a time."""
     bags = [Path(b) for b in bags]
     with open_bags(bags) as reader:
-        n = sum(c.msgcount for c in topic_connections(reader, bags, lidar_topic,
-                                                      (m.POINT_CLOUD2,)))  # fmt: skip
+        n = sum(c.msgcount for c in topic_connections(reader, bags, lidar_topic, (m.POINT_CLOUD2,)))
 
     def scans() -> Iterator[tuple[float, np.ndarray]]:
         with open_bags(bags) as reader:

@@ -125,8 +125,14 @@ def _pointcloud2(bag: _BagOut, t_sec: float, points: np.ndarray):
     Field = bag.types["sensor_msgs/msg/PointField"]
     fields = [Field(name=n, offset=o, datatype=Field.FLOAT32, count=1) for n, o in m.XYZI_FIELDS]
     data = np.ascontiguousarray(points, dtype="<f4").view(np.uint8).reshape(-1)
-    return bag.types[m.POINT_CLOUD2](header=bag.header(t_sec, "velodyne"), height=1,
-                                     width=len(points), fields=fields, is_bigendian=False,
-                                     point_step=m.XYZI_POINT_STEP,
-                                     row_step=m.XYZI_POINT_STEP * len(points), data=data,
-                                     is_dense=True)  # fmt: skip
+    return bag.types[m.POINT_CLOUD2](
+        header=bag.header(t_sec, "velodyne"),
+        height=1,
+        width=len(points),
+        fields=fields,
+        is_bigendian=False,
+        point_step=m.XYZI_POINT_STEP,
+        row_step=m.XYZI_POINT_STEP * len(points),
+        data=data,
+        is_dense=True,
+    )

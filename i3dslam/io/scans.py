@@ -41,8 +41,10 @@ class ScanFolder:
         t_sec = read_timestamps(root / "timestamps.txt")
         missing = [i for i in range(len(t_sec)) if not (root / scan_name(i)).is_file()]
         if missing:
-            raise DataError(f"{root / scan_name(missing[0])}: missing scan "
-                            f"(timestamps.txt has {len(t_sec)} scans)")  # fmt: skip
+            raise DataError(
+                f"{root / scan_name(missing[0])}: missing scan "
+                f"(timestamps.txt has {len(t_sec)} scans)"
+            )
         return ScanFolder(root, t_sec)
 
     def load(self, index: int) -> np.ndarray:

@@ -23,8 +23,9 @@ EQUIRECT_ASPECT = 2.0
 def check_equirect(source: Path, width: int, height: int) -> None:
     """Equirectangular frames are twice as wide as high; anything else -> ``DataError``."""
     if width != EQUIRECT_ASPECT * height:
-        raise DataError(f"{source}: frames are {width}x{height}, not a 2:1 equirectangular "
-                        "360-degree image")  # fmt: skip
+        raise DataError(
+            f"{source}: frames are {width}x{height}, not a 2:1 equirectangular 360-degree image"
+        )
 
 
 def rate_hz_of(t_sec: np.ndarray) -> float:
@@ -33,11 +34,13 @@ def rate_hz_of(t_sec: np.ndarray) -> float:
     return float(1.0 / np.median(dt)) if len(dt) else 1.0
 
 
-def sequence_meta(source: str, width: int, height: int, t_sec: np.ndarray,
-                  notes: dict) -> SequenceMeta:  # fmt: skip
+def sequence_meta(
+    source: str, width: int, height: int, t_sec: np.ndarray, notes: dict
+) -> SequenceMeta:
     camera = CameraMeta(width=width, height=height, rate_hz=rate_hz_of(t_sec))
-    return SequenceMeta(world="recorded", condition="unknown", camera=camera, source=source,
-                        notes=notes)  # fmt: skip
+    return SequenceMeta(
+        world="recorded", condition="unknown", camera=camera, source=source, notes=notes
+    )
 
 
 @contextmanager
@@ -54,8 +57,9 @@ def new_sequence(out_dir: Path, name: str, overwrite: bool) -> Iterator[Sequence
             raise DataError(f"{seq_dir}: sequence exists already (pass --overwrite to replace)")
         shutil.rmtree(seq_dir)
     DatasetWriter(out_dir)
-    placeholder = SequenceMeta(world="recorded", condition="unknown",
-                               camera=CameraMeta(width=2, height=1, rate_hz=1.0))  # fmt: skip
+    placeholder = SequenceMeta(
+        world="recorded", condition="unknown", camera=CameraMeta(width=2, height=1, rate_hz=1.0)
+    )
     try:
         yield SequenceWriter(seq_dir, placeholder)
     except BaseException:

@@ -57,8 +57,9 @@ def import_video(
         width, height = stream.codec_context.width, stream.codec_context.height
         check_equirect(video, width, height)
         writer.meta = sequence_meta(f"video:{video}", width, height, np.zeros(1), {})
-        t_sec, n_decoded = _decode_frames(video, container, stream, writer, every,
-                                          timestamps, t_file, progress)  # fmt: skip
+        t_sec, n_decoded = _decode_frames(
+            video, container, stream, writer, every, timestamps, t_file, progress
+        )
         times = np.asarray(t_sec)
         bad = np.flatnonzero(np.diff(times) <= 0)
         if len(bad):
@@ -87,20 +88,28 @@ def _decode_frames(video, container, stream, writer, every, timestamps, t_file, 
     except av.FFmpegError as exc:
         raise DataError(f"{video}: decoding failed at frame {n_decoded} ({exc})") from None
     if t_file is not None and len(t_file) != n_decoded:
-        raise DataError(f"{timestamps}: {len(t_file)} timestamps but {video} has "
-                        f"{n_decoded} frames")  # fmt: skip
+        raise DataError(
+            f"{timestamps}: {len(t_file)} timestamps but {video} has {n_decoded} frames"
+        )
     if not t_sec:
         raise DataError(f"{video}: no frames decoded")
     return t_sec, n_decoded
 
 
-def _frame_time(video: Path, timestamps: Path | None, t_file: np.ndarray | None, k: int,
-                container_time: float | None) -> float:  # fmt: skip
+def _frame_time(
+    video: Path,
+    timestamps: Path | None,
+    t_file: np.ndarray | None,
+    k: int,
+    container_time: float | None,
+) -> float:
     if t_file is not None:
         if k >= len(t_file):
             raise DataError(f"{timestamps}: {len(t_file)} timestamps, but {video} has more frames")
         return float(t_file[k])
     if container_time is None:
-        raise DataError(f"{video}: frame {k} has no timestamp in the container; pass "
-                        "--timestamps FILE (one time in seconds per frame)")  # fmt: skip
+        raise DataError(
+            f"{video}: frame {k} has no timestamp in the container; pass "
+            "--timestamps FILE (one time in seconds per frame)"
+        )
     return float(container_time)

@@ -154,8 +154,13 @@ class MapDatabase:
         meta = json.dumps({"format_version": FORMAT_VERSION, **self.meta})
         ranges = {} if self.range_db is None else {"range_db": self.range_db}
         try:
-            np.savez(tmp, desc_db=self.desc_db, T_world_key=self.T_world_key,
-                     meta=np.array(meta), **ranges)  # fmt: skip
+            np.savez(
+                tmp,
+                desc_db=self.desc_db,
+                T_world_key=self.T_world_key,
+                meta=np.array(meta),
+                **ranges,
+            )
             tmp.replace(path)
         finally:
             tmp.unlink(missing_ok=True)  # no orphan when the write or the rename failed
@@ -179,8 +184,7 @@ class MapDatabase:
             raise DataError(f"{path}: not a readable map database ({exc})") from None
         if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
             version = meta.get("format_version") if isinstance(meta, dict) else None
-            raise DataError(f"{path}: map database format {version} "
-                            f"(expected {FORMAT_VERSION})")  # fmt: skip
+            raise DataError(f"{path}: map database format {version} (expected {FORMAT_VERSION})")
         try:
             database = MapDatabase(desc, T, meta, range_db)
         except DataError as exc:
@@ -199,8 +203,10 @@ class MapDatabase:
         if recorded is None or recorded == checkpoint_fingerprint(ckpt):
             return
         where = self.source or "map database"
-        message = (f"{where}: built with checkpoint {recorded_path} (sha256 {recorded[:12]}), "
-                   f"not with {ckpt}")  # fmt: skip
+        message = (
+            f"{where}: built with checkpoint {recorded_path} (sha256 {recorded[:12]}), "
+            f"not with {ckpt}"
+        )
         if not allow_other:
             raise DataError(f"{message} (pass --allow-other-ckpt to use it anyway)")
         logger.warning("%s; used anyway (--allow-other-ckpt)", message)
@@ -214,5 +220,7 @@ def checkpoint_fingerprint(path: str | Path) -> str:
 def _check_finite(values: np.ndarray, what: str) -> None:
     bad = ~np.isfinite(values).reshape(len(values), -1).all(axis=1)
     if bad.any():
-        raise DataError(f"{bad.sum()} of {len(values)} map keyframes have non-finite {what} "
-                        f"(first: keyframe {int(np.flatnonzero(bad)[0])})")  # fmt: skip
+        raise DataError(
+            f"{bad.sum()} of {len(values)} map keyframes have non-finite {what} "
+            f"(first: keyframe {int(np.flatnonzero(bad)[0])})"
+        )

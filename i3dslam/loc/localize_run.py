@@ -84,8 +84,9 @@ def localize(
     for i, image in prefetcher:  # decoded ahead, on the other core
         cpu_start, loader_start = time.process_time(), prefetcher.loader_cpu_sec
         step = localizer.step(image, float(sequence.t_sec[i]))
-        cpu_ms[i] = 1000.0 * (time.process_time() - cpu_start
-                              - (prefetcher.loader_cpu_sec - loader_start))  # fmt: skip
+        cpu_ms[i] = 1000.0 * (
+            time.process_time() - cpu_start - (prefetcher.loader_cpu_sec - loader_start)
+        )
         steps.append(step)
         error_m = None
         if step.localized and gt_index is not None and gt_index[i] >= 0:
@@ -99,8 +100,7 @@ def localize(
     metrics = _run_stats(sequence, steps, localizer.summary(), timing)
     metrics["peak_rss_mb"] = peak_rss_mb
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
-    logger.info("localize %s: %d/%d frames localized", sequence.name,
-                metrics["n_localized"], n)  # fmt: skip
+    logger.info("localize %s: %d/%d frames localized", sequence.name, metrics["n_localized"], n)
     return out_dir
 
 
@@ -116,9 +116,11 @@ def _write_results(
     write_vo_results(out_dir, list(out.vo_keyframes), [s.vo for s in steps], out.vo_segments)
     used = [s.retrieval.prior for s in steps if s.retrieval is not None and s.retrieval.prior]
     t_used = [s.t_sec for s in steps if s.retrieval is not None and s.retrieval.prior]
-    priors = PriorSet(np.array(t_used),
-                      np.array([p.position_world_m for p in used]).reshape(-1, 3),
-                      np.array([p.sigma_m for p in used]))  # fmt: skip
+    priors = PriorSet(
+        np.array(t_used),
+        np.array([p.position_world_m for p in used]).reshape(-1, 3),
+        np.array([p.sigma_m for p in used]),
+    )
     write_priors(out_dir / "priors.txt", priors)
     timing = timing_summary(steps, rate_hz, cpu_ms)
     (out_dir / "timing.json").write_text(json.dumps(timing, indent=1))
@@ -139,8 +141,12 @@ def timing_summary(
     def stats(values: np.ndarray) -> dict:
         if not len(values):
             return {"mean": None, "p95": None, "max": None, "n": 0}
-        return {"mean": float(values.mean()), "p95": float(np.percentile(values, 95)),
-                "max": float(values.max()), "n": int(len(values))}  # fmt: skip
+        return {
+            "mean": float(values.mean()),
+            "p95": float(np.percentile(values, 95)),
+            "max": float(values.max()),
+            "n": int(len(values)),
+        }
 
     ran = ms[:, STAGES.index("descriptor")] > 0
     total_sec = float(total.sum()) / 1000.0
@@ -175,7 +181,7 @@ def _run_stats(sequence: Sequence, steps: list[StepResult], summary: dict, timin
         "n_queries": {
             "global": sum(q.mode == "global" for q in queries),
             "local": sum(q.mode == "local" for q in queries),
-        },  # fmt: skip
+        },
         "n_priors": sum(q.prior is not None for q in queries),
         "backend": summary["backend"],
         "scale_per_segment": summary["scale_per_segment"],

@@ -166,13 +166,14 @@ class Localizer:
         """Everything the run produced so far (see ``LocalizerTrajectories``)."""
         online = [(t, T) for t, _, _, T in self._frames if T is not None]
         return LocalizerTrajectories(
-            online=Trajectory(np.array([t for t, _ in online]),
-                              np.array([T for _, T in online]).reshape(-1, 4, 4)),
+            online=Trajectory(
+                np.array([t for t, _ in online]), np.array([T for _, T in online]).reshape(-1, 4, 4)
+            ),
             smoothed=self._smoothed(),
             keyframes=self.backend.trajectory()[0],
             vo_segments=self.vo.segment_trajectories(),
             vo_keyframes=tuple(self._keyframes[k] for k in sorted(self._keyframes)),
-        )  # fmt: skip
+        )
 
     def summary(self) -> dict:
         """Counters of the run: frames, keyframes, frames skipped at the input (frozen, black,
@@ -233,9 +234,13 @@ class Localizer:
         if kf.new_segment or kf.T_prev_cur is None:
             self.backend.add_keyframe(kf.kf_id, kf.t_sec, kf.segment_id, T_vo_cam=kf.T_vo_cam)
         else:
-            self.backend.add_keyframe(kf.kf_id, kf.t_sec, kf.segment_id,
-                                      T_prev_cur=kf.T_prev_cur,
-                                      cov_prev_cur=kf.cov_prev_cur)  # fmt: skip
+            self.backend.add_keyframe(
+                kf.kf_id,
+                kf.t_sec,
+                kf.segment_id,
+                T_prev_cur=kf.T_prev_cur,
+                cov_prev_cur=kf.cov_prev_cur,
+            )
 
     # ------------------------------------------------------------------ retrieval
 

@@ -84,8 +84,9 @@ def check_build_options(spacing_m: float, height_offset_m: float | None) -> None
     if not (math.isfinite(spacing_m) and spacing_m > 0):
         raise ConfigError(f"--spacing must be a positive number of metres, got {spacing_m}")
     if height_offset_m is not None and not math.isfinite(height_offset_m):
-        raise ConfigError(f"--height-offset must be a finite number of metres, "
-                          f"got {height_offset_m}")  # fmt: skip
+        raise ConfigError(
+            f"--height-offset must be a finite number of metres, got {height_offset_m}"
+        )
 
 
 def build_map_database(
@@ -128,11 +129,14 @@ def build_map_database(
     T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
     projector = MapProjector(dataset.map_points())
     advance = (progress or NoProgress()).task("describe map keyframes", len(T_world_key))
-    desc_db, range_db = describe_ranges_at(projector, T_world_key, model, max_range_m,
-                                           batch_size, advance)  # fmt: skip
+    desc_db, range_db = describe_ranges_at(
+        projector, T_world_key, model, max_range_m, batch_size, advance
+    )
     if range_db is not None and not np.any(range_db > 0):
-        raise DataError(f"{dataset.root}: every map projection is empty (keyframes outside the "
-                        "map? check the height offset and map/map.pcd)")  # fmt: skip
+        raise DataError(
+            f"{dataset.root}: every map projection is empty (keyframes outside the "
+            "map? check the height offset and map/map.pcd)"
+        )
     info = {
         "model": type(model).__name__,
         "dataset": str(dataset.root),
@@ -182,5 +186,11 @@ def describe_sequence_images_and_ranges(
     if model.height != model.width:  # image_input squeezes to a square
         raise ModelError(f"image inputs are square, model wants {model.height}x{model.width}")
     with torch.no_grad():
-        return _describe_in_batches(make_input, len(frames), model.describe_images_and_ranges,
-                                    model.device, batch_size, advance)  # fmt: skip
+        return _describe_in_batches(
+            make_input,
+            len(frames),
+            model.describe_images_and_ranges,
+            model.device,
+            batch_size,
+            advance,
+        )

@@ -46,8 +46,12 @@ def recall(
     for i, (res, pos) in enumerate(zip(results, positions_query_xyz)):
         near = np.linalg.norm(res.positions_xyz - pos, axis=1) <= success_radius_m
         hits[i] = near[:1].any(), near[:k].any()
-    return {"recall@1": float(hits[:, 0].mean()), "recall@1%": float(hits[:, 1].mean()),
-            "n_queries": int(len(results)), "top_percent_k": k}  # fmt: skip
+    return {
+        "recall@1": float(hits[:, 0].mean()),
+        "recall@1%": float(hits[:, 1].mean()),
+        "n_queries": int(len(results)),
+        "top_percent_k": k,
+    }
 
 
 def can_rerank(

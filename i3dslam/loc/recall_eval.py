@@ -58,15 +58,15 @@ def evaluate_recall(
     """
     progress = progress or NoProgress()
     rerank = RerankConfig() if rerank is None else rerank
-    db = database if database is not None else build_map_database(dataset, model,
-                                                                   progress=progress)  # fmt: skip
+    db = database if database is not None else build_map_database(dataset, model, progress=progress)
     config = RetrievalConfig(top_k=max(1, rerank.top_k), rerank=rerank)
     retriever = Retriever(db, model, config)
     per_sequence, desc_all, range_all, pos_all = {}, [], [], []
     for seq in dataset.split(split):
         frames = spaced_frame_indices(seq.require_gt("recall").positions_xyz, query_spacing_m)
-        desc, range_pred = describe_sequence_images_and_ranges(seq, model, frames,
-                                                               progress=progress)  # fmt: skip
+        desc, range_pred = describe_sequence_images_and_ranges(
+            seq, model, frames, progress=progress
+        )
         pos = seq.poses_gt.positions_xyz[frames]
         r = recall(retriever, desc, pos, success_radius_m, range_pred)
         per_sequence[seq.name] = {
@@ -118,8 +118,10 @@ def recall_markdown(result: dict) -> str:
         ("**overall**", {"condition": "", **result["overall"]}),
     ]
     for name, r in rows:
-        lines.append(f"| {name} | {r['condition']} | {r['n_queries']} | "
-                     f"{100 * r['recall@1']:.1f} | {100 * r['recall@1%']:.1f} |")  # fmt: skip
+        lines.append(
+            f"| {name} | {r['condition']} | {r['n_queries']} | "
+            f"{100 * r['recall@1']:.1f} | {100 * r['recall@1%']:.1f} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -124,8 +124,13 @@ class Retriever:
             found = self.search(desc, range_pred)
         else:
             sigma_max_m = float(np.sqrt(max(np.linalg.eigvalsh(prediction.cov_world_m2)[-1], 0.0)))
-            radius_m = float(np.clip(cfg.search_radius_k_sigma * sigma_max_m,
-                                     cfg.search_radius_min_m, cfg.search_radius_max_m))  # fmt: skip
+            radius_m = float(
+                np.clip(
+                    cfg.search_radius_k_sigma * sigma_max_m,
+                    cfg.search_radius_min_m,
+                    cfg.search_radius_max_m,
+                )
+            )
             mode = "local"
             found = self.search(desc, range_pred, prediction.position_world_m, radius_m)
             if cfg.global_fallback and not self._confident(found):
@@ -183,7 +188,10 @@ def _can_rerank(model: DescriptorModel, db: MapDatabase) -> bool:
         logger.info("no range re-ranking: the map database has no range images (rebuild it)")
         return False
     if db.range_db.shape[1:] != (model.height, model.width):
-        logger.info("no range re-ranking: database range images are %s, the model's %s",
-                    db.range_db.shape[1:], (model.height, model.width))  # fmt: skip
+        logger.info(
+            "no range re-ranking: database range images are %s, the model's %s",
+            db.range_db.shape[1:],
+            (model.height, model.width),
+        )
         return False
     return True

@@ -114,7 +114,9 @@ def shipped_checkpoint(method: str = "i3dloc") -> Path:
     path = CHECKPOINT_DIR / f"{method}_small.pt"
     if not path.is_file():
         shipped = sorted(p.stem.removesuffix("_small") for p in CHECKPOINT_DIR.glob("*_small.pt"))
-        raise ModelError(f"no shipped checkpoint for method '{method}' (shipped: "
-                         f"{', '.join(shipped) or 'none'}); train one with 'i3dslam train' "
-                         "and pass --ckpt")  # fmt: skip
+        raise ModelError(
+            f"no shipped checkpoint for method '{method}' (shipped: "
+            f"{', '.join(shipped) or 'none'}); train one with 'i3dslam train' "
+            "and pass --ckpt"
+        )
     return path

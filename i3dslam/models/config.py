@@ -80,10 +80,11 @@ class ModelConfig(StrictModel):
     netvlad: NetVLADConfig = NetVLADConfig()
     twobranch_dim: int = Field(256, ge=1, description="descriptor size of 'twobranch'")
     range_scale_m: float = Field(
-        DEFAULT_RANGE_SCALE_M, gt=0,
+        DEFAULT_RANGE_SCALE_M,
+        gt=0,
         description="range input normalizer: range / this, clipped to [0, 1]; training "
         "samples, map databases and re-ranking projections all use it",
-    )  # fmt: skip
+    )
 
     @model_validator(mode="after")
     def _sizes(self) -> ModelConfig:
@@ -143,10 +144,15 @@ def tiny_model_config(name: ModelName = "i3dloc") -> ModelConfig:
     """A very small model of each kind, for tests and smoke runs (not for results)."""
     return ModelConfig(
         name=name,
-        transfer=TransferConfig(channels=(4, 8), code_channels=4, decoder_channels=(4, 4),
-                                disc_channels=(4, 4), n_conditions=3),
+        transfer=TransferConfig(
+            channels=(4, 8),
+            code_channels=4,
+            decoder_channels=(4, 4),
+            disc_channels=(4, 4),
+            n_conditions=3,
+        ),
         spherical=SphericalConfig(channels=(4, 8), lmax=(12, 8), grids=((32, 64), (16, 32))),
         cnn=CNNConfig(channels=(4, 8)),
         netvlad=NetVLADConfig(clusters=4),
         twobranch_dim=16,
-    )  # fmt: skip
+    )

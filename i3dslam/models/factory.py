@@ -33,9 +33,14 @@ def get_model(
     if config.name in ("i3dloc", "i3dnet"):
         t = config.transfer
         transfer = CrossDomainTransfer(
-            t.channels, t.code_channels, t.decoder_channels, t.disc_channels,
-            t.n_conditions, t.recon_uses_condition, t.input_norm,
-        )  # fmt: skip
+            t.channels,
+            t.code_channels,
+            t.decoder_channels,
+            t.disc_channels,
+            t.n_conditions,
+            t.recon_uses_condition,
+            t.input_norm,
+        )
         if config.name == "i3dloc":
             s = config.spherical
             layers = list(zip(s.channels, s.lmax, s.grids, strict=True))
@@ -48,16 +53,18 @@ def get_model(
             model = I3dNet(H, W, transfer, head)
     elif config.name == "netvlad":
         model = NetVLADBaseline(
-            H, W,
+            H,
+            W,
             CNNNetVLAD(make_backbone(cnn.backbone, 3, cnn.channels), vlad.clusters, vlad.out_dim),
             CNNNetVLAD(make_backbone(cnn.backbone, 1, cnn.channels), vlad.clusters, vlad.out_dim),
-        )  # fmt: skip
+        )
     elif config.name == "twobranch":
         model = TwoBranchNet(
-            H, W,
+            H,
+            W,
             GlobalPoolBranch(make_backbone(cnn.backbone, 3, cnn.channels), config.twobranch_dim),
             GlobalPoolBranch(make_backbone(cnn.backbone, 1, cnn.channels), config.twobranch_dim),
-        )  # fmt: skip
+        )
     else:  # unreachable: ModelConfig validates the name
         raise ModelError(f"unknown model {config.name!r}")
     model.range_scale_m = config.range_scale_m

@@ -202,7 +202,7 @@ def transfer_loss(
             y,
             config.weight_recon_image,
             config.weight_recon_range,
-        )  # fmt: skip
+        )
     }
     if config.uses_gan:
         terms["gan"] = config.weight_gan * gan_generator_loss(outputs["disc_fake"], config.gan_kind)

@@ -60,13 +60,25 @@ def run_demo(
     config = load_preset("localize", localize_preset, LocalizeConfig)
     rows = []
     for sequence in dataset.split("eval"):
-        run_dir = localize(sequence, db, model, config, out_dir / "runs" / sequence.name,
-                           progress=progress, gt=sequence.poses_gt)  # fmt: skip
+        run_dir = localize(
+            sequence,
+            db,
+            model,
+            config,
+            out_dir / "runs" / sequence.name,
+            progress=progress,
+            gt=sequence.poses_gt,
+        )
         scores = evaluate_and_plot(run_dir, sequence.poses_gt, sequence.name)
         metrics = json.loads((run_dir / "metrics.json").read_text())
         rows.append(_summary_row(sequence.name, sequence.meta.condition, metrics, scores))
-    summary = {"model": model_config.name, "ckpt": str(ckpt), "seed": seed, "traversals": rows,
-               "preview": str(write_preview(dataset_dir, out_dir / "preview.png"))}  # fmt: skip
+    summary = {
+        "model": model_config.name,
+        "ckpt": str(ckpt),
+        "seed": seed,
+        "traversals": rows,
+        "preview": str(write_preview(dataset_dir, out_dir / "preview.png")),
+    }
     (out_dir / "demo.json").write_text(json.dumps(summary, indent=1))
     return summary
 

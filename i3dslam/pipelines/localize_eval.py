@@ -35,8 +35,13 @@ def evaluate_and_plot(run_dir: str | Path, gt: Trajectory, title: str) -> dict:
                 vo_aligned.append(aligned)
     plot_trajectory_top(run_dir / "trajectory_top.png", gt, fused, vo_aligned, title=title)
     errors = position_errors_m(gt, fused, MAX_DIFF_SEC) if len(fused) else None
-    plot_ape_colormap(run_dir / "ape_colormap.png", gt, fused, errors,
-                      title=f"{title}: fused position error (no alignment)")  # fmt: skip
+    plot_ape_colormap(
+        run_dir / "ape_colormap.png",
+        gt,
+        fused,
+        errors,
+        title=f"{title}: fused position error (no alignment)",
+    )
     return result
 
 

@@ -154,7 +154,7 @@ def get_lidar(config: LidarConfig) -> SpinningLidar:
 # --------------------------------------------------------------------------- map
 
 
-def _voxel_keys(points_world: np.ndarray, voxel_size_m: float) -> np.ndarray:
+def voxel_keys(points_world: np.ndarray, voxel_size_m: float) -> np.ndarray:
     """Points ``[N, 3]`` -> packed int64 key of the voxel ``floor(p / voxel_size_m)``."""
     idx = np.floor(points_world / voxel_size_m).astype(np.int64)
     if len(idx) and np.abs(idx).max() >= _KEY_OFFSET:
@@ -212,7 +212,7 @@ def accumulate_map(
         if n_pending >= _MERGE_CHUNK_POINTS or k == len(T_world_lidar) - 1:
             new = np.concatenate(pending)
             keys, sums, counts = _merge_voxels(
-                np.concatenate([keys, _voxel_keys(new, voxel_size_m)]),
+                np.concatenate([keys, voxel_keys(new, voxel_size_m)]),
                 np.concatenate([sums, new]),
                 np.concatenate([counts, np.ones(len(new))]),
             )
@@ -223,6 +223,9 @@ def accumulate_map(
     points = points[np.lexsort((points[:, 2], points[:, 1], points[:, 0]))]
     logger.info(
         "accumulated %d scans: %d points -> %d voxels of %.3f m",
-        len(T_world_lidar), n_raw, len(points), voxel_size_m,
-    )  # fmt: skip
+        len(T_world_lidar),
+        n_raw,
+        len(points),
+        voxel_size_m,
+    )
     return np.ascontiguousarray(points)

@@ -63,15 +63,21 @@ _CUBE_VERTS = np.array(
 )
 _CUBE_TRIS = np.array(
     [
-        [0, 1, 3], [0, 3, 2],  # -x
-        [4, 6, 7], [4, 7, 5],  # +x
-        [0, 4, 5], [0, 5, 1],  # -y
-        [2, 3, 7], [2, 7, 6],  # +y
-        [0, 2, 6], [0, 6, 4],  # -z
-        [1, 5, 7], [1, 7, 3],  # +z
+        [0, 1, 3],
+        [0, 3, 2],  # -x
+        [4, 6, 7],
+        [4, 7, 5],  # +x
+        [0, 4, 5],
+        [0, 5, 1],  # -y
+        [2, 3, 7],
+        [2, 7, 6],  # +y
+        [0, 2, 6],
+        [0, 6, 4],  # -z
+        [1, 5, 7],
+        [1, 7, 3],  # +z
     ],
     dtype=np.int64,
-)  # fmt: skip
+)
 
 
 class MeshBuilder:
@@ -144,9 +150,11 @@ class MeshBuilder:
             [np.stack([i, j, j + segments], 1), np.stack([i, j + segments, i + segments], 1)]
         )
         caps = np.concatenate(
-            [np.stack([np.full(segments, 2 * segments), j, i], 1),
-             np.stack([np.full(segments, 2 * segments + 1), i + segments, j + segments], 1)]
-        )  # fmt: skip
+            [
+                np.stack([np.full(segments, 2 * segments), j, i], 1),
+                np.stack([np.full(segments, 2 * segments + 1), i + segments, j + segments], 1),
+            ]
+        )
         return self.add_triangles(verts, np.concatenate([sides, caps]), material, object_id)
 
     def add_ellipsoid(
@@ -219,9 +227,11 @@ class MeshBuilder:
     def build(self) -> TriangleMesh:
         if not self._tris:
             return TriangleMesh(
-                np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32),
-                np.zeros(0, np.int16), np.zeros(0, np.int32),
-            )  # fmt: skip
+                np.zeros((0, 3), np.float32),
+                np.zeros((0, 3), np.int32),
+                np.zeros(0, np.int16),
+                np.zeros(0, np.int32),
+            )
         return TriangleMesh(
             vertices=np.concatenate(self._verts).astype(np.float32),
             triangles=np.concatenate(self._tris).astype(np.int32),

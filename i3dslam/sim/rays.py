@@ -34,17 +34,22 @@ class PrimaryRays:
     """
 
     def __init__(
-        self, meshes: list[TriangleMesh], bearings: np.ndarray, width: int, height: int,
+        self,
+        meshes: list[TriangleMesh],
+        bearings: np.ndarray,
+        width: int,
+        height: int,
         cell_m: float = 1.0,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self._bearings, self._width, self._height = bearings, width, height
         self._cell_m = cell_m
         tri_xyz = np.concatenate([m.vertices[m.triangles] for m in meshes]).astype(np.float64)
         lo, hi = tri_xyz.min(axis=1), tri_xyz.max(axis=1)  # [T, 3] bounding boxes
         self._origin_xy = lo[:, :2].min(axis=0) - cell_m
         n_xy = np.ceil((hi[:, :2].max(axis=0) - self._origin_xy) / cell_m).astype(np.int64) + 1
-        self._top_z = _height_grid(lo[:, :2], hi[:, :2], hi[:, 2], self._origin_xy, cell_m,
-                                   int(n_xy[0]), int(n_xy[1]))  # fmt: skip
+        self._top_z = _height_grid(
+            lo[:, :2], hi[:, :2], hi[:, 2], self._origin_xy, cell_m, int(n_xy[0]), int(n_xy[1])
+        )
         self._tile_dir, self._tile_radius = _tile_cones(
             bearings.reshape(height, width, 3).astype(np.float64), *_TILE
         )
@@ -55,8 +60,15 @@ class PrimaryRays:
         T = np.asarray(T_world_cam, np.float64)
         skyline = _skyline(self._top_z, self._origin_xy, self._cell_m, T[:3, 3], _N_SECTORS)
         keep = _keep_tiles(T[:3, :3], self._tile_dir, self._tile_radius, skyline)
-        return _build_rays(T[:3, :3].astype(np.float32), T[:3, 3].astype(np.float32),
-                           self._bearings, keep, self._width, self._height, *_TILE)  # fmt: skip
+        return _build_rays(
+            T[:3, :3].astype(np.float32),
+            T[:3, 3].astype(np.float32),
+            self._bearings,
+            keep,
+            self._width,
+            self._height,
+            *_TILE,
+        )
 
 
 @njit(cache=True)
@@ -166,8 +178,9 @@ def _keep_tiles(R, tile_dir, tile_radius, skyline):
                 half = np.arcsin(min(np.sin(radius) / np.cos(elevation), 1.0)) + _MARGIN_RAD
                 azimuth = np.arctan2(y, x)
                 bound = 0.0
-                for s in range(_sector(azimuth - half, n_sectors),
-                               _sector(azimuth + half, n_sectors) + 1):  # fmt: skip
+                for s in range(
+                    _sector(azimuth - half, n_sectors), _sector(azimuth + half, n_sectors) + 1
+                ):
                     bound = max(bound, skyline[s % n_sectors])
             keep[ty, tx] = np.tan(lowest) <= bound
     return keep

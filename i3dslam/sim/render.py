@@ -219,8 +219,9 @@ class EquirectRenderer:
         self._primary = PrimaryRays(meshes, self._bearings, width, height) if meshes else None
         self._sun = sun_direction(condition).astype(np.float32)
         sky_size = (max(width // 4, 8), max(height // 4, 4))
-        self._sky = SkyModel(condition, seed, width, height, _bearings_f32(*sky_size), sky_size,
-                             self._sun)  # fmt: skip
+        self._sky = SkyModel(
+            condition, seed, width, height, _bearings_f32(*sky_size), sky_size, self._sun
+        )
         self._sun_on = max(condition.sun_rgb) > 0.0
         self._extinction = 3.0 / condition.fog_visibility_m  # 5 % contrast at visibility
         self._shadows = None
@@ -235,8 +236,16 @@ class EquirectRenderer:
         amb_mid = 0.5 * (amb + bounce)
         gloss_sky = condition.sky_horizon_rgb if not condition.indoor else amb_mid
         self._colors = np.array(
-            [amb_mid, 0.5 * (amb - bounce), condition.sun_rgb, gloss_sky, condition.fog_rgb,
-             condition.lamp_rgb], np.float32)  # fmt: skip
+            [
+                amb_mid,
+                0.5 * (amb - bounce),
+                condition.sun_rgb,
+                gloss_sky,
+                condition.fog_rgb,
+                condition.lamp_rgb,
+            ],
+            np.float32,
+        )
         self._lamp_gain = np.float32(condition.lamp_intensity)
         self._per_storey = condition.indoor and floor_height_m > 0
         self._fog_on = bool(self._extinction > 0 and np.isfinite(self._extinction))
@@ -296,12 +305,30 @@ class EquirectRenderer:
             if self._per_storey:
                 storey = np.floor(nearest[:, 2] / np.float32(self.floor_height_m))
             lamps = (nearest.astype(np.float64), storey.astype(np.float64))
-        flags = (self._sun_on, self._shadows is not None, tab.has_emission, tab.has_gloss,
-                 lamps is not NO_LAMPS, self._per_storey, self._fog_on)  # fmt: skip
+        flags = (
+            self._sun_on,
+            self._shadows is not None,
+            tab.has_emission,
+            tab.has_gloss,
+            lamps is not NO_LAMPS,
+            self._per_storey,
+            self._fog_on,
+        )
         scalars = (self._lamp_gain, np.float32(-self._extinction), float(self.floor_height_m))
-        return (cam_xyz.astype(np.float64), self._tri_offsets, tab.attrs, tab.texture_id,
-                self._atlas.offsets_flat, self._atlas.texels_u32, self._sun, self._colors,
-                flags, scalars, lamps, shadow)  # fmt: skip
+        return (
+            cam_xyz.astype(np.float64),
+            self._tri_offsets,
+            tab.attrs,
+            tab.texture_id,
+            self._atlas.offsets_flat,
+            self._atlas.texels_u32,
+            self._sun,
+            self._colors,
+            flags,
+            scalars,
+            lamps,
+            shadow,
+        )
 
 
 @lru_cache(maxsize=4)

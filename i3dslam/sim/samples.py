@@ -149,8 +149,9 @@ def simulate_samples(
     actual = config.split_of(world_name, seed)
     if actual != split:
         where = f"a {actual} seed" if actual else "in no split of the config"
-        raise ConfigError(f"{world_name} seed {seed} is {where}: refusing to write {split} "
-                          "samples for it")  # fmt: skip
+        raise ConfigError(
+            f"{world_name} seed {seed} is {where}: refusing to write {split} samples for it"
+        )
     key = samples_key(world_name, seed, split, config)
     if existing_key(out_path) == key:
         log.info("%s: complete, kept", out_path)
@@ -168,8 +169,9 @@ def simulate_samples(
         traversals.append(sample_traversal(world, name, k, looks[-1], config, seed))
     n = sum(len(spaced(t, config)) for t in traversals)
     advance = progress.task(f"samples {out_path.stem}", n)
-    parts = [sequence_samples(t, projector, config.data, config.input_size, advance)
-             for t in traversals]  # fmt: skip
+    parts = [
+        sequence_samples(t, projector, config.data, config.input_size, advance) for t in traversals
+    ]
 
     names = [f"{split}_{k:02d}_{c}" for k, c in enumerate(conditions)]
     condition_names = sorted(set(conditions))
@@ -180,7 +182,7 @@ def simulate_samples(
         ranges=np.concatenate([p[2] for p in parts]),
         positions_xyz=np.stack(
             [traversals[k].poses_gt.T_world_cam[f, :3, 3] for k, f in zip(seq_index, frame_index)]
-        ),  # fmt: skip
+        ),
         sequence_index=seq_index,
         frame_index=frame_index,
         condition=np.asarray([condition_names.index(conditions[k]) for k in seq_index]),
@@ -217,11 +219,19 @@ def write_samples(samples: TrainingSamples, key: str, meta: dict, path: Path) ->
     """The arrays of ``TrainingSamples.save`` plus ``meta`` (json), written atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
-    names = json.dumps({"sequences": samples.sequence_names,
-                        "conditions": samples.condition_names})  # fmt: skip
-    np.savez(tmp, key=np.array(key), names=np.array(names), meta=np.array(json.dumps(meta)),
-             images=samples.images, ranges=samples.ranges, positions_xyz=samples.positions_xyz,
-             sequence_index=samples.sequence_index, frame_index=samples.frame_index,
-             condition=samples.condition, rotations_deg=samples.rotations_deg)  # fmt: skip
+    names = json.dumps({"sequences": samples.sequence_names, "conditions": samples.condition_names})
+    np.savez(
+        tmp,
+        key=np.array(key),
+        names=np.array(names),
+        meta=np.array(json.dumps(meta)),
+        images=samples.images,
+        ranges=samples.ranges,
+        positions_xyz=samples.positions_xyz,
+        sequence_index=samples.sequence_index,
+        frame_index=samples.frame_index,
+        condition=samples.condition,
+        rotations_deg=samples.rotations_deg,
+    )
     tmp.replace(path)
     return path

@@ -54,33 +54,42 @@ class SamplesConfig(StrictModel):
     def _check(self) -> SamplesConfig:
         step_cols = self.camera.width * self.data.rotation_step_deg / 360.0
         if abs(step_cols - round(step_cols)) > 1e-9:
-            raise ValueError(f"camera.width {self.camera.width}: a rotation step of "
-                             f"{self.data.rotation_step_deg} deg is not whole columns")  # fmt: skip
+            raise ValueError(
+                f"camera.width {self.camera.width}: a rotation step of "
+                f"{self.data.rotation_step_deg} deg is not whole columns"
+            )
         trained = {c for p in self.worlds.values() for c in p.train_conditions}
         for world, plan in self.worlds.items():
             for name in [*plan.train_conditions, *plan.eval_conditions]:
                 if name not in CONDITIONS:
                     raise ValueError(f"worlds.{world}: unknown condition '{name}'")
                 if CONDITIONS[name].indoor != (world == "multistory"):
-                    raise ValueError(f"worlds.{world}: condition '{name}' is for the other "
-                                     "kind of world (indoor/outdoor)")  # fmt: skip
+                    raise ValueError(
+                        f"worlds.{world}: condition '{name}' is for the other "
+                        "kind of world (indoor/outdoor)"
+                    )
             if seen := trained.intersection(plan.eval_conditions):
                 raise ValueError(f"worlds.{world}: eval conditions {sorted(seen)} are trained on")
             if plan.traversals_per_world > len(plan.train_conditions):
-                raise ValueError(f"worlds.{world}: traversals_per_world exceeds the "
-                                 "number of train conditions")  # fmt: skip
+                raise ValueError(
+                    f"worlds.{world}: traversals_per_world exceeds the number of train conditions"
+                )
         owner: dict[tuple[str, int], str] = {}
         for split, by_world in self.seeds.items():
             for world, seeds in by_world.items():
                 if world not in self.worlds:
                     raise ValueError(f"seeds.{split}.{world}: no entry under worlds")
                 if bad := RESERVED_SEEDS.intersection(seeds):
-                    raise ValueError(f"seeds.{split}.{world}: {sorted(bad)} are reserved "
-                                     "for the shipped benchmarks")  # fmt: skip
+                    raise ValueError(
+                        f"seeds.{split}.{world}: {sorted(bad)} are reserved "
+                        "for the shipped benchmarks"
+                    )
                 for seed in seeds:
                     if (world, seed) in owner:
-                        raise ValueError(f"seeds: {world} seed {seed} is in both "
-                                         f"{owner[world, seed]} and {split}")  # fmt: skip
+                        raise ValueError(
+                            f"seeds: {world} seed {seed} is in both "
+                            f"{owner[world, seed]} and {split}"
+                        )
                     owner[world, seed] = split
         return self
 
@@ -107,8 +116,11 @@ class SamplesConfig(StrictModel):
     ) -> list[tuple[str, int]]:
         """``(world, seed)`` of a split, interleaved across world types (so that a run cut
         short still has every type)."""
-        lists = [[(w, s) for s in seeds] for w, seeds in self.seeds.get(split, {}).items()
-                 if world_names is None or w in world_names]  # fmt: skip
+        lists = [
+            [(w, s) for s in seeds]
+            for w, seeds in self.seeds.get(split, {}).items()
+            if world_names is None or w in world_names
+        ]
         out = []
         for i in range(max((len(x) for x in lists), default=0)):
             out.extend(x[i] for x in lists if i < len(x))

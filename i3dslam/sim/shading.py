@@ -31,8 +31,16 @@ N_ATTRS = 17
 AMB_MID, AMB_HALF, SUN_RGB, GLOSS_SKY, FOG_RGB, LAMP_RGB = range(6)
 # ``lamps`` and ``shadow`` arguments of ``shade_rays`` when there are none (same types).
 NO_LAMPS = (np.zeros((0, 3)), np.zeros(0))
-NO_SHADOW = (np.zeros((0, 2), np.float32), np.zeros((0, 2), np.int32), np.eye(3), 0.0, 0.0,
-             1.0, 0, 1.0)  # fmt: skip
+NO_SHADOW = (
+    np.zeros((0, 2), np.float32),
+    np.zeros((0, 2), np.int32),
+    np.eye(3),
+    0.0,
+    0.0,
+    1.0,
+    0,
+    1.0,
+)
 
 
 @dataclass(frozen=True)
@@ -55,8 +63,28 @@ def shade(cast: Rays, lo: int, hi: int, *args) -> None:
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def shade_rays(rays, t_hit, prim, geom, pix, lo, hi, cam, tri_offsets, attrs, tex_id,
-                tex_offsets, texels, sun, colors, flags, scalars, lamps, shadow, out):  # fmt: skip
+def shade_rays(
+    rays,
+    t_hit,
+    prim,
+    geom,
+    pix,
+    lo,
+    hi,
+    cam,
+    tri_offsets,
+    attrs,
+    tex_id,
+    tex_offsets,
+    texels,
+    sun,
+    colors,
+    flags,
+    scalars,
+    lamps,
+    shadow,
+    out,
+):
     """Linear radiance of the rays ``lo:hi`` that hit, written to ``out`` ``[3, H * W]``
     float32 at their pixels ``pix``.
 

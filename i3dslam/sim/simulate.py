@@ -43,16 +43,19 @@ def derive_seed(seed: int, stream: int, index: int = 0) -> int:
 def check_plan(world_name: str, config: SimConfig) -> None:
     """Fail early, before anything is written, on conditions that do not fit the world."""
     if world_name not in config.worlds:
-        raise ConfigError(f"the sim preset has no settings for world '{world_name}' "
-                          f"(it has: {', '.join(config.worlds)})")  # fmt: skip
+        raise ConfigError(
+            f"the sim preset has no settings for world '{world_name}' "
+            f"(it has: {', '.join(config.worlds)})"
+        )
     indoor = world_name == "multistory"
     plan = config.worlds[world_name].traversals
     for name in [*plan.train, *plan.eval]:
         condition = get_condition(name)
         if condition.indoor != indoor:
             where = "indoor" if indoor else "outdoor"
-            raise SimulationError(f"condition '{name}' cannot be used in the {where} world "
-                                  f"'{world_name}'")  # fmt: skip
+            raise SimulationError(
+                f"condition '{name}' cannot be used in the {where} world '{world_name}'"
+            )
 
 
 def _prepare_output(out_dir: Path, overwrite: bool) -> None:
@@ -187,8 +190,12 @@ def simulate(
     _prepare_output(out_dir, overwrite)
     preset = config.worlds[world_name]
     world = build_world(world_name, seed, preset.route_length_m)
-    log.info("world %s: %d triangles, route %.0f m", world_name,
-             world.static_mesh.n_triangles, world.route_length_m())  # fmt: skip
+    log.info(
+        "world %s: %d triangles, route %.0f m",
+        world_name,
+        world.static_mesh.n_triangles,
+        world.route_length_m(),
+    )
     writer = DatasetWriter(out_dir)
     build_map(world, config, seed, writer, progress)
 
@@ -206,18 +213,19 @@ def simulate(
                     width=config.camera.width,
                     height=config.camera.height,
                     rate_hz=config.camera.rate_hz,
-                ),  # fmt: skip
+                ),
                 seed=traversal_seed,
                 notes={
                     "dataset_seed": seed,
                     "traversal_index": traversal_index,
                     "reverse": reverse,
                     "split": split,
-                },  # fmt: skip
+                },
             )
             seq_writer = writer.sequence(name, meta, config.png_compression)
-            traj = render_traversal(world, condition_name, traversal_index, reverse, config,
-                                    seed, seq_writer, progress)  # fmt: skip
+            traj = render_traversal(
+                world, condition_name, traversal_index, reverse, config, seed, seq_writer, progress
+            )
             seq_writer.finish(traj)
             names[split].append(name)
             traversal_index += 1

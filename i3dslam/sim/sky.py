@@ -24,33 +24,53 @@ class SkyModel:
     the sky is computed on; ``seed`` fixes the clouds."""
 
     def __init__(
-        self, condition: Condition, seed: int, width: int, height: int,
-        bearings_small: np.ndarray, small_size: tuple[int, int], sun_dir: np.ndarray,
-    ) -> None:  # fmt: skip
+        self,
+        condition: Condition,
+        seed: int,
+        width: int,
+        height: int,
+        bearings_small: np.ndarray,
+        small_size: tuple[int, int],
+        sun_dir: np.ndarray,
+    ) -> None:
         self.width, self.height = width, height
         self._bearings, self._small_size = bearings_small, small_size
         self._clouds = cloud_texture(seed)
         cond = condition
-        self._colors = np.array([cond.sky_zenith_rgb, cond.sky_horizon_rgb, cond.cloud_rgb,
-                                 cond.sun_rgb, cond.fog_rgb], np.float32)  # fmt: skip
+        self._colors = np.array(
+            [cond.sky_zenith_rgb, cond.sky_horizon_rgb, cond.cloud_rgb, cond.sun_rgb, cond.fog_rgb],
+            np.float32,
+        )
         self._sun = np.asarray(sun_dir, np.float32)
         extinction = 3.0 / cond.fog_visibility_m
         self._haze = np.float32(-extinction * 300.0)  # log transmittance at the zenith
-        self._flags = (cond.cloud_cover > 0, max(cond.sun_rgb) > 0.0 and not cond.indoor,
-                       bool(np.isfinite(extinction)))  # fmt: skip
+        self._flags = (
+            cond.cloud_cover > 0,
+            max(cond.sun_rgb) > 0.0 and not cond.indoor,
+            bool(np.isfinite(extinction)),
+        )
         self._threshold = np.float32(2.4 * (0.5 - cond.cloud_cover))
 
     def radiance(self, R_world_cam: np.ndarray) -> np.ndarray:
         """Sky radiance along every pixel-centre ray ``[3, H * W]`` float32 (r, g, b)."""
         w, h = self._small_size
         small = np.empty((3, h, w), np.float32)
-        _sky_kernel(np.asarray(R_world_cam, np.float64).astype(np.float32), self._bearings,
-                    self._colors, self._sun, self._clouds, self._threshold, self._haze,
-                    self._flags, small.reshape(3, -1))  # fmt: skip
+        _sky_kernel(
+            np.asarray(R_world_cam, np.float64).astype(np.float32),
+            self._bearings,
+            self._colors,
+            self._sun,
+            self._clouds,
+            self._threshold,
+            self._haze,
+            self._flags,
+            small.reshape(3, -1),
+        )
         planes = np.empty((3, self.height, self.width), np.float32)
         for k in range(3):
-            cv2.resize(small[k], (self.width, self.height), dst=planes[k],
-                       interpolation=cv2.INTER_LINEAR)  # fmt: skip
+            cv2.resize(
+                small[k], (self.width, self.height), dst=planes[k], interpolation=cv2.INTER_LINEAR
+            )
         return planes.reshape(3, -1)
 
 

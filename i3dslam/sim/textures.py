@@ -279,13 +279,29 @@ def _poster(rng, s):
 
 
 PATTERNS: dict[str, Pattern] = {
-    "asphalt": _asphalt, "paving": _paving, "grass": _grass, "dirt": _dirt, "rock": _rock,
-    "brick": _brick, "facade": _facade, "glass": _glass, "tiles": _tiles,
-    "concrete": _concrete, "bark": _bark, "foliage": _foliage, "metal": _metal,
-    "plain": _plain, "planks": _planks, "grid": _grid_fence, "cloth": _cloth,
-    "wallpaper": _wallpaper, "floor_tiles": _floor_tiles, "ceiling_panels": _ceiling_panels,
-    "window_panes": _window_panes, "poster": _poster,
-}  # fmt: skip
+    "asphalt": _asphalt,
+    "paving": _paving,
+    "grass": _grass,
+    "dirt": _dirt,
+    "rock": _rock,
+    "brick": _brick,
+    "facade": _facade,
+    "glass": _glass,
+    "tiles": _tiles,
+    "concrete": _concrete,
+    "bark": _bark,
+    "foliage": _foliage,
+    "metal": _metal,
+    "plain": _plain,
+    "planks": _planks,
+    "grid": _grid_fence,
+    "cloth": _cloth,
+    "wallpaper": _wallpaper,
+    "floor_tiles": _floor_tiles,
+    "ceiling_panels": _ceiling_panels,
+    "window_panes": _window_panes,
+    "poster": _poster,
+}
 TEXTURE_NAMES: tuple[str, ...] = tuple(PATTERNS)
 
 

@@ -61,8 +61,9 @@ def draw_style(config: VarietyConfig, seed: int) -> WorldStyle | None:
     n_mat = max(int(m) for m in Material) + 1
     tint = np.exp(config.tint_hue_log_std * rng.standard_normal((n_mat, 3)))
     tint *= np.exp(config.tint_brightness_log_std * rng.standard_normal((n_mat, 1)))
-    swaps = tuple((int(a), int(b)) for a, b in _GROUND_SWAPS
-                  if rng.random() < config.ground_swap_probability)  # fmt: skip
+    swaps = tuple(
+        (int(a), int(b)) for a, b in _GROUND_SWAPS if rng.random() < config.ground_swap_probability
+    )
     return WorldStyle(
         building_height_scale=_uniform(rng, config.building_height_scale),
         vegetation_density=_uniform(rng, config.vegetation_density),

@@ -22,10 +22,11 @@ class DataConfig(StrictModel):
 
     sample_spacing_m: float = Field(1.0, gt=0, description="one sample per this much walking")
     max_range_m: float = Field(
-        30.0, gt=0,
+        30.0,
+        gt=0,
         description="range projection cut-off and normalizer (in a TrainConfig: the "
         "model's range_scale_m, which owns it)",
-    )  # fmt: skip
+    )
     rotation_step_deg: float = Field(
         30.0, gt=0, le=180, description="yaw rotations 0, step, ..., < 360 cached per sample"
     )
@@ -138,18 +139,30 @@ class TrainConfig(StrictModel):
             return values
         model, data = values.get("model", {}), values.get("data", {})
         scale = model.get("range_scale_m") if isinstance(model, dict) else model.range_scale_m
-        given = data.get("max_range_m") if isinstance(data, dict) else (
-            data.max_range_m if "max_range_m" in data.model_fields_set else None)  # fmt: skip
+        given = (
+            data.get("max_range_m")
+            if isinstance(data, dict)
+            else (data.max_range_m if "max_range_m" in data.model_fields_set else None)
+        )
         if scale is None or given is None:
             value = scale if scale is not None else given
             if value is not None:
-                values = {**values, "data": {**(data if isinstance(data, dict) else
-                                                data.model_dump()), "max_range_m": value}}
+                values = {
+                    **values,
+                    "data": {
+                        **(data if isinstance(data, dict) else data.model_dump()),
+                        "max_range_m": value,
+                    },
+                }
                 if scale is None:
-                    values["model"] = {**(model if isinstance(model, dict) else
-                                          model.model_dump()), "range_scale_m": value}
+                    values["model"] = {
+                        **(model if isinstance(model, dict) else model.model_dump()),
+                        "range_scale_m": value,
+                    }
             return values
         if float(scale) != float(given):
-            raise ValueError(f"data.max_range_m ({given}) differs from model.range_scale_m "
-                             f"({scale}): the model owns the range scale, set only that")
+            raise ValueError(
+                f"data.max_range_m ({given}) differs from model.range_scale_m "
+                f"({scale}): the model owns the range scale, set only that"
+            )
         return values

@@ -37,13 +37,16 @@ def init_from_checkpoint(model: DescriptorModel, config: ModelConfig, ckpt: Path
     ours["transfer"].pop("n_conditions"), theirs["transfer"].pop("n_conditions")
     diff = _differences(ours, theirs)
     if diff:
-        raise ConfigError(f"{ckpt}: --init checkpoint does not fit the train config's model: "
-                          f"model.{diff[0]} (train config vs checkpoint)")  # fmt: skip
+        raise ConfigError(
+            f"{ckpt}: --init checkpoint does not fit the train config's model: "
+            f"model.{diff[0]} (train config vs checkpoint)"
+        )
     state = source.state_dict()
     fresh = model.state_dict()
     if any(k.startswith(_CLASSIFIER) and fresh[k].shape != v.shape for k, v in state.items()):
         state = {k: (fresh[k] if k.startswith(_CLASSIFIER) else v) for k, v in state.items()}
-        logger.info("condition classifier starts afresh (%d conditions here)",
-                    config.transfer.n_conditions)  # fmt: skip
+        logger.info(
+            "condition classifier starts afresh (%d conditions here)", config.transfer.n_conditions
+        )
     model.load_state_dict(state, strict=True)
     logger.info("initialized from %s", ckpt)

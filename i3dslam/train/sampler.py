@@ -98,10 +98,16 @@ class TupleSampler:
         for b in range(B if n_rot else 0):
             offsets[b] = rng.choice(np.arange(1, R), n_rot, replace=False)
         rot_r = (rot_a[:, None] + offsets) % R
-        pos = np.stack([rng.choice(self.positives[a], self.n_pos) for a in anchors]) \
-            if self.n_pos else np.zeros((B, 0), np.int64)  # fmt: skip
-        neg = np.stack([self._negatives(a, rng) for a in anchors]) \
-            if self.n_neg else np.zeros((B, 0), np.int64)  # fmt: skip
+        pos = (
+            np.stack([rng.choice(self.positives[a], self.n_pos) for a in anchors])
+            if self.n_pos
+            else np.zeros((B, 0), np.int64)
+        )
+        neg = (
+            np.stack([self._negatives(a, rng) for a in anchors])
+            if self.n_neg
+            else np.zeros((B, 0), np.int64)
+        )
         return TupleIndices(
             (anchors, rot_a),
             (np.repeat(anchors[:, None], rot_r.shape[1], 1), rot_r),

@@ -49,7 +49,10 @@ def split_tuples(desc: torch.Tensor, B: int, R: int, P: int, N: int):
 
 
 def choose_negatives(
-    anchor: torch.Tensor, candidates: torch.Tensor, mask: torch.Tensor, noise: torch.Tensor,
+    anchor: torch.Tensor,
+    candidates: torch.Tensor,
+    mask: torch.Tensor,
+    noise: torch.Tensor,
     n_neg: int,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Negatives among candidates: ``n_neg`` per anchor, the first ``ceil(n_neg / 2)`` the
@@ -62,7 +65,7 @@ def choose_negatives(
     Returns:
         indices ``[B' x n_neg]`` into the candidates and the ``[B']`` rows (anchors) that
         have at least one allowed candidate.
-    """  # fmt: skip
+    """
     keep = mask.any(dim=1).nonzero().squeeze(1)
     mask, noise = mask[keep], noise[keep]
     n_hard = (n_neg + 1) // 2
@@ -118,8 +121,9 @@ class JointStep(nn.Module):
             cand_x, cand_y = desc_x[: B * (1 + R + P)], desc_y[: B * (1 + R + P)]
             cand = torch.cat([torch.arange(B), B * (1 + R) + torch.arange(B * P)])
             cand_x, cand_y = cand_x[cand.to(x.device)], cand_y[cand.to(x.device)]
-            idx, keep = choose_negatives(xa.detach(), cand_y.detach(), neg_mask, neg_noise,
-                                         self.n_neg)  # fmt: skip
+            idx, keep = choose_negatives(
+                xa.detach(), cand_y.detach(), neg_mask, neg_noise, self.n_neg
+            )
             if not len(keep):  # no anchor of this batch has a negative in it: no tuple loss
                 zero = 0.0 * (desc_x.sum() + desc_y.sum())
                 terms |= {"view": zero, "domain": zero}
@@ -132,8 +136,7 @@ class JointStep(nn.Module):
         terms["view"] = view_loss(xa, xr, xp, xn, cfg.margin_rot, cfg.margin_pos) + view_loss(
             ya, yr, yp, yn, cfg.margin_rot, cfg.margin_pos
         )
-        terms["domain"] = domain_loss(xa, ya, yp, yn, cfg.margin_domain_same,
-                                      cfg.margin_domain_pos)  # fmt: skip
+        terms["domain"] = domain_loss(xa, ya, yp, yn, cfg.margin_domain_same, cfg.margin_domain_pos)
         total = joint_loss(transfer_total, terms["domain"], terms["view"], cfg)
         detached = {k: v.detach() for k, v in terms.items()}
         return total, detached, None if range_pred is None else range_pred.detach()

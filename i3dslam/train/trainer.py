@@ -117,8 +117,10 @@ class Trainer:
         tc, dc = config.tuples, config.data
         n_neg = 0 if tc.negatives == "in_batch" else tc.n_neg
         self.sampler = TupleSampler(samples, dc.d_pos_m, dc.d_neg_m, tc.n_rot, tc.n_pos, n_neg)
-        self.steps = {"transfer": TransferStep(self.model, config.loss),
-                      "descriptor": JointStep(self.model, config.loss, tc.n_neg)}  # fmt: skip
+        self.steps = {
+            "transfer": TransferStep(self.model, config.loss),
+            "descriptor": JointStep(self.model, config.loss, tc.n_neg),
+        }
         self._wrapped: dict[str, torch.nn.Module] = {}
 
     def wrapped(self, name: str) -> torch.nn.Module:
@@ -181,8 +183,9 @@ class Trainer:
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()
-        return {k: float(v) for k, v in terms.items()} | {"total": float(total.detach())}, \
-            range_pred  # fmt: skip
+        return {k: float(v) for k, v in terms.items()} | {
+            "total": float(total.detach())
+        }, range_pred
 
     # ------------------------------------------------------------------ stage 1
 
@@ -269,13 +272,15 @@ class Trainer:
         self.model.load_state_dict(state["model"])
         for k, o in self.optimizers.items():
             o.load_state_dict(state["optimizers"][k])
-        run = RunState(dict(state["epochs_done"]), json.loads(state["history"]),
-                       float(state["train_seconds"]))  # fmt: skip
+        run = RunState(
+            dict(state["epochs_done"]), json.loads(state["history"]), float(state["train_seconds"])
+        )
         if self.ranks.rank == 0:
             self.rng.bit_generator.state = json.loads(state["numpy_rng"])
         else:  # the state holds rank 0's generator: the others start a fresh stream
-            self.rng = np.random.default_rng([self.config.seed, self.ranks.rank,
-                                              sum(run.epochs_done.values())])  # fmt: skip
+            self.rng = np.random.default_rng(
+                [self.config.seed, self.ranks.rank, sum(run.epochs_done.values())]
+            )
         torch.set_rng_state(state["torch_rng"])
         return run
 
@@ -292,13 +297,16 @@ def _load_state(path: Path, config_json: str) -> dict | None:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on a bad file
-        raise ConfigError(f"{path}: unreadable training state ({type(exc).__name__}); "
-                          "delete it to start over") from None  # fmt: skip
+        raise ConfigError(
+            f"{path}: unreadable training state ({type(exc).__name__}); delete it to start over"
+        ) from None
     if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
         raise ConfigError(f"{path}: not an i3dslam training state; delete it to start over")
     if state["config_json"] != config_json:
-        raise ConfigError(f"{path}: made with a different training config or dataset; "
-                          "delete it or train without resuming")  # fmt: skip
+        raise ConfigError(
+            f"{path}: made with a different training config or dataset; "
+            "delete it or train without resuming"
+        )
     return state
 
 
@@ -343,8 +351,9 @@ def train(
         dataset = Dataset.open(root)
         key = cache_key(dataset, config.data, config.model.height)
         cache = samples_cache_path(out_ckpt, dataset)
-        return load_training_samples(dataset, config.data, cache, config.model.height,
-                                     progress), key  # fmt: skip
+        return load_training_samples(
+            dataset, config.data, cache, config.model.height, progress
+        ), key
 
     if not ranks.is_main:
         ranks.barrier()  # rank 0 builds the sample caches first
@@ -355,8 +364,9 @@ def train(
     # The state belongs to this config and these training samples (wherever the dataset lives).
     identity = config.model_dump(mode="json", exclude={"device", "threads", "checkpoint_every"})
     init_key = None if init_ckpt is None else _file_digest(init_ckpt)
-    config_json = json.dumps([identity, samples_key] + ([init_key] if init_key else []),
-                             sort_keys=True)  # fmt: skip
+    config_json = json.dumps(
+        [identity, samples_key] + ([init_key] if init_key else []), sort_keys=True
+    )
     state_file = state_path(out_ckpt)
     state = _load_state(state_file, config_json) if resume else None
     run = trainer.load_state_dict(state) if state is not None else RunState()
@@ -365,8 +375,10 @@ def train(
     if ranks.is_main:
         save_config(config, out_ckpt.with_name(out_ckpt.stem + "_config.yaml"))
 
-    epochs = {"transfer": config.transfer_stage.epochs if trainer.model.has_transfer else 0,
-              "descriptor": config.descriptor_stage.epochs}  # fmt: skip
+    epochs = {
+        "transfer": config.transfer_stage.epochs if trainer.model.has_transfer else 0,
+        "descriptor": config.descriptor_stage.epochs,
+    }
     for stage in STAGES:
         stage_cfg = config.transfer_stage if stage == "transfer" else config.descriptor_stage
         for epoch in range(run.epochs_done[stage], epochs[stage]):

@@ -106,12 +106,20 @@ class TrainingSamples:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
         names = json.dumps({"sequences": self.sequence_names, "conditions": self.condition_names})
-        np.savez(tmp, key=np.array(key), names=np.array(names), images=self.images,
-                 ranges=self.ranges, positions_xyz=self.positions_xyz,
-                 sequence_index=self.sequence_index, frame_index=self.frame_index,
-                 condition=self.condition, rotations_deg=self.rotations_deg,
-                 world_index=self.world_index,
-                 world_names=np.array(json.dumps(self.world_names)))  # fmt: skip
+        np.savez(
+            tmp,
+            key=np.array(key),
+            names=np.array(names),
+            images=self.images,
+            ranges=self.ranges,
+            positions_xyz=self.positions_xyz,
+            sequence_index=self.sequence_index,
+            frame_index=self.frame_index,
+            condition=self.condition,
+            rotations_deg=self.rotations_deg,
+            world_index=self.world_index,
+            world_names=np.array(json.dumps(self.world_names)),
+        )
         tmp.replace(path)
         return path
 
@@ -138,10 +146,18 @@ def samples_from_arrays(f) -> TrainingSamples:
     world = f["world_index"] if "world_index" in f else None
     world_names = json.loads(str(f["world_names"])) if "world_names" in f else None
     return TrainingSamples(
-        f["images"], f["ranges"], f["positions_xyz"], f["sequence_index"], f["frame_index"],
-        f["condition"], names["sequences"], names["conditions"], f["rotations_deg"], world,
+        f["images"],
+        f["ranges"],
+        f["positions_xyz"],
+        f["sequence_index"],
+        f["frame_index"],
+        f["condition"],
+        names["sequences"],
+        names["conditions"],
+        f["rotations_deg"],
+        world,
         world_names,
-    )  # fmt: skip
+    )
 
 
 def cache_key(dataset: Dataset, config: DataConfig, size: int) -> str:
@@ -190,8 +206,9 @@ def sequence_samples(
     fine = fine_factor(size, len(rotations))
     for i, frame in enumerate(frames):
         rgb = seq.load_image(int(frame))  # decoding the full-resolution frame: the slow part
-        fine_m = projector.project(seq.poses_gt.T_world_cam[frame], config.max_range_m, size,
-                                   fine * size)  # fmt: skip
+        fine_m = projector.project(
+            seq.poses_gt.T_world_cam[frame], config.max_range_m, size, fine * size
+        )
         for r, yaw_rad in enumerate(rotations):
             images[i, r] = np.round(image_input(roll_equirect(rgb, yaw_rad), size) * 255.0)
             range_m = nearest_return_pool(roll_equirect(fine_m, yaw_rad), fine)
@@ -218,8 +235,9 @@ def build_training_samples(
         raise DataError(f"{dataset.root}: no train traversals in splits.yaml")
     conditions = sorted({s.meta.condition for s in seqs})
     projector = MapProjector(dataset.map_points())
-    n = sum(len(spaced_frame_indices(s.poses_gt.positions_xyz, config.sample_spacing_m))
-            for s in seqs)  # fmt: skip
+    n = sum(
+        len(spaced_frame_indices(s.poses_gt.positions_xyz, config.sample_spacing_m)) for s in seqs
+    )
     advance = (progress or NoProgress()).task("training samples", n)
     parts = []
     for seq in seqs:
@@ -239,14 +257,21 @@ def build_training_samples(
             tmp.replace(part)
     seq_index = np.concatenate([np.full(len(p[0]), k, np.int64) for k, p in enumerate(parts)])
     frame_index = np.concatenate([p[0] for p in parts]).astype(np.int64)
-    positions = np.stack([seqs[k].poses_gt.T_world_cam[f, :3, 3]
-                          for k, f in zip(seq_index, frame_index)])  # fmt: skip
+    positions = np.stack(
+        [seqs[k].poses_gt.T_world_cam[f, :3, 3] for k, f in zip(seq_index, frame_index)]
+    )
     condition = np.asarray([conditions.index(seqs[k].meta.condition) for k in seq_index], np.int64)
     return TrainingSamples(
-        np.concatenate([p[1] for p in parts]), np.concatenate([p[2] for p in parts]),
-        positions, seq_index, frame_index, condition, [s.name for s in seqs], conditions,
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] for p in parts]),
+        positions,
+        seq_index,
+        frame_index,
+        condition,
+        [s.name for s in seqs],
+        conditions,
         np.asarray(config.rotations_deg),
-    )  # fmt: skip
+    )
 
 
 def load_training_samples(

@@ -20,8 +20,10 @@ from .tuples import TrainingSamples
 
 @torch.no_grad()
 def _describe(fn, batch: np.ndarray, dtype, device, size: int = 64) -> np.ndarray:
-    out = [fn(torch.from_numpy(batch[i : i + size]).to(device=device, dtype=dtype))
-           for i in range(0, len(batch), size)]  # fmt: skip
+    out = [
+        fn(torch.from_numpy(batch[i : i + size]).to(device=device, dtype=dtype))
+        for i in range(0, len(batch), size)
+    ]
     return torch.cat(out).float().cpu().numpy()
 
 
@@ -46,10 +48,14 @@ def sample_recall(
         k = max(1, math.ceil(0.01 * len(db)))
         xyz = samples.positions_xyz
         dist = np.linalg.norm(xyz[db][order[:, :k]] - xyz[queries][:, None], axis=2)  # [Q, k]
-        out[name] = {"recall@1": float(np.mean(dist[:, 0] <= radius_m)),
-                     "recall@1%": float(np.mean((dist <= radius_m).any(axis=1))),
-                     "queries": len(queries), "map": len(db)}  # fmt: skip
+        out[name] = {
+            "recall@1": float(np.mean(dist[:, 0] <= radius_m)),
+            "recall@1%": float(np.mean((dist <= radius_m).any(axis=1))),
+            "queries": len(queries),
+            "map": len(db),
+        }
     if out:
-        out["mean"] = {k: float(np.mean([v[k] for v in out.values()]))
-                       for k in ("recall@1", "recall@1%")}  # fmt: skip
+        out["mean"] = {
+            k: float(np.mean([v[k] for v in out.values()])) for k in ("recall@1", "recall@1%")
+        }
     return out

@@ -62,8 +62,11 @@ def mmap_member(path: Path, name: str) -> np.ndarray | None:
         n_name, n_extra = struct.unpack("<HH", fp.read(30)[26:30])  # the local file header
         fp.seek(info.header_offset + 30 + n_name + n_extra)
         version = np.lib.format.read_magic(fp)
-        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
-            np.lib.format.read_array_header_2_0  # fmt: skip
+        read = (
+            np.lib.format.read_array_header_1_0
+            if version == (1, 0)
+            else np.lib.format.read_array_header_2_0
+        )
         shape, fortran, dtype = read(fp)
         offset = fp.tell()
     return np.memmap(path, dtype, "r", offset, shape, "F" if fortran else "C")
@@ -99,8 +102,10 @@ def concat_samples(parts: list[TrainingSamples], names: list[str]) -> TrainingSa
         if p.images.shape[1:] != first.images.shape[1:] or not np.array_equal(
             p.rotations_deg, first.rotations_deg
         ):
-            raise DataError(f"{name}: samples of shape {p.images.shape[1:]} and rotations "
-                            f"{p.rotations_deg.tolist()} do not match {names[0]}'s")  # fmt: skip
+            raise DataError(
+                f"{name}: samples of shape {p.images.shape[1:]} and rotations "
+                f"{p.rotations_deg.tolist()} do not match {names[0]}'s"
+            )
     S = sum(len(p) for p in parts)
     images = np.empty((S, *first.images.shape[1:]), first.images.dtype)
     ranges = np.empty((S, *first.ranges.shape[1:]), first.ranges.dtype)
@@ -120,9 +125,19 @@ def concat_samples(parts: list[TrainingSamples], names: list[str]) -> TrainingSa
         seq_names += [f"{name}/{s}" if len(parts) > 1 else s for s in p.sequence_names]
         start += n
     cat = {k: np.concatenate(v) for k, v in cols.items()}
-    return TrainingSamples(images, ranges, cat["xyz"], cat["seq"], cat["frame"], cat["cond"],
-                           seq_names, conditions, first.rotations_deg, cat["world"],
-                           list(names))  # fmt: skip
+    return TrainingSamples(
+        images,
+        ranges,
+        cat["xyz"],
+        cat["seq"],
+        cat["frame"],
+        cat["cond"],
+        seq_names,
+        conditions,
+        first.rotations_deg,
+        cat["world"],
+        list(names),
+    )
 
 
 def gather_samples(
@@ -178,8 +193,11 @@ def synthetic_world(
     return TrainingSamples(
         images=rng.integers(0, 256, (n, R, 3, size, size), dtype=np.uint8),
         ranges=rng.uniform(0, 1, (n, R, 1, size, size)).astype(np.float16),
-        positions_xyz=xyz, sequence_index=seq.astype(np.int64),
-        frame_index=np.arange(n, dtype=np.int64), condition=(seq % 4).astype(np.int64),
+        positions_xyz=xyz,
+        sequence_index=seq.astype(np.int64),
+        frame_index=np.arange(n, dtype=np.int64),
+        condition=(seq % 4).astype(np.int64),
         sequence_names=[f"t{k}" for k in range(traversals)],
-        condition_names=["a", "b", "c", "d"], rotations_deg=np.arange(R) * 360.0 / R,
-    )  # fmt: skip
+        condition_names=["a", "b", "c", "d"],
+        rotations_deg=np.arange(R) * 360.0 / R,
+    )

@@ -145,8 +145,10 @@ class RefineConfig(StrictModel):
     # level ground, so its ground observations are left out of the height term; on level
     # ground again the term comes back with the segment's height.
     ground_max_slope: float | None = Field(
-        0.1, gt=0, description="rise over run above which a keyframe's ground points are ignored "
-        "(null: never)"
+        0.1,
+        gt=0,
+        description="rise over run above which a keyframe's ground points are ignored "
+        "(null: never)",
     )
     ground_slope_span: int = Field(
         2, ge=1, description="keyframes on each side over which a keyframe's slope is measured"

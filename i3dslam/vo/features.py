@@ -244,8 +244,13 @@ def match_epipolar(
         return np.zeros(0, int), np.zeros(0, int)
     k = min(k, len(idx2))
     # what BFMatcher.knnMatch computes, as arrays: no DMatch objects to unpack in Python
-    dist, train = cv2.batchDistance(frame1.descriptors[idx1], frame2.descriptors[idx2],
-                                    cv2.CV_32S, normType=cv2.NORM_HAMMING, K=k)  # fmt: skip
+    dist, train = cv2.batchDistance(
+        frame1.descriptors[idx1],
+        frame2.descriptors[idx2],
+        cv2.CV_32S,
+        normType=cv2.NORM_HAMMING,
+        K=k,
+    )
     dist, train = dist.astype(np.int64), train.astype(np.int64)
     valid = train >= 0
     b2 = frame2.bearings[idx2][np.maximum(train, 0)]  # [M, k, 3]

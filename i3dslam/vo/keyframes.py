@@ -177,7 +177,7 @@ class KeyframeInserter:
             h = h[h > 0]
             if len(h) < 50:
                 return None
-            local_map.ground_height = _lowest_layer(h, self.ground_gate_above * self.ground_sigma)
+            local_map.ground_height = lowest_layer(h, self.ground_gate_above * self.ground_sigma)
             log.debug("segment camera height: %.3f VO units", local_map.ground_height)
         h = local_map.ground_height
         return GroundConstraint(
@@ -212,7 +212,7 @@ def level_keyframes(
     return np.abs(rise[hi] - rise[lo]) <= max_slope * (run[hi] - run[lo])
 
 
-def _lowest_layer(heights: np.ndarray, rel_width: float, rounds: int = 8) -> float:
+def lowest_layer(heights: np.ndarray, rel_width: float, rounds: int = 8) -> float:
     """The height of the lowest dense layer of 'ground' points ``heights`` ``[N]`` (> 0),
     the mode of ground points below points on low objects: from the upper quartile, the
     median of those within ``rel_width`` of the current value, repeated (a mean shift)."""

@@ -154,7 +154,7 @@ def write_vo_results(
             "segment_id",
             "n_features",
             "n_tracked",
-        ],  # fmt: skip
+        ],
         "frames": [
             [f.frame_index, f.t_sec, f.status.value, f.segment_id, f.n_features, f.n_tracked]
             for f in frames or []

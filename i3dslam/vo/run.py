@@ -85,8 +85,14 @@ def run_vo(
         "load_average_1min": [load_avg, os.getloadavg()[0]],  # at start and end
     }
     (out_dir / "vo_stats.json").write_text(json.dumps(stats, indent=1))
-    log.info("VO %s: %d/%d frames tracked in %d segments, %.1f fps", sequence.name,
-             stats["tracked_frames"], n, stats["segments"], stats["fps"])  # fmt: skip
+    log.info(
+        "VO %s: %d/%d frames tracked in %d segments, %.1f fps",
+        sequence.name,
+        stats["tracked_frames"],
+        n,
+        stats["segments"],
+        stats["fps"],
+    )
     return out_dir
 
 

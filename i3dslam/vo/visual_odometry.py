@@ -177,7 +177,7 @@ class VisualOdometry:
             n = 0 if tracked is None else int(tracked[1].sum())
             return self._lose(t_sec, len(features), f"only {n} tracked points")
         T_cam_vo, inlier, i_map, i_frame = tracked
-        reason = self._implausible(T_cam_vo, T_pred, inlier, ids[i_map[inlier]])
+        reason = self.implausibility(T_cam_vo, T_pred, inlier, ids[i_map[inlier]])
         if reason is not None:
             return self._lose(t_sec, len(features), reason)
         point_ids = np.full(len(features), -1)
@@ -208,7 +208,7 @@ class VisualOdometry:
             self._window_ids = (key, ids)
         return self._window_ids[1]
 
-    def _implausible(self, T_cam_vo, T_pred, inlier, point_ids) -> str | None:
+    def implausibility(self, T_cam_vo, T_pred, inlier, point_ids) -> str | None:
         """Why the tracked pose should not be trusted, or None: too few of the matches are
         inliers, or it left the motion-model prediction by more than a walker can."""
         t = self.tracking
@@ -232,8 +232,9 @@ class VisualOdometry:
     def _match_and_refine(self, features: Features, T_pred: np.ndarray, ids, radius_rad):
         """Guided matching of map points ``ids`` predicted by ``T_pred``, then pose refinement."""
         X = self.map.positions_vo[ids]
-        i_map, i_frame = self._guided_matches(features, ids, T_pred, radius_rad,
-                                              self.matching.max_candidates)  # fmt: skip
+        i_map, i_frame = self._guided_matches(
+            features, ids, T_pred, radius_rad, self.matching.max_candidates
+        )
         if len(i_map) < self.tracking.min_inliers:
             return None
         t = self.tracking
@@ -257,9 +258,13 @@ class VisualOdometry:
         PnP RANSAC, then refinement."""
         X = self.map.positions_vo[ids]
         m = self.matching
-        i_map, i_frame = self._guided_matches(features, ids, self._T_cam_vo,
-                                              np.radians(3 * m.wide_search_radius_deg),
-                                              2 * m.max_candidates)  # fmt: skip
+        i_map, i_frame = self._guided_matches(
+            features,
+            ids,
+            self._T_cam_vo,
+            np.radians(3 * m.wide_search_radius_deg),
+            2 * m.max_candidates,
+        )
         est = absolute_pose(
             features.bearings[i_frame],
             X[i_map],
@@ -276,8 +281,15 @@ class VisualOdometry:
         p_cam = self.map.positions_vo[ids] @ T_cam_vo[:3, :3].T + T_cam_vo[:3, 3]
         bearings = p_cam / np.maximum(np.linalg.norm(p_cam, axis=1, keepdims=True), 1e-12)
         m = self.matching
-        return match_guided(bearings, self.map.descriptors[ids], features, radius_rad,
-                            m.max_hamming, m.ratio, max_candidates)  # fmt: skip
+        return match_guided(
+            bearings,
+            self.map.descriptors[ids],
+            features,
+            radius_rad,
+            m.max_hamming,
+            m.ratio,
+            max_candidates,
+        )
 
     def _needs_keyframe(self, n_tracked: int) -> bool:
         last = self.map.keyframes[-1]

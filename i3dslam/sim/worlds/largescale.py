@@ -89,11 +89,11 @@ class _Terrain:
         self._phase = rng.uniform(0.0, 2.0 * np.pi, n_waves)
         i_street = min(int(s_street / ROUTE_SPACING_M), len(route_xy) - 1)
         self._x_blend = float(route_xy[i_street, 0])
-        self._blend_m = max(min(60.0, 0.05 * s_street), 2.0)
+        self.blend_m = max(min(60.0, 0.05 * s_street), 2.0)
 
     def wildness(self, xy: np.ndarray) -> np.ndarray:
         """0 on the street, 1 in the wild, ``[M]`` for points ``[M, 2]``."""
-        t = np.clip((xy[:, 0] - self._x_blend) / self._blend_m, 0.0, 1.0)
+        t = np.clip((xy[:, 0] - self._x_blend) / self.blend_m, 0.0, 1.0)
         return t * t * (3.0 - 2.0 * t)
 
     def hills(self, xy: np.ndarray) -> np.ndarray:
@@ -186,7 +186,7 @@ def build_largescale(seed: int, route_length_m: float, style: WorldStyle = World
 
     lamps: list[np.ndarray] = []
     slots: list[DynamicSlot] = []
-    s_wild = min(s_street + 2.0 * terrain._blend_m, L)
+    s_wild = min(s_street + 2.0 * terrain.blend_m, L)
 
     # ---- street part: sidewalk, road on the right, far sidewalk, buildings both sides.
     if s_street > 1.0:
@@ -235,9 +235,17 @@ def build_largescale(seed: int, route_length_m: float, style: WorldStyle = World
             style.building_height_scale,
         )
         place_buildings_along(
-            builder, rng, placer, (0.0, s_street), +1.0, (26.0, 36.0), (8.0, 30.0), ground,
-            (2.0, 14.0), style.building_height_scale,
-        )  # fmt: skip
+            builder,
+            rng,
+            placer,
+            (0.0, s_street),
+            +1.0,
+            (26.0, 36.0),
+            (8.0, 30.0),
+            ground,
+            (2.0, 14.0),
+            style.building_height_scale,
+        )
         s = rng.uniform(0.0, 10.0)
         while s < s_street:
             lat = rng.uniform(3.0, 4.5) if rng.random() < 0.5 else rng.uniform(-11.6, -10.4)
