@@ -93,7 +93,7 @@ def loading_rate(trainer: Trainer, steps: int) -> float:
             parts = (t.anchor, t.rotated, t.positives, t.negatives)
             s = np.concatenate([p[0].reshape(-1) for p in parts])
             r = np.concatenate([p[1].reshape(-1) for p in parts])
-            trainer._images(s, r), trainer._ranges(s, r)
+            trainer.image_batch(s, r), trainer.range_batch(s, r)
 
     return 1e3 * timed(load) / steps
 

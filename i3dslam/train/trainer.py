@@ -143,7 +143,9 @@ class Trainer:
 
     # ------------------------------------------------------------------ batches
 
-    def _images(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
+    def image_batch(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
+        """Images ``[N x 3 x H x W]`` of samples at rotations (index arrays, flattened),
+        augmented when the config says so, on the training device."""
         sample, rotation = sample.reshape(-1), rotation.reshape(-1)
         x = self.samples.image_batch(sample, rotation)
         if self.config.augment.enabled:
@@ -151,7 +153,8 @@ class Trainer:
             x = augment_images(x, y, self.config.augment, self.rng)
         return torch.from_numpy(x).to(self.device)
 
-    def _ranges(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
+    def range_batch(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
+        """Normalized range projections ``[N x 1 x H x W]`` of samples at rotations."""
         y = self.samples.range_batch(sample.reshape(-1), rotation.reshape(-1))
         return torch.from_numpy(y).to(self.device)
 
@@ -194,7 +197,7 @@ class Trainer:
         steps = []
         for batch in self._epoch_batches(np.arange(len(self.samples)), self.config.transfer_stage):
             rot = self.rng.integers(0, self.samples.n_rotations, len(batch))
-            x, y = self._images(batch, rot), self._ranges(batch, rot)
+            x, y = self.image_batch(batch, rot), self.range_batch(batch, rot)
             step, range_pred = self._step("transfer", x, y, self._labels(batch))
             if self.config.loss.uses_gan:
                 step["discriminator"] = self._discriminator_step(y, range_pred)
@@ -237,7 +240,7 @@ class Trainer:
             parts = (t.anchor, t.rotated, t.positives, t.negatives)
             sample = np.concatenate([p[0].reshape(-1) for p in parts])
             rotation = np.concatenate([p[1].reshape(-1) for p in parts])
-            x, y = self._images(sample, rotation), self._ranges(sample, rotation)
+            x, y = self.image_batch(sample, rotation), self.range_batch(sample, rotation)
             mask = noise = None
             if in_batch:  # candidates: the batch's anchors, then its positives
                 cand = np.concatenate([anchors, t.positives[0].reshape(-1)])
