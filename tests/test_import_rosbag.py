@@ -319,3 +319,17 @@ def test_recording_without_ground_truth_runs_vo_and_localize(tiny_campus, tmp_pa
     assert (out / "fused.tum").is_file() and not (out / "poses_gt.tum").exists()
     result = runner.invoke(app, ["eval", str(out), "--gt", str(seq_dir / "poses_gt.tum")])
     assert result.exit_code == 1 and "poses_gt.tum" in result.output
+
+
+@pytest.mark.parametrize("ros", [1, 2])
+def test_undecodable_message_names_the_bag_and_topic(tmp_path, ros):
+    """A message whose payload is not its type's (a cut or corrupted record) is one clear error
+    naming the bag, the topic and the type, and leaves no half-imported sequence."""
+    path = tmp_path / ("g.bag" if ros == 1 else "g")
+    writer, store, _ = _bag_writer(path, ros)
+    with writer:
+        conn = writer.add_connection("/cam/image_raw", "sensor_msgs/msg/Image", typestore=store)
+        writer.write(conn, 100_000_000_000, b"\x01\x02\x03")
+    with pytest.raises(DataError, match=r"g(.bag)?: /cam/image_raw: a message is not a valid "):
+        import_rosbag([path], tmp_path / "out", "/cam/image_raw", name="g")
+    assert not (tmp_path / "out" / "sequences" / "g").exists()

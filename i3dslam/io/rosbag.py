@@ -53,6 +53,19 @@ def open_bags(bags: list[Path]):
         reader.close()
 
 
+def decode(reader, raw: bytes, conn, source: str):
+    """The message ``raw`` of connection ``conn``; a payload that is not of the connection's
+    type (a cut or corrupted record) -> ``DataError`` naming ``source``, topic and type."""
+    from rosbags.highlevel import AnyReaderError
+
+    try:
+        return reader.deserialize(raw, conn.msgtype)
+    except AnyReaderError as exc:
+        raise DataError(
+            f"{source}: {conn.topic}: a message is not a valid {conn.msgtype} ({exc})"
+        ) from None
+
+
 def _reader_errors() -> tuple[type[Exception], ...]:
     from rosbags.rosbag1 import ReaderError as Ros1Error
     from rosbags.rosbag2 import ReaderError as Ros2Error
@@ -169,7 +182,7 @@ def import_rosbag(
         advance = (progress or NoProgress()).task(f"import {name}", sum(c.msgcount for c in conns))
         try:
             for conn, _, raw in _messages(reader, conns, start_sec, duration_sec):
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg = decode(reader, raw, conn, source)
                 if conn.topic == image_topic:
                     frames.add(msg, conn.msgtype)
                 elif conn.topic == lidar_topic:
@@ -246,7 +259,7 @@ def bag_scans(bags: list[Path], lidar_topic: str) -> tuple[int, Iterator[tuple[f
             conns = topic_connections(reader, bags, lidar_topic, (m.POINT_CLOUD2,))
             try:
                 for conn, _, raw in reader.messages(connections=conns):
-                    msg = reader.deserialize(raw, conn.msgtype)
+                    msg = decode(reader, raw, conn, _names(bags))
                     yield m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg)
             except m.MessageError as exc:
                 raise DataError(f"{_names(bags)}: {lidar_topic}: {exc}") from None
