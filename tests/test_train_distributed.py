@@ -69,7 +69,7 @@ def _train_worker(rank: int, world_size: int, port: int, data: str, out: str) ->
 
 def test_two_gloo_ranks_hold_the_same_weights_after_a_step(tmp_path):
     mp.spawn(_one_step_worker, args=(2, _free_port(), str(tmp_path)), nprocs=2)
-    w0, w1 = (torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1))
+    w0, w1 = (torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in (0, 1))
     torch.manual_seed(tiny_config().seed)  # the weights every rank started from
     start = Trainer(tiny_config(), synthetic_world(32, 4, seed=1), torch.device("cpu"))
     moved = 0
