@@ -205,7 +205,7 @@ def simulate_samples(
         "render_size": [config.camera.width, config.camera.height],
         "variety": config.variety.enabled,
     }
-    write_samples(samples, key, meta, out_path)
+    samples.save(out_path, key, meta)
     log.info("%s: %d samples in %.1f s", out_path, len(samples), time.perf_counter() - t0)
     return out_path
 
@@ -213,25 +213,3 @@ def simulate_samples(
 def spaced(traversal: RenderedTraversal, config: SamplesConfig) -> np.ndarray:
     """Frame indices ``[K]`` of a traversal's samples (as ``sequence_samples`` picks them)."""
     return spaced_frame_indices(traversal.poses_gt.positions_xyz, config.data.sample_spacing_m)
-
-
-def write_samples(samples: TrainingSamples, key: str, meta: dict, path: Path) -> Path:
-    """The arrays of ``TrainingSamples.save`` plus ``meta`` (json), written atomically."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    names = json.dumps({"sequences": samples.sequence_names, "conditions": samples.condition_names})
-    np.savez(
-        tmp,
-        key=np.array(key),
-        names=np.array(names),
-        meta=np.array(json.dumps(meta)),
-        images=samples.images,
-        ranges=samples.ranges,
-        positions_xyz=samples.positions_xyz,
-        sequence_index=samples.sequence_index,
-        frame_index=samples.frame_index,
-        condition=samples.condition,
-        rotations_deg=samples.rotations_deg,
-    )
-    tmp.replace(path)
-    return path

@@ -102,12 +102,16 @@ class TrainingSamples:
 
     # ------------------------------------------------------------------ files
 
-    def save(self, path: Path, key: str) -> Path:
+    def save(self, path: Path, key: str, meta: dict | None = None) -> Path:
+        """Write the arrays (and ``meta`` as a json string, e.g. a world file's world type,
+        seed and split) to ``path`` atomically."""
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.npz")
         names = json.dumps({"sequences": self.sequence_names, "conditions": self.condition_names})
+        extra = {} if meta is None else {"meta": np.array(json.dumps(meta))}
         np.savez(
             tmp,
+            **extra,
             key=np.array(key),
             names=np.array(names),
             images=self.images,
