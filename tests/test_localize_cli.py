@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from helpers import curvy_walk
 from typer.testing import CliRunner
 
 from i3dslam.backend import PriorSet, write_priors
@@ -15,9 +16,7 @@ from i3dslam.cli import app
 from i3dslam.dataset import Dataset
 from i3dslam.evaluation.trajectory_metrics import ape
 from i3dslam.geometry import (
-    R_world_cam_from_yaw_pitch_roll,
     Trajectory,
-    make_pose,
     read_tum,
     write_tum,
 )
@@ -38,18 +37,6 @@ def tiny_model_files(tiny_campus, tmp_path_factory):
     ckpt = save_checkpoint(root / "tiny.pt", model, config)
     db = build_map_database(Dataset.open(tiny_campus), model.eval(), spacing_m=2.0)
     return ckpt, db.save(root / "db.npz")
-
-
-def walk(n: int = 150, seed: int = 0) -> Trajectory:
-    """A ~150 m curvy walk, 1 m per pose, 1 s apart."""
-    rng = np.random.default_rng(seed)
-    yaw = np.cumsum(np.convolve(rng.normal(0.0, 0.1, n), np.ones(9) / 9, mode="same"))
-    xy = np.cumsum(np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0)
-    T = [
-        make_pose(R_world_cam_from_yaw_pitch_roll(y, 0.0, 0.0), [p[0], p[1], 1.6])
-        for y, p in zip(yaw, xy)
-    ]
-    return Trajectory(np.arange(n, dtype=float), np.stack(T))
 
 
 def odometry_of(gt: Trajectory, scale: float = 0.4) -> Trajectory:
@@ -100,7 +87,7 @@ def test_localize_cli_end_to_end(tiny_campus, tiny_model_files, tmp_path):
 
 
 def test_eval_cli_equals_library_ape(tmp_path):
-    gt = walk(60)
+    gt = curvy_walk(60)
     rng = np.random.default_rng(3)
     fused = Trajectory(gt.t_sec[5:], gt.T_world_cam[5:].copy())
     fused.T_world_cam[:, :3, 3] += rng.normal(0.0, 0.5, (len(fused), 3))
@@ -119,7 +106,7 @@ def test_eval_cli_equals_library_ape(tmp_path):
 
 
 def test_fuse_cli_recovers_the_trajectory_despite_outliers(tmp_path):
-    gt = walk(150)
+    gt = curvy_walk(150)
     rng = np.random.default_rng(1)
     idx = np.arange(0, len(gt), 2)
     p = gt.positions_xyz[idx] + rng.normal(0.0, 0.7, (len(idx), 3))
@@ -151,7 +138,7 @@ def test_fuse_cli_recovers_the_trajectory_despite_outliers(tmp_path):
 
 
 def test_malformed_inputs_name_the_line(tmp_path):
-    gt = walk(20)
+    gt = curvy_walk(20)
     write_tum(tmp_path / "odom.tum", odometry_of(gt))
     write_priors(tmp_path / "priors.txt", PriorSet(gt.t_sec, gt.positions_xyz, np.ones(20)))
     bad_odom = tmp_path / "bad_odom.tum"

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers_evaluation import as_vo_segment, walk
+from helpers import as_vo_segment, curvy_walk
 from typer.testing import CliRunner
 
 from i3dslam.cli import app
@@ -23,7 +23,7 @@ runner = CliRunner(env={"COLUMNS": "1000"})  # rich wraps at the width: long pat
 @pytest.fixture()
 def run(tmp_path):
     """A run localized from pose 10 on (0.3 m noise) with one VO segment; its ground truth."""
-    gt = walk(100)
+    gt = curvy_walk(100, dt_sec=0.5)
     fused = Trajectory(gt.t_sec[10:], gt.T_world_cam[10:].copy())
     fused.T_world_cam[:, :3, 3] += np.random.default_rng(0).normal(0.0, 0.3, (90, 3))
     run_dir = tmp_path / "run"
@@ -71,7 +71,7 @@ def test_a_ground_truth_sharing_no_timestamp_fails_in_one_line_and_keeps_eval_js
 
 
 def test_a_run_without_poses_is_scored_with_notes(tmp_path):
-    gt = walk(30)
+    gt = curvy_walk(30, dt_sec=0.5)
     run_dir = tmp_path / "empty"
     write_vo_results(run_dir, [], None, {})
     (run_dir / "fused.tum").write_text("")

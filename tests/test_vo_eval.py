@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers_evaluation import as_vo_segment, walk
+from helpers import as_vo_segment, curvy_walk
 from typer.testing import CliRunner
 
 from i3dslam.cli import app
@@ -21,7 +21,7 @@ runner = CliRunner(env={"COLUMNS": "1000"})  # rich wraps at the width: long pat
 
 @pytest.fixture()
 def two_segment_run(tmp_path):
-    gt = walk()
+    gt = curvy_walk(120, dt_sec=0.5)
     seg1 = as_vo_segment(gt, 70, 120, 3.0)
     seg1.T_world_cam[:, :3, 3] += np.random.default_rng(1).normal(0.0, 0.5, (50, 3))
     run = write_vo_results(tmp_path / "run", [], None, {0: as_vo_segment(gt, 0, 60, 0.4), 1: seg1})
@@ -48,7 +48,7 @@ def test_a_ground_truth_sharing_no_timestamp_is_an_error_and_keeps_the_metrics(
     run, gt_path = two_segment_run
     evaluate_vo(run, gt_path)
     before = (run / "vo_metrics.json").read_text()
-    gt = walk()
+    gt = curvy_walk(120, dt_sec=0.5)
     shifted = write_tum(tmp_path / "other.tum", Trajectory(gt.t_sec + 0.25, gt.T_world_cam))
     with pytest.raises(DataError, match=r"other\.tum: no timestamp within 0\.01 s .*vo\.tum"):
         evaluate_vo(run, shifted)
