@@ -9,8 +9,9 @@ import shutil
 import numpy as np
 import pytest
 import torch
+from helpers import curvy_walk
 from test_backend_gravity import R_YDOWN_ZUP
-from test_localize_cli import odometry_of, walk
+from test_localize_cli import odometry_of
 from typer.testing import CliRunner
 
 from i3dslam.backend import PriorSet, write_priors
@@ -57,7 +58,7 @@ def inputs(tiny_campus, tmp_path_factory):
     (root / "latin1.yaml").write_bytes("# r\xe9glage\nmax_frames: 3\n".encode("latin-1"))
     (root / "broken.yaml").write_text("tracking: {min_inliers: 40\nquality: [\n")
     (root / "nan.yaml").write_text("tilt_sigma_deg: .nan\n")
-    gt = walk(80)
+    gt = curvy_walk(80)
     write_tum(root / "odom.tum", odometry_of(gt))
     y_down = make_pose(R_YDOWN_ZUP, np.zeros(3))
     for name, T_map_world in (("priors", np.eye(4)), ("priors_ydown", y_down)):
