@@ -1,22 +1,33 @@
 """Keyframe insertion's window bundle adjustment: older keyframes that observe the window's
 points join as fixed cameras and tie the window to the structure (and scale) they saw."""
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from i3dslam.errors import DataError
 from i3dslam.geometry import invert_pose, make_pose, transform_points
 from i3dslam.vo.config import KeyframeConfig, RefineConfig
 from i3dslam.vo.features import Features
 from i3dslam.vo.keyframes import KeyframeInserter, level_keyframes, lowest_layer
 from i3dslam.vo.local_map import LocalMap, MapKeyframe
-from i3dslam.vo.results import Keyframe
+from i3dslam.vo.results import Keyframe, read_vo_keyframes, write_vo_results
 
 
 def toy_map(n_kf=8, n_points=400, seed=0):
     """A map whose keyframes (1 m apart along x) all observe every point exactly."""
     rng = np.random.default_rng(seed)
     points = rng.uniform([-20, -20, -3], [28, 20, 8], (n_points, 3))
-    T_cam_vo = [invert_pose(make_pose(np.eye(3), [float(k), 0.0, 0.0])) for k in range(n_kf)]
+    return observed_map(np.arange(n_kf)[:, None] * [1.0, 0.0, 0.0], points)
+
+
+def observed_map(centres_vo, points):
+    """Upright keyframes at ``centres_vo`` ``[K, 3]`` (VO frame = camera frame, y down)
+    that all observe every one of ``points`` ``[N, 3]`` exactly."""
+    n_points = len(points)
+    T_cam_vo = [invert_pose(make_pose(np.eye(3), c)) for c in centres_vo]
     local_map, reports = LocalMap(), []
     ids = local_map.add_points(points, np.zeros((n_points, 32), np.uint8))
     for k, T in enumerate(T_cam_vo):
@@ -112,3 +123,57 @@ def test_level_keyframes_flags_a_flight_of_stairs_in_any_frame_and_scale():
     assert not level[10:20].any()
     hill = np.stack([x, 0 * x, 0.05 * x], axis=1)
     assert level_keyframes(hill, np.array([0.0, 0.0, 1.0]), 0.1, 2).all()
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.6])
+def test_keyframes_report_the_camera_height_on_level_ground_only(slope):
+    """A camera 1.6 above the ground, 16 keyframes 0.5 apart, seeing walls and the ground
+    under its path: on a level path every keyframe of the window reports the segment's
+    height in VO units (1.6 here: the VO frame is metric); climbing a slope of 0.6 (stairs)
+    none does, and the height term never starts."""
+    rng = np.random.default_rng(4)
+    x = 0.5 * np.arange(16)
+    centres = np.stack([x, -slope * x, 0 * x], axis=1)  # up is -y
+    gx, gz = rng.uniform(-4, 12, 600), rng.uniform(-5, 5, 600)
+    ground = np.stack([gx, 1.6 - slope * gx, gz], axis=1)
+    walls = rng.uniform([-10, -6, 8], [18, 1.5, 12], (300, 3))  # both sides, 8-12 away
+    walls[:, 2] *= rng.choice([-1, 1], 300)
+    local_map, reports, _, _ = observed_map(centres, np.r_[ground, walls])
+    refine = RefineConfig(window=20, covisible=0)
+    KeyframeInserter(KeyframeConfig(), refine, np.radians(1.0), np.radians(0.5)).refine(
+        local_map, reports
+    )
+    heights = [kf.camera_height_vo for kf in reports]
+    if slope == 0.0:
+        assert local_map.ground_height == pytest.approx(1.6, rel=0.01)
+        assert heights == pytest.approx([1.6] * len(reports), rel=0.01)
+    else:
+        assert local_map.ground_height is None and heights == [None] * len(reports)
+    off = KeyframeInserter(
+        KeyframeConfig(), RefineConfig(window=20, ground_height_sigma=None), 0.02, 0.01
+    )
+    off.refine(local_map, reports)
+    assert [kf.camera_height_vo for kf in reports] == [None] * len(reports)
+
+
+def test_keyframes_round_trip_through_vo_keyframes_json_and_old_files_still_read(tmp_path):
+    local_map, reports, _, _ = toy_map()
+    inserter(window=4, n_fixed=2, covisible=0).refine(local_map, reports)
+    reports[3] = replace(reports[3], camera_height_vo=0.8)
+    write_vo_results(tmp_path, reports)
+    back = read_vo_keyframes(tmp_path)
+    assert [kf.camera_height_vo for kf in back] == [None, None, None, 0.8, *[None] * 4]
+    for a, b in zip(reports, back):
+        assert np.array_equal(a.T_vo_cam, b.T_vo_cam) and a.kf_id == b.kf_id
+        assert (a.cov_prev_cur is None) == (b.cov_prev_cur is None)
+    assert np.array_equal(back[-1].cov_prev_cur, reports[-1].cov_prev_cur)
+    path = tmp_path / "vo_keyframes.json"
+    payload = json.loads(path.read_text())
+    for row in payload["keyframes"]:
+        del row["camera_height_vo"]  # written before the field existed
+    path.write_text(json.dumps(payload))
+    assert [kf.camera_height_vo for kf in read_vo_keyframes(tmp_path)] == [None] * 8
+    payload["keyframes"][2]["T_vo_cam"] = [1.0, 2.0]
+    path.write_text(json.dumps(payload))
+    with pytest.raises(DataError, match="vo_keyframes.json: malformed VO keyframes"):
+        read_vo_keyframes(tmp_path)

@@ -14,7 +14,13 @@ from i3dslam.config import load_config
 from i3dslam.dataset import Sequence
 from i3dslam.evaluation import evaluate_vo
 from i3dslam.geometry import make_pose
-from i3dslam.vo import TrackingStatus, VOConfig, get_visual_odometry, run_vo
+from i3dslam.vo import (
+    TrackingStatus,
+    VOConfig,
+    get_visual_odometry,
+    read_vo_keyframes,
+    run_vo,
+)
 from i3dslam.vo.config import adapt_to_width
 from i3dslam.vo.run import _frame_loader
 
@@ -67,7 +73,7 @@ def test_frames_decode_straight_to_the_working_size_when_it_divides_the_frame(da
     assert _frame_loader(day, (w // 3, h // 3))(3).shape == rgb.shape
 
 
-def test_tiny_day_sequence_is_tracked_with_bounded_error(day, day_run):
+def test_tiny_day_sequence_is_tracked_with_bounded_error(day, day_run, tiny_config):
     stats = json.loads((day_run / "vo_stats.json").read_text())
     assert stats["segments"] == 1 and stats["tracked_frames"] >= 0.85 * len(day)
     assert load_config(day_run / "vo_config.yaml", VOConfig).reference_width == 256
@@ -80,6 +86,13 @@ def test_tiny_day_sequence_is_tracked_with_bounded_error(day, day_run):
     payload = json.loads((day_run / "vo_keyframes.json").read_text())
     kf = payload["keyframes"][-1]
     assert np.asarray(kf["cov_prev_cur"]).shape == (6, 6) and kf["n_tracked"] > 0
+    # On the level campus: the camera height in VO units times the VO-to-world scale is the
+    # carrying height (measured: 1.93 m for 1.6 at 256 x 128; 1.50 m on a 1024 x 512 campus).
+    heights = [k.camera_height_vo for k in read_vo_keyframes(day_run)]
+    known = np.array([h for h in heights if h is not None])
+    assert len(known) >= 0.5 * len(heights)
+    metric = known * metrics["segments"][0]["ape_scale"]
+    assert np.abs(metric / tiny_config.camera.eye_height_m - 1.0).max() < 0.25
 
 
 def test_blank_frames_are_lost_and_a_new_segment_follows(blanked, tmp_path):

@@ -7,7 +7,14 @@ by ``write_vo_results``. Offline: ``run_vo(sequence, config, out_dir)`` writes a
 """
 
 from .config import VOConfig
-from .results import FrameResult, Keyframe, TrackingStatus, keyframe_trajectory, write_vo_results
+from .results import (
+    FrameResult,
+    Keyframe,
+    TrackingStatus,
+    keyframe_trajectory,
+    read_vo_keyframes,
+    write_vo_results,
+)
 from .run import run_vo
 from .visual_odometry import VisualOdometry, get_visual_odometry
 
@@ -19,6 +26,7 @@ __all__ = [
     "VisualOdometry",
     "get_visual_odometry",
     "keyframe_trajectory",
+    "read_vo_keyframes",
     "run_vo",
     "write_vo_results",
 ]

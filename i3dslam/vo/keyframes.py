@@ -121,7 +121,7 @@ class KeyframeInserter:
         cameras = window + older
         fixed = np.arange(len(cameras)) < (self.n_fixed if K > self.n_fixed else 1)
         fixed[K:] = True
-        ground = self._ground(local_map, cameras, cams, uniq[point_index], bearings)
+        ground, level = self._ground(local_map, cameras, cams, uniq[point_index], bearings)
         result = bundle_adjust(
             np.stack([kf.T_cam_vo for kf in cameras]),
             local_map.positions_vo[uniq],
@@ -147,7 +147,12 @@ class KeyframeInserter:
             if k >= K:
                 continue
             kf.T_cam_vo = T[k]
-            update = {"T_vo_cam": invert_pose(T[k])}  # reports are values: replaced, not edited
+            update = {  # reports are values: replaced, not edited
+                "T_vo_cam": invert_pose(T[k]),
+                "camera_height_vo": local_map.ground_height
+                if ground is not None and level[k]
+                else None,
+            }
             if k > 0 and not fixed[k]:
                 prev = window[k - 1]
                 update["T_prev_cur"] = prev.T_cam_vo @ update["T_vo_cam"]
@@ -158,31 +163,34 @@ class KeyframeInserter:
 
     def _ground(self, local_map: LocalMap, cameras, cams, pids, bearings):
         """The camera-height constraint of this BA (None while the segment's height is not
-        known yet, or when disabled): observations ``[O]`` looking at least the configured
-        angle below the horizon, the cameras' mean up axis as the VO frame's up. The height
-        is that of the lowest dense layer of those points: the ground under the low objects."""
+        known yet, or when disabled) and which cameras ``[C]`` stand on level ground (None
+        with the constraint): observations ``[O]`` looking at least the configured angle
+        below the horizon, the cameras' mean up axis as the VO frame's up. The height is that
+        of the lowest dense layer of those points: the ground under the low objects."""
         if self.ground_sigma is None or len(cameras) < 3:
-            return None
+            return None, None
         R = np.stack([kf.T_cam_vo[:3, :3] for kf in cameras])  # R_cam_vo
         up_vo = np.einsum("kji,j->i", R, _UP_CAM)  # sum of R^T up_cam
         up_vo /= np.linalg.norm(up_vo)
         u = R[cams] @ up_vo  # up in each observing camera
         is_ground = np.einsum("ni,ni->n", bearings, u) < -self.ground_sin
-        is_ground &= self._on_level_ground(local_map, cameras, up_vo)[cams]
+        level = self._on_level_ground(local_map, cameras, up_vo)
+        is_ground &= level[cams]
         if local_map.ground_height is None:
             if len(local_map.keyframes) < self.ground_start or not is_ground.any():
-                return None
+                return None, None
             c = np.stack([-Rk.T @ kf.T_cam_vo[:3, 3] for Rk, kf in zip(R, cameras)])
             h = (c[cams[is_ground]] - local_map.positions_vo[pids[is_ground]]) @ up_vo
             h = h[h > 0]
             if len(h) < 50:
-                return None
+                return None, None
             local_map.ground_height = lowest_layer(h, self.ground_gate_above * self.ground_sigma)
             log.debug("segment camera height: %.3f VO units", local_map.ground_height)
         h = local_map.ground_height
-        return GroundConstraint(
+        constraint = GroundConstraint(
             is_ground, up_vo, h, self.ground_sigma * h, self.huber_rad**2, self.ground_gate_above
         )
+        return constraint, level
 
     def _on_level_ground(self, local_map: LocalMap, cameras, up_vo: np.ndarray) -> np.ndarray:
         """``[C]`` bool: the cameras of this BA whose own path is level (``level_keyframes``

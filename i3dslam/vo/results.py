@@ -33,6 +33,10 @@ class Keyframe:
     rad, translation in VO units), right perturbation. Poses keep being refined while the
     keyframe is in the local bundle-adjustment window: the VO then reports a new value
     (``FrameResult.updated_keyframes``); a reported one never changes.
+    ``camera_height_vo``: the camera's height above level ground in VO units (the segment's
+    measured ground height) where the keyframe stands on level ground, None elsewhere
+    (stairs, ramps, hills, before the height is measured, or with the height cue off): a
+    carrying height in metres over it is the segment's metric scale.
     """
 
     kf_id: int
@@ -44,6 +48,7 @@ class Keyframe:
     new_segment: bool
     T_prev_cur: np.ndarray | None = None
     cov_prev_cur: np.ndarray | None = None
+    camera_height_vo: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("T_vo_cam", "T_prev_cur", "cov_prev_cur"):
@@ -67,7 +72,30 @@ class Keyframe:
             "T_vo_cam": arr(self.T_vo_cam),
             "T_prev_cur": arr(self.T_prev_cur),
             "cov_prev_cur": arr(self.cov_prev_cur),
+            "camera_height_vo": self.camera_height_vo,
         }
+
+    @classmethod
+    def from_json(cls, row: dict) -> Keyframe:
+        """The inverse of ``to_json`` (rows written before ``camera_height_vo`` existed read
+        with it None); raises ``KeyError`` / ``TypeError`` / ``ValueError`` on a bad row."""
+        height = row.get("camera_height_vo")
+        return cls(
+            kf_id=int(row["kf_id"]),
+            frame_index=int(row["frame_index"]),
+            t_sec=float(row["t_sec"]),
+            segment_id=int(row["segment_id"]),
+            T_vo_cam=np.asarray(row["T_vo_cam"], dtype=np.float64).reshape(4, 4),
+            n_tracked=int(row["n_tracked"]),
+            new_segment=bool(row["new_segment"]),
+            T_prev_cur=_matrix(row.get("T_prev_cur"), 4),
+            cov_prev_cur=_matrix(row.get("cov_prev_cur"), 6),
+            camera_height_vo=None if height is None else float(height),
+        )
+
+
+def _matrix(value, n: int) -> np.ndarray | None:
+    return None if value is None else np.asarray(value, dtype=np.float64).reshape(n, n)
 
 
 @dataclass
@@ -163,6 +191,18 @@ def write_vo_results(
     }
     (out_dir / "vo_keyframes.json").write_text(json.dumps(payload, indent=1))
     return out_dir
+
+
+def read_vo_keyframes(run_dir: str | Path) -> list[Keyframe]:
+    """The keyframes of a run folder's ``vo_keyframes.json``, in kf_id order."""
+    path = Path(run_dir) / "vo_keyframes.json"
+    if not path.is_file():
+        raise DataError(f"{path}: file not found (not a VO run folder?)")
+    try:
+        rows = json.loads(path.read_text())["keyframes"]
+        return [Keyframe.from_json(row) for row in rows]
+    except (json.JSONDecodeError, AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise DataError(f"{path}: malformed VO keyframes ({exc!r})") from None
 
 
 def read_vo_trajectory(run_dir: str | Path) -> tuple[Trajectory, np.ndarray]:
