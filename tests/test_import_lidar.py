@@ -7,7 +7,8 @@ from typer.testing import CliRunner
 
 from i3dslam.cli import app
 from i3dslam.geometry import Trajectory, make_pose, read_tum
-from i3dslam.io.lidar_odometry import LidarOdometryConfig, map_from_scans
+from i3dslam.io.ground_planes import GroundConfig, hold_to_ground, split_ground
+from i3dslam.io.lidar_odometry import LidarOdometryConfig, lidar_odometry, map_from_scans
 from i3dslam.io.scans import ScanWriter
 from i3dslam.map_io import read_map_pcd
 from i3dslam.sim.lidar import SpinningLidar
@@ -67,9 +68,6 @@ def scans_of(traj, seed=0):
         yield float(t), np.concatenate([xyz, np.full((len(xyz), 1), np.nan, np.float32)], 1)
 
 
-WARMUP = 6  # kiss-icp starts from zero velocity: its first steps come out short
-
-
 def test_map_from_scans_tracks_and_maps(tmp_path):
     traj = drive()
     path = map_from_scans(
@@ -79,17 +77,49 @@ def test_map_from_scans_tracks_and_maps(tmp_path):
         LidarOdometryConfig(icp_voxel_m=0.5, max_range_m=60.0),
     )
     est = read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")
-    assert len(est) == len(traj) and np.array_equal(est.T_world_cam[0], np.eye(4))
-    # after the warm-up, motion is tracked: drift over the remaining 12 m stays small
-    est_rel = np.linalg.inv(est.T_world_cam[WARMUP]) @ est.T_world_cam[WARMUP:]
-    gt_rel = np.linalg.inv(traj.T_world_cam[WARMUP]) @ traj.T_world_cam[WARMUP:]
-    err_m = np.linalg.norm(est_rel[:, :3, 3] - gt_rel[:, :3, 3], axis=1)
-    assert err_m.max() < 0.15, err_m
-    assert np.linalg.norm(gt_rel[-1, :3, 3]) > 10.0
+    assert len(est) == len(traj) and np.allclose(est.T_world_cam[0], np.eye(4), atol=1e-6)
+    # tracked from the first step on (the ground is kept out of kiss-icp): 14.5 m, no drift
+    gt_rel = np.linalg.inv(traj.T_world_cam[0]) @ traj.T_world_cam
+    err_m = np.linalg.norm(est.T_world_cam[:, :3, 3] - gt_rel[:, :3, 3], axis=1)
+    assert err_m.max() < 0.1, err_m
+    assert np.linalg.norm(gt_rel[-1, :3, 3]) > 12.0
     # the map's ground is flat at z = -1.2 in the first scan's frame
     points = read_map_pcd(path)
     ground = np.abs(points[:, 2] + 1.2) < 0.3
     assert ground.mean() > 0.2 and np.median(np.abs(points[ground, 2] + 1.2)) < 0.05
+
+
+def test_ground_rings_pull_whole_scan_steps_short():
+    """The cause the ground split removes: a level LiDAR over flat ground sees the same rings
+    wherever it is, so kiss-icp on whole scans under-estimates the steps (7 % in this yard
+    of pillars, 20-70 % on the open campus)."""
+    traj = drive(n=12)
+    whole, _ = lidar_odometry(scans_of(traj), LidarOdometryConfig(max_range_m=60.0, ground=None))
+    split, _ = lidar_odometry(scans_of(traj), LidarOdometryConfig(max_range_m=60.0))
+    travelled = [np.linalg.norm(t.T_world_cam[-1, :3, 3]) for t in (whole, split)]
+    truth = np.linalg.norm(traj.T_world_cam[-1, :3, 3] - traj.T_world_cam[0, :3, 3])
+    assert travelled[0] < 0.95 * truth and abs(travelled[1] - truth) < 0.02 * truth, travelled
+
+
+def test_split_ground_and_hold_to_ground():
+    scan = next(scans_of(drive(n=1)))[1][:, :3].astype(np.float64)
+    ground, plane = split_ground(scan, GroundConfig())
+    assert np.allclose(plane, [0, 0, 1, 1.2], atol=0.02)
+    assert np.mean(ground == (np.abs(scan[:, 2] + 1.2) < 0.15)) > 0.99
+    assert split_ground(scan[~ground], GroundConfig(min_fraction=0.5))[1] is None
+    # odometry that climbs 2 cm and pitches 0.2 degrees per step over flat ground: the
+    # planes (all the same ground, 1.2 m below) bring height and attitude back
+    n = 20
+    truth = np.tile(np.eye(4), (n, 1, 1))
+    truth[:, 0, 3] = np.arange(n) * 0.5
+    drift = truth.copy()
+    for k in range(n):
+        drift[k, :3, :3] = Rotation.from_euler("y", 0.2 * k, degrees=True).as_matrix()
+        drift[k, 2, 3] = 0.02 * k
+    held = hold_to_ground(Trajectory(np.arange(n) * 0.1, drift), [plane] * n, GroundConfig())
+    assert np.abs(held.T_world_cam[:, 2, 3]).max() < 0.01
+    assert np.abs(held.T_world_cam[:, 2, 0]).max() < 0.05 * np.radians(0.2 * n)  # ~level
+    assert np.abs(held.T_world_cam[:, 0, 3] - truth[:, 0, 3]).max() < 0.05
 
 
 @pytest.mark.parametrize("source", ["scans", "bag"])

@@ -3,10 +3,13 @@
 ::
 
     scans (a scans/ folder or a bag's PointCloud2 topic)
-      --KissICP.register_frame--> T_world_lidar per scan (world = the first scan's frame)
-      --transform, voxelize in chunks--> map/map.pcd + map/lidar_poses.tum
+      --ground split off (open3d RANSAC plane, ``ground_planes``)
+      --KissICP.register_frame on the rest--> kiss-icp steps
+      --gtsam graph: steps + ground planes--> T_world_lidar per scan (world = first scan's frame)
+      --all points transformed, voxelized in chunks--> map/map.pcd + map/lidar_poses.tum
 
-Scans are taken as instantaneous (no per-point times are stored, so no deskewing).
+Scans are taken as instantaneous (no per-point times are stored, so no deskewing). Why the
+ground is kept out of kiss-icp: ``ground_planes``; ``ground=None`` registers whole scans.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from ..config import StrictModel
 from ..dataset import DatasetWriter
 from ..geometry import Trajectory, transform_points
 from ..progress import NoProgress, Progress
+from .ground_planes import GroundConfig, hold_to_ground, split_ground
 from .pointcloud import voxelize_chunks
 
 log = logging.getLogger(__name__)
@@ -34,6 +38,7 @@ class LidarOdometryConfig(StrictModel):
     max_range_m: float = Field(100.0, gt=0)
     icp_voxel_m: float | None = Field(None, gt=0, description="kiss-icp voxel; None: max/100")
     map_voxel_m: float = Field(0.1, gt=0, description="voxel size of map/map.pcd")
+    ground: GroundConfig | None = GroundConfig()
 
 
 def kiss_icp(config: LidarOdometryConfig):
@@ -54,18 +59,26 @@ def lidar_odometry(
     """Register ``(t_sec, points [N, >=3])`` scans in order -> ``T_world_lidar`` per scan and
     the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
     odometry = kiss_icp(config)
-    t_sec, poses, clouds = [], [], []
+    t_sec, poses, clouds, planes = [], [], [], []
     for t, points in scans:
         xyz = np.ascontiguousarray(points[:, :3], dtype=np.float64)
         rng = np.linalg.norm(xyz, axis=1)
         xyz = xyz[(rng >= config.min_range_m) & (rng <= config.max_range_m)]
-        odometry.register_frame(xyz, np.zeros(0))
+        ground, plane = (np.zeros(len(xyz), bool), None)
+        if config.ground is not None:
+            ground, plane = split_ground(xyz, config.ground)
+        odometry.register_frame(np.ascontiguousarray(xyz[~ground]), np.zeros(0))
+        planes.append(plane)
         t_sec.append(t)
         poses.append(odometry.last_pose.copy())
         clouds.append(xyz)
         if advance is not None:
             advance(1)
-    return Trajectory(np.asarray(t_sec), np.asarray(poses)), clouds
+    traj = Trajectory(np.asarray(t_sec), np.asarray(poses))
+    if config.ground is not None:
+        traj = hold_to_ground(traj, planes, config.ground)
+        log.info("ground plane in %d of %d scans", sum(p is not None for p in planes), len(traj))
+    return traj, clouds
 
 
 def _world_chunks(traj: Trajectory, clouds: list[np.ndarray]) -> Iterator[np.ndarray]:

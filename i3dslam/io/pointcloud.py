@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 
 MAP_SUFFIXES = (".pcd", ".ply", ".xyz", ".las", ".laz", ".e57")
 DEFAULT_CHUNK_POINTS = 5_000_000
+KEY_BITS = 21  # bits per voxel index in a packed key (``i3dslam.sim.lidar.voxel_keys``)
 
 
 def read_transform(path: Path) -> np.ndarray:
@@ -71,8 +72,13 @@ def _las_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
         with laspy.open(path) as reader:
             if reader.header.point_count == 0:
                 raise DataError(f"{path}: LAS file has no points")
+            scales, offsets = reader.header.scales, reader.header.offsets
             for chunk in reader.chunk_iterator(chunk_points):
-                yield np.stack([chunk.x, chunk.y, chunk.z], axis=1)
+                xyz = np.empty((len(chunk), 3))  # scaled from the stored integers
+                for k, name in enumerate("XYZ"):
+                    np.multiply(chunk[name], scales[k], out=xyz[:, k])
+                    xyz[:, k] += offsets[k]
+                yield xyz
     except (laspy.LaspyException, OSError, ValueError) as exc:
         raise DataError(f"{path}: not a readable LAS/LAZ file ({exc})") from None
 
@@ -101,12 +107,43 @@ def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
         yield points[start : start + chunk_points].astype(np.float64)
 
 
+def _compact(keys: np.ndarray) -> tuple[np.ndarray, int]:
+    """Packed voxel keys ``[N]`` -> the same order as mixed-radix codes over the chunk's own
+    index box (``(x * ny + y) * nz + z`` from its minimum corner) and their bit length."""
+    mask = (1 << KEY_BITS) - 1
+    axes = [(keys >> (2 * KEY_BITS)) & mask, (keys >> KEY_BITS) & mask, keys & mask]
+    code, size = np.zeros(len(keys), np.int64), 1
+    for axis in axes:
+        lo, n = axis.min(), int(axis.max() - axis.min()) + 1
+        code *= n
+        code += axis - lo
+        size *= n
+    return code, (size - 1).bit_length()
+
+
+def _sort_order(keys: np.ndarray) -> np.ndarray:
+    """``np.argsort(keys, kind="stable")`` without argsort: when compact keys and point
+    indices fit one int64 together, ``code << bits | index`` goes through ``np.sort`` (SIMD,
+    ~4x faster than argsort on int64) and the indices come back from the low bits."""
+    n = len(keys)
+    if not n:
+        return np.zeros(0, np.int64)
+    code, code_bits = _compact(keys)
+    index_bits = max(1, (n - 1).bit_length())
+    if code_bits + index_bits > 62:
+        return np.argsort(keys, kind="stable")
+    code <<= index_bits
+    code |= np.arange(n, dtype=np.int64)
+    code.sort()
+    return code & ((1 << index_bits) - 1)
+
+
 def _reduce_voxels(
     keys: np.ndarray, points: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One chunk -> its sorted unique voxel ``keys`` ``[K]``, point ``sums`` ``[K, 3]`` and
     ``counts`` ``[K]``."""
-    order = np.argsort(keys)  # deterministic for equal input, so sums are too
+    order = _sort_order(keys)  # deterministic for equal input, so sums are too
     keys, points = keys[order], points[order]
     starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
     counts = np.diff(np.append(starts, len(keys)))
