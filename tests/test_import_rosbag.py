@@ -241,6 +241,30 @@ def test_bad_bags_give_one_clear_error(tmp_path):
         import_rosbag([tmp_path / "nope.bag"], tmp_path / "out", "/cam/image_raw")
 
 
+@pytest.mark.parametrize(
+    ("ros", "storage", "suffix"), [(1, "sqlite3", ".bag"), (2, "sqlite3", ""), (2, "mcap", "")]
+)
+@pytest.mark.parametrize("kept", [0.3, 0.9])
+def test_truncated_bag_is_one_clear_error(tmp_path, ros, storage, suffix, kept):
+    """A bag cut short (a recording that stopped mid-write, a partial copy) is one line naming
+    it, at open or at the first missing page, and nothing is half-imported."""
+    import shutil
+
+    bag = export_rosbag(_tiny_sequence(tmp_path), tmp_path / f"b{suffix}", ros, storage)
+    cut = tmp_path / f"cut{suffix}"
+    if ros == 1:
+        files = [(bag, cut)]
+    else:
+        shutil.copytree(bag, cut)
+        files = [(f, cut / f.name) for f in bag.iterdir() if f.suffix in (".db3", ".mcap")]
+    for source, target in files:
+        target.write_bytes(source.read_bytes()[: int(source.stat().st_size * kept)])
+    cut_error = rf"cut{suffix}: (not a readable ROS bag|bag is truncated or corrupt) \(.+\)$"
+    with pytest.raises(DataError, match=cut_error):
+        import_rosbag([cut], tmp_path / "out", IMAGE_TOPIC, name="cut")
+    assert not (tmp_path / "out" / "sequences" / "cut").exists()
+
+
 def test_cli_import_export_and_errors(tmp_path):
     native = _tiny_sequence(tmp_path, with_scans=False)
     bag = tmp_path / "s.bag"

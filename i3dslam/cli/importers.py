@@ -113,6 +113,11 @@ def map_import(
     with progress_bar() as bar:
         path = import_map(map_file, out, voxel, transform, poses, progress=RichProgress(bar))
     console.print(f"map written to [bold]{path}[/bold]")
+    if poses is None and not (path.parent / "lidar_poses.tum").is_file():
+        console.print(
+            "no --poses: `map build` renders its keyframes along map/lidar_poses.tum; give the"
+            " survey's trajectory with --poses, or take one from `map from-scans`"
+        )
 
 
 @map_app.command("from-scans")
@@ -123,6 +128,9 @@ def map_from_scans(
     scans: Path = typer.Option(None, help="a scans/ folder (e.g. DATASET/sequences/S/scans)"),
     voxel: float = typer.Option(0.1, min=1e-3, help="voxel size of the stored map (m)"),
     max_range: float = typer.Option(100.0, min=1.0, help="LiDAR points beyond are ignored (m)"),
+    ground: bool = typer.Option(
+        True, "--ground/--no-ground", help="keep each scan's ground plane out of kiss-icp"
+    ),
     out: Path = typer.Option(..., help="dataset folder to write map/ into"),
 ):
     """LiDAR odometry (kiss-icp) over scans -> DATASET/map/map.pcd + map/lidar_poses.tum."""
@@ -142,7 +150,9 @@ def map_from_scans(
 
         folder = ScanFolder.open(scans)
         n, stream = len(folder), folder_scans(folder)
-    config = LidarOdometryConfig(map_voxel_m=voxel, max_range_m=max_range)
+    config = LidarOdometryConfig(
+        map_voxel_m=voxel, max_range_m=max_range, **({} if ground else {"ground": None})
+    )
     with progress_bar() as bar:
         path = run_map(stream, n, out, config, RichProgress(bar))
     console.print(f"map written to [bold]{path}[/bold]")

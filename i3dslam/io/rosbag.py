@@ -67,10 +67,13 @@ def decode(reader, raw: bytes, conn, source: str):
 
 
 def _reader_errors() -> tuple[type[Exception], ...]:
+    """What rosbags' readers raise on a cut or corrupt bag (sqlite3 storage: apsw's errors
+    once the open succeeded but a page is missing)."""
+    import apsw
     from rosbags.rosbag1 import ReaderError as Ros1Error
     from rosbags.rosbag2 import ReaderError as Ros2Error
 
-    return Ros1Error, Ros2Error, EOFError, OSError
+    return Ros1Error, Ros2Error, apsw.Error, EOFError, OSError
 
 
 def _names(bags: list[Path]) -> str:
