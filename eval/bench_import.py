@@ -150,6 +150,7 @@ def bench_map(work: Path, n_points: int) -> dict:
         "cpu_sec": _child_cpu_sec(),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
         "load_avg_1min": load,
+        "load_avg_1min_after": os.getloadavg()[0],
     }
 
 
@@ -160,13 +161,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=300)
     parser.add_argument("--map-points", type=int, default=50_000_000)
     parser.add_argument("--skip-map", action="store_true")
+    parser.add_argument("--skip-rosbag", action="store_true")
     args = parser.parse_args()
     for stale in ("ros1.bag", "ros2", "ds", "map_ds"):
         shutil.rmtree(args.work / stale, ignore_errors=True) if (args.work / stale).is_dir() else (
             args.work / stale
         ).unlink(missing_ok=True)
     args.work.mkdir(parents=True, exist_ok=True)
-    result = {"cpus": os.cpu_count(), "rosbag": bench_rosbag(args.work, args.frames)}
+    result: dict = {"cpus": os.cpu_count()}
+    if not args.skip_rosbag:
+        result["rosbag"] = bench_rosbag(args.work, args.frames)
     if not args.skip_map:
         result["map_import"] = bench_map(args.work, args.map_points)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -138,34 +138,37 @@ def _sort_order(keys: np.ndarray) -> np.ndarray:
     return code & ((1 << index_bits) - 1)
 
 
-def _reduce_voxels(
-    keys: np.ndarray, points: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One chunk -> its sorted unique voxel ``keys`` ``[K]``, point ``sums`` ``[K, 3]`` and
-    ``counts`` ``[K]``."""
+def _reduce_voxels(keys: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One chunk -> its sorted unique voxel ``keys`` ``[K]`` and ``[K, 4]`` float64 rows of
+    point sums (x, y, z) and point count (exact in float64 up to 2**53)."""
     order = _sort_order(keys)  # deterministic for equal input, so sums are too
-    keys, points = keys[order], points[order]
+    keys = keys[order]
+    rows = np.empty((len(keys), 4))
+    rows[:, :3] = points[order]
+    rows[:, 3] = 1.0
     starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
-    counts = np.diff(np.append(starts, len(keys)))
-    return keys[starts], np.add.reduceat(points, starts, axis=0), counts
+    return keys[starts], np.add.reduceat(rows, starts, axis=0)
 
 
 def _merge_sorted(grid, chunk):
-    """Merge a reduced chunk into the running sorted grid ``(keys, sums, counts)``: voxels
-    seen before get the chunk's sums added, new ones are inserted in key order."""
-    keys, sums, counts = grid
-    chunk_keys, chunk_sums, chunk_counts = chunk
+    """Merge a reduced chunk into the running sorted grid ``(keys, rows)``: voxels seen
+    before get the chunk's rows added, new ones are placed in key order (one pass that
+    writes both into a new array, instead of ``np.insert``)."""
+    keys, rows = grid
+    chunk_keys, chunk_rows = chunk
     pos = np.searchsorted(keys, chunk_keys)
     seen = pos < len(keys)
     seen[seen] = keys[pos[seen]] == chunk_keys[seen]
-    sums[pos[seen]] += chunk_sums[seen]  # positions are unique: no lost updates
-    counts[pos[seen]] += chunk_counts[seen]
-    new, at = ~seen, pos[~seen]
-    return (
-        np.insert(keys, at, chunk_keys[new]),
-        np.insert(sums, at, chunk_sums[new], axis=0),
-        np.insert(counts, at, chunk_counts[new]),
-    )
+    rows[pos[seen]] += chunk_rows[seen]  # positions are unique: no lost updates
+    new = ~seen
+    dest = pos[new] + np.arange(np.count_nonzero(new))  # where the new voxels land
+    old = np.ones(len(keys) + len(dest), bool)
+    old[dest] = False
+    merged_keys = np.empty(len(old), np.int64)
+    merged_keys[dest], merged_keys[old] = chunk_keys[new], keys
+    merged_rows = np.empty((len(old), 4))
+    merged_rows[dest], merged_rows[old] = chunk_rows[new], rows
+    return merged_keys, merged_rows
 
 
 def voxelize_chunks(
@@ -178,10 +181,12 @@ def voxelize_chunks(
     """Voxel centroids ``[M, 3]`` float32 of all chunks (in voxel order: x, then y, then z
     voxel index), and the number of finite input points. Each chunk is reduced to its voxels
     and merged into the running sorted sums as it comes (memory: the voxels plus a chunk)."""
-    grid = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64))
+    grid = (np.zeros(0, np.int64), np.zeros((0, 4)))
     n_points = 0
     for chunk in chunks:
-        chunk = chunk[np.isfinite(chunk).all(axis=1)]
+        finite = np.isfinite(chunk).all(axis=1)
+        if not finite.all():
+            chunk = chunk[finite]
         if T_world_map is not None:
             chunk = transform_points(T_world_map, chunk)
         try:
@@ -197,8 +202,8 @@ def voxelize_chunks(
             advance(len(chunk))
     if not n_points:
         raise DataError(f"{source}: no finite points")
-    _, sums, counts = grid
-    return (sums / counts[:, None]).astype(np.float32), n_points
+    rows = grid[1]
+    return (rows[:, :3] / rows[:, 3:]).astype(np.float32), n_points
 
 
 def import_map(
