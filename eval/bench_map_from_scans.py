@@ -101,6 +101,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--spacing", type=float, default=None, help="scan spacing (m)")
     parser.add_argument("--no-ground", action="store_true", help="kiss-icp on whole scans")
+    parser.add_argument("--icp-voxel", type=float, default=None, help="kiss-icp voxel (m)")
     parser.add_argument("--work", type=Path, required=True, help="scratch folder (scans, map)")
     parser.add_argument("--out", type=Path, required=True, help="folder of the result JSON")
     args = parser.parse_args()
@@ -113,6 +114,7 @@ def main() -> None:
     odometry = LidarOdometryConfig(
         map_voxel_m=config.lidar.voxel_size_m,
         max_range_m=config.lidar.max_range_m,
+        icp_voxel_m=args.icp_voxel,
         **({"ground": None} if args.no_ground else {}),
     )
     load, start = os.getloadavg()[0], time.perf_counter()
@@ -124,13 +126,14 @@ def main() -> None:
         "scans": len(folder),
         "route_m": truth.path_length_m(),
         "ground_planes": not args.no_ground,
+        "icp_voxel_m": args.icp_voxel,
         "scan_sec": scan_sec,
         "from_scans_sec": time.perf_counter() - start,
         "load_avg_1min": load,
         **score(truth, args.work / "ds", map_points),
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    name = f"from_scans_{args.world}_{args.preset.stem}.json"
+    name = f"from_scans_{args.world}_{args.preset.stem}_{args.spacing}_{args.icp_voxel}.json"
     (args.out / name).write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 
