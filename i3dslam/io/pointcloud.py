@@ -29,6 +29,7 @@ log = logging.getLogger(__name__)
 
 MAP_SUFFIXES = (".pcd", ".ply", ".xyz", ".las", ".laz", ".e57")
 DEFAULT_CHUNK_POINTS = 5_000_000
+KEY_BITS = 21  # bits per voxel index in a packed key (``i3dslam.sim.lidar.voxel_keys``)
 
 
 def read_transform(path: Path) -> np.ndarray:
@@ -71,8 +72,13 @@ def _las_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
         with laspy.open(path) as reader:
             if reader.header.point_count == 0:
                 raise DataError(f"{path}: LAS file has no points")
+            scales, offsets = reader.header.scales, reader.header.offsets
             for chunk in reader.chunk_iterator(chunk_points):
-                yield np.stack([chunk.x, chunk.y, chunk.z], axis=1)
+                xyz = np.empty((len(chunk), 3))  # scaled from the stored integers
+                for k, name in enumerate("XYZ"):
+                    np.multiply(chunk[name], scales[k], out=xyz[:, k])
+                    xyz[:, k] += offsets[k]
+                yield xyz
     except (laspy.LaspyException, OSError, ValueError) as exc:
         raise DataError(f"{path}: not a readable LAS/LAZ file ({exc})") from None
 
@@ -101,34 +107,68 @@ def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
         yield points[start : start + chunk_points].astype(np.float64)
 
 
-def _reduce_voxels(
-    keys: np.ndarray, points: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One chunk -> its sorted unique voxel ``keys`` ``[K]``, point ``sums`` ``[K, 3]`` and
-    ``counts`` ``[K]``."""
-    order = np.argsort(keys)  # deterministic for equal input, so sums are too
-    keys, points = keys[order], points[order]
+def _compact(keys: np.ndarray) -> tuple[np.ndarray, int]:
+    """Packed voxel keys ``[N]`` -> the same order as mixed-radix codes over the chunk's own
+    index box (``(x * ny + y) * nz + z`` from its minimum corner) and their bit length."""
+    mask = (1 << KEY_BITS) - 1
+    axes = [(keys >> (2 * KEY_BITS)) & mask, (keys >> KEY_BITS) & mask, keys & mask]
+    code, size = np.zeros(len(keys), np.int64), 1
+    for axis in axes:
+        lo, n = axis.min(), int(axis.max() - axis.min()) + 1
+        code *= n
+        code += axis - lo
+        size *= n
+    return code, (size - 1).bit_length()
+
+
+def _sort_order(keys: np.ndarray) -> np.ndarray:
+    """``np.argsort(keys, kind="stable")`` without argsort: when compact keys and point
+    indices fit one int64 together, ``code << bits | index`` goes through ``np.sort`` (SIMD,
+    ~4x faster than argsort on int64) and the indices come back from the low bits."""
+    n = len(keys)
+    if not n:
+        return np.zeros(0, np.int64)
+    code, code_bits = _compact(keys)
+    index_bits = max(1, (n - 1).bit_length())
+    if code_bits + index_bits > 62:
+        return np.argsort(keys, kind="stable")
+    code <<= index_bits
+    code |= np.arange(n, dtype=np.int64)
+    code.sort()
+    return code & ((1 << index_bits) - 1)
+
+
+def _reduce_voxels(keys: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One chunk -> its sorted unique voxel ``keys`` ``[K]`` and ``[K, 4]`` float64 rows of
+    point sums (x, y, z) and point count (exact in float64 up to 2**53)."""
+    order = _sort_order(keys)  # deterministic for equal input, so sums are too
+    keys = keys[order]
+    rows = np.empty((len(keys), 4))
+    rows[:, :3] = points[order]
+    rows[:, 3] = 1.0
     starts = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
-    counts = np.diff(np.append(starts, len(keys)))
-    return keys[starts], np.add.reduceat(points, starts, axis=0), counts
+    return keys[starts], np.add.reduceat(rows, starts, axis=0)
 
 
 def _merge_sorted(grid, chunk):
-    """Merge a reduced chunk into the running sorted grid ``(keys, sums, counts)``: voxels
-    seen before get the chunk's sums added, new ones are inserted in key order."""
-    keys, sums, counts = grid
-    chunk_keys, chunk_sums, chunk_counts = chunk
+    """Merge a reduced chunk into the running sorted grid ``(keys, rows)``: voxels seen
+    before get the chunk's rows added, new ones are placed in key order (one pass that
+    writes both into a new array, instead of ``np.insert``)."""
+    keys, rows = grid
+    chunk_keys, chunk_rows = chunk
     pos = np.searchsorted(keys, chunk_keys)
     seen = pos < len(keys)
     seen[seen] = keys[pos[seen]] == chunk_keys[seen]
-    sums[pos[seen]] += chunk_sums[seen]  # positions are unique: no lost updates
-    counts[pos[seen]] += chunk_counts[seen]
-    new, at = ~seen, pos[~seen]
-    return (
-        np.insert(keys, at, chunk_keys[new]),
-        np.insert(sums, at, chunk_sums[new], axis=0),
-        np.insert(counts, at, chunk_counts[new]),
-    )
+    rows[pos[seen]] += chunk_rows[seen]  # positions are unique: no lost updates
+    new = ~seen
+    dest = pos[new] + np.arange(np.count_nonzero(new))  # where the new voxels land
+    old = np.ones(len(keys) + len(dest), bool)
+    old[dest] = False
+    merged_keys = np.empty(len(old), np.int64)
+    merged_keys[dest], merged_keys[old] = chunk_keys[new], keys
+    merged_rows = np.empty((len(old), 4))
+    merged_rows[dest], merged_rows[old] = chunk_rows[new], rows
+    return merged_keys, merged_rows
 
 
 def voxelize_chunks(
@@ -141,10 +181,12 @@ def voxelize_chunks(
     """Voxel centroids ``[M, 3]`` float32 of all chunks (in voxel order: x, then y, then z
     voxel index), and the number of finite input points. Each chunk is reduced to its voxels
     and merged into the running sorted sums as it comes (memory: the voxels plus a chunk)."""
-    grid = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64))
+    grid = (np.zeros(0, np.int64), np.zeros((0, 4)))
     n_points = 0
     for chunk in chunks:
-        chunk = chunk[np.isfinite(chunk).all(axis=1)]
+        finite = np.isfinite(chunk).all(axis=1)
+        if not finite.all():
+            chunk = chunk[finite]
         if T_world_map is not None:
             chunk = transform_points(T_world_map, chunk)
         try:
@@ -160,8 +202,8 @@ def voxelize_chunks(
             advance(len(chunk))
     if not n_points:
         raise DataError(f"{source}: no finite points")
-    _, sums, counts = grid
-    return (sums / counts[:, None]).astype(np.float32), n_points
+    rows = grid[1]
+    return (rows[:, :3] / rows[:, 3:]).astype(np.float32), n_points
 
 
 def import_map(
