@@ -1,4 +1,4 @@
-"""``SegmentAligner``: when a segment aligns to the map and when it relocalizes (no graph)."""
+"""``SegmentAligner``: when a segment aligns to the map and when it re-aligns (no graph)."""
 
 from __future__ import annotations
 
@@ -51,39 +51,49 @@ def test_buffer_keeps_the_latest_alignment_window():
     assert aligner.stats.n_priors_unused == 15
 
 
-def _wrongly_aligned(accepted_kf_ids: list[int]):
-    """80 keyframes, aligned (as far as the aligner knows), whose gated-out priors (every
-    2nd keyframe, at the true positions) are its challengers."""
+def _aligned_with_history(burst_share: float = 0.0, first: int = 0):
+    """80 keyframes, aligned (as far as the aligner knows), whose history holds a prior on
+    every 2nd keyframe at the true position, ``burst_share`` of them from the ``first``-th
+    on shifted 50 m together (a consistent burst)."""
     aligner, gt, vo = _aligner(80)
     segment = aligner.segments[0]
     segment.aligned = True
+    for kf in aligner.keyframes.values():
+        kf.in_graph = True
     priors = noisy_priors(gt, every=2)
-    segment.challengers = [
+    n_burst = int(burst_share * len(priors.t_sec))
+    priors.position_world_m[first : first + n_burst, :2] += [50.0, 0.0]
+    segment.history = [
         (int(t), p, float(s))
         for t, p, s in zip(priors.t_sec, priors.position_world_m, priors.sigma_m)
     ]
-    segment.accepted_kf_ids = accepted_kf_ids
     return aligner, gt, vo
 
 
-def test_challengers_that_agree_far_away_cut_the_segment():
-    aligner, gt, vo = _wrongly_aligned([70, 72])
-    assert aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids] + [40.0, 0, 0])
-    assert aligner.stats.n_relocalizations == 1 and aligner.segments[0].challengers == []
-    new = aligner.segments[1]
-    assert new.vo_segment_id == 0 and new.pending_alignment is not None
-    kf, prev = aligner.add_keyframe(80, 80.0, 0, None, np.eye(4), lambda T: np.eye(6))
-    assert kf.segment_id == 1 and prev is None  # the next keyframe starts the new part
-    np.testing.assert_allclose(kf.T_vo_cam, vo.T_world_cam[79])  # same VO chain
+def test_a_rejected_majority_re_aligns_the_whole_segment():
+    aligner, gt, _ = _aligned_with_history(burst_share=0.3)  # estimate follows the burst
+    alignment = aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids] + [50.0, 0, 0])
+    assert alignment is not None and aligner.stats.n_relocalizations == 1
+    assert alignment.scale == pytest.approx(1.0 / VO_SCALE, rel=0.1)
+    poses, priors = aligner.realignment(0, alignment)
+    assert sorted(poses) == list(range(80)) and len(aligner.segments) == 1  # no cut
+    err_m = np.array([np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in poses])
+    assert err_m[24:].max() < 3.0 and err_m.max() < 8.0  # the burst's part: VO extrapolated
+    assert len(priors) == 28 and all(k >= 24 for k, _, _ in priors)  # the burst is left out
 
 
-@pytest.mark.parametrize(("offset_m", "accepted"), [(2.0, []), (40.0, list(range(80)))])
-def test_challengers_near_the_estimate_or_outvoted_do_not_cut(offset_m, accepted):
-    aligner, gt, _ = _wrongly_aligned(accepted)
-    assert not aligner.try_relocalize(
-        0, lambda kf_ids: gt.positions_xyz[kf_ids] + [offset_m, 0.0, 0.0]
-    )
-    assert aligner.stats.n_relocalizations == 0 and len(aligner.segments) == 1
+@pytest.mark.parametrize("first", [0, 14])
+def test_a_consistent_burst_loses_against_the_history(first):
+    """30 % of the priors, at the start or in the middle, agree on a pose 50 m away: the
+    70 % that agree with the estimate outvote them."""
+    aligner, gt, _ = _aligned_with_history(burst_share=0.3, first=first)
+    assert aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids]) is None
+    assert aligner.stats.n_relocalizations == 0
+
+
+def test_a_rejected_consensus_near_the_estimate_does_not_re_align():
+    aligner, gt, _ = _aligned_with_history()
+    assert aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids] + [6.0, 0, 0]) is None
 
 
 def test_keyframe_input_errors_and_time_lookup():

@@ -30,14 +30,19 @@ def route(n: int = 300, seed: int = 0) -> Trajectory:
     return Trajectory(np.arange(n, dtype=float), np.stack(T))
 
 
-def drifting_vo(gt: Trajectory, seed: int = 1, T_vo_start: np.ndarray | None = None) -> Trajectory:
-    """Monocular-like odometry of ``gt``: scale 0.37, 0.17 deg/keyframe yaw drift, noise; in
-    a frame whose origin is ``T_vo_start`` (identity: the first camera)."""
+def drifting_vo(
+    gt: Trajectory,
+    seed: int = 1,
+    T_vo_start: np.ndarray | None = None,
+    yaw_drift_rad: float = 0.003,
+) -> Trajectory:
+    """Monocular-like odometry of ``gt``: scale 0.37, ``yaw_drift_rad`` per keyframe (0.17
+    deg), noise; in a frame whose origin is ``T_vo_start`` (identity: the first camera)."""
     rng = np.random.default_rng(seed)
     T = [np.eye(4) if T_vo_start is None else T_vo_start]
     for i in range(1, len(gt)):
         d = invert_pose(gt.T_world_cam[i - 1]) @ gt.T_world_cam[i]
-        rotvec = np.array([0.0, -0.003, 0.0]) + rng.normal(0.0, 0.003, 3)  # -y_cam = up
+        rotvec = np.array([0.0, -yaw_drift_rad, 0.0]) + rng.normal(0.0, 0.003, 3)  # -y_cam = up
         R = d[:3, :3] @ Rotation.from_rotvec(rotvec).as_matrix()
         T.append(T[-1] @ make_pose(R, VO_SCALE * (d[:3, 3] + rng.normal(0.0, 0.01, 3))))
     return Trajectory(gt.t_sec, np.stack(T))

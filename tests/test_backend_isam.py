@@ -5,11 +5,11 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-from test_backend_fuse import VO_SCALE, drifting_vo, noisy_priors, route
+from test_backend_fuse import VO_SCALE, ape_rmse_m, drifting_vo, noisy_priors, route
 
-from i3dslam.backend import BackendConfig, get_backend
+from i3dslam.backend import BackendConfig, fuse, get_backend
 from i3dslam.backend.isam import FusionBackend
-from i3dslam.geometry import invert_pose
+from i3dslam.geometry import Trajectory, invert_pose
 
 
 def _feed(backend: FusionBackend, vo, priors, start: int, stop: int) -> None:
@@ -64,30 +64,71 @@ def test_wrong_alignment_is_left_when_rejected_priors_agree(relocalize):
     """The first 60 keyframes' priors are all 40 m off (a consistent wrong lock, e.g. a
     repeated facade); from then on 3 in 4 are right, but the gate rejects them, and every
     4th still confirms the wrong estimate (what a gated retrieval around it returns)."""
-    gt, n_wrong = route(240), 60
+    gt, n_wrong = route(300), 60
     vo, priors = drifting_vo(gt), noisy_priors(gt)
     wrong = (priors.t_sec < n_wrong) | (np.arange(len(priors.t_sec)) % 4 == 0)
     priors.position_world_m[wrong] += [40.0, 0.0, 0.0]
     backend = get_backend(BackendConfig(relocalize=relocalize))
-    _feed(backend, vo, priors, 0, 240)
-    err_m = np.linalg.norm(backend.pose(239)[:3, 3] - gt.positions_xyz[239])
+    _feed(backend, vo, priors, 0, 300)
+    err_m = np.linalg.norm(backend.pose(299)[:3, 3] - gt.positions_xyz[299])
     if not relocalize:  # the failure mode this guards against
         assert err_m > 20.0 and backend.stats.n_relocalizations == 0
         return
-    assert backend.stats.n_relocalizations == 1
-    assert err_m < 3.0
-    # right after a cut, the new segment's first keyframe is predicted before it is solved
-    cut = next(k for k in range(n_wrong, 240) if not backend.same_alignment(k - 1, k))
-    replay = get_backend(BackendConfig(relocalize=relocalize))
-    _feed(replay, vo, priors, 0, cut)
-    T_prev_cur = invert_pose(vo.T_world_cam[cut - 1]) @ vo.T_world_cam[cut]
-    replay.add_keyframe(cut, float(vo.t_sec[cut]), 0, T_prev_cur=T_prev_cur)
-    prediction = replay.predicted_position(cut)
-    assert np.linalg.norm(prediction.position_world_m - gt.positions_xyz[cut]) < 5.0
-    assert np.all(np.isfinite(prediction.cov_world_m2))
+    assert backend.stats.n_relocalizations == 1 and err_m < 3.0
+    assert backend.same_alignment(0, 299)  # the whole VO segment is re-aligned, not cut
+    poses = backend.estimate()
+    err_m = [np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in range(n_wrong, 300)]
+    assert max(err_m) < 5.0  # the part of the wrong lock too
     assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.1)
-    assert not backend.same_alignment(n_wrong - 1, 239) and backend.same_alignment(200, 239)
-    assert backend.alignment_scale_of(239) == pytest.approx(1.0 / VO_SCALE, rel=0.1)
+    assert backend.alignment_scale_of(299) == pytest.approx(1.0 / VO_SCALE, rel=0.1)
+
+
+def _ape_with_burst(where: str | None, gt, vo) -> tuple[float, int]:
+    """Fused APE (m) and relocalizations with 30 % of the priors shifted 50 m in one block."""
+    priors = noisy_priors(gt)
+    m = len(priors.t_sec)
+    if where is not None:
+        first = 0 if where == "start" else int(0.35 * m)
+        priors.position_world_m[first : first + int(0.3 * m), :2] += [50.0, 0.0]
+    result = fuse(vo, priors, BackendConfig())
+    return ape_rmse_m(gt, result.trajectory), result.stats.n_relocalizations
+
+
+def test_a_consistent_burst_at_the_start_or_in_the_middle_does_no_harm():
+    """Odometry continuous: a burst of priors that agree with each other 50 m away loses
+    against the 70 % that agree with the odometry, also when it made the first alignment."""
+    gt = route(300)
+    vo = drifting_vo(gt, yaw_drift_rad=0.0005)  # extrapolating over the burst stays good
+    clean_m, _ = _ape_with_burst(None, gt, vo)
+    start_m, n_start = _ape_with_burst("start", gt, vo)
+    middle_m, n_middle = _ape_with_burst("middle", gt, vo)
+    assert clean_m < 1.0
+    assert start_m <= 2.0 * clean_m and n_start == 1  # the first alignment is undone
+    assert middle_m <= 2.0 * clean_m and n_middle == 0
+
+
+def test_loss_of_tracking_starts_a_new_segment():
+    """A second VO segment, in its own frame and scale, aligns on its own; the first keeps
+    its alignment."""
+    gt = route(200)
+    vo_a = drifting_vo(Trajectory(gt.t_sec[:100], gt.T_world_cam[:100]))
+    vo_b = drifting_vo(Trajectory(gt.t_sec[100:], gt.T_world_cam[100:]), seed=4)
+    T_vo_cam = np.concatenate([vo_a.T_world_cam, vo_b.T_world_cam])
+    T_vo_cam[100:, :3, 3] *= 3.0  # another scale
+    priors = noisy_priors(gt)
+    by_kf = {
+        int(t): (p, s) for t, p, s in zip(priors.t_sec, priors.position_world_m, priors.sigma_m)
+    }
+    backend = get_backend(BackendConfig())
+    for i in range(200):
+        backend.add_keyframe(i, float(gt.t_sec[i]), int(i >= 100), T_vo_cam=T_vo_cam[i])
+        if i in by_kf:
+            backend.add_prior(i, *by_kf[i])
+        backend.update()
+    assert not backend.same_alignment(99, 100) and backend.same_alignment(100, 199)
+    assert backend.stats.n_relocalizations == 0
+    for k in (90, 199):
+        assert np.linalg.norm(backend.pose(k)[:3, 3] - gt.positions_xyz[k]) < 3.0
 
 
 def test_recovers_from_failed_update(monkeypatch):

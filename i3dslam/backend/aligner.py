@@ -10,11 +10,21 @@ then holds the graph.
   to the priors must find a non-degenerate consensus (``ransac_umeyama``). With
   ``up_axis_cam`` (the camera carried roughly level) the fit is gravity-aware: yaw,
   translation and scale only.
-* **Relocalization**: priors that an aligned segment gates out are kept as *challengers*;
-  when RANSAC finds a consensus among them that moves their keyframes at least
-  ``relocalize_min_offset_m`` from the current estimate and outnumbers the priors accepted
-  over the same keyframes ``relocalize_support_ratio`` : 1, the segment is cut: its VO
-  segment's next keyframe opens a new back-end segment that starts at that alignment.
+* **Relocalization** (``try_relocalize``): within one VO segment the odometry is continuous,
+  so the alignment belongs to the whole segment. Its ``history`` -- every prior since it was
+  aligned, at most ``relocalize_max_priors`` of them evenly subsampled -- splits into priors
+  that agree with the current estimate (within the RANSAC threshold) and those it rejects.
+  RANSAC over the rejected ones proposes a challenger; it wins only when it moves its
+  keyframes at least ``relocalize_min_offset_m`` and the priors of the history that back it
+  outnumber the agreeing ones ``relocalize_support_ratio`` : 1. A consistent burst of wrong
+  priors thus loses against the longer history that agrees with the odometry, wherever it
+  sits, and a first alignment made from a burst is undone once the consistent majority
+  outnumbers it.
+  Both consensuses follow the VO's drift: the current one is the smoother's estimate, the
+  challenger's grows from its RANSAC core along the segment (``consensus.py``).
+* **Re-alignment** (``realignment``): the winner re-places every keyframe of the segment
+  (not a cut: the segment stays one) and the priors of its consensus become the segment's
+  prior factors. A new segment starts only where the VO lost tracking.
 """
 
 from __future__ import annotations
@@ -29,6 +39,7 @@ import numpy as np
 from ..geometry import invert_pose
 from .alignment import Sim3Alignment, ransac_umeyama
 from .config import BackendConfig
+from .consensus import grow_consensus, local_offsets
 from .state import BackendStats, KeyframeRecord, SegmentRecord
 
 logger = logging.getLogger(__name__)
@@ -195,38 +206,97 @@ class SegmentAligner:
 
     def try_relocalize(
         self, segment_id: int, centers_now_m: Callable[[list[int]], np.ndarray]
-    ) -> bool:
-        """Cut the segment when its gated-out priors agree on another alignment (see the
-        module docstring); ``centers_now_m(kf_ids)`` ``[K, 3]``: the current estimates."""
+    ) -> Sim3Alignment | None:
+        """The alignment that should replace the segment's, or None (see the module
+        docstring); ``centers_now_m(kf_ids)`` ``[K, 3]``: the current estimates (m)."""
         cfg = self.config
-        segment = self.segments[segment_id]
-        segment.challengers = segment.challengers[-cfg.alignment_window :]
-        if len(segment.challengers) < cfg.min_priors_for_alignment:
-            return False
-        alignment = self.align(segment.challengers)
+        history = _evenly(self.segments[segment_id].history, cfg.relocalize_max_priors)
+        kf_ids = [p[0] for p in history]
+        p_world = np.stack([p[1] for p in history])
+        limit_m = cfg.ransac_inlier_threshold_m + np.array([p[2] for p in history])
+        agrees = np.linalg.norm(p_world - centers_now_m(kf_ids), axis=1) < limit_m
+        rejected = [p for p, ok in zip(history, agrees) if not ok]
+        if len(rejected) < cfg.min_priors_for_alignment:
+            return None
+        alignment = self.align(rejected)
         if alignment is None:
-            return False
-        inliers = [k for (k, _, _), ok in zip(segment.challengers, alignment.inlier_mask) if ok]
+            return None
+        inliers = [k for (k, _, _), ok in zip(rejected, alignment.inlier_mask) if ok]
         p_vo = np.stack([self.keyframes[k].T_vo_cam[:3, 3] for k in inliers])
         offset_m = float(
             np.median(np.linalg.norm(alignment.apply(p_vo) - centers_now_m(inliers), axis=1))
         )
-        support = sum(1 for k in segment.accepted_kf_ids if k >= min(inliers))
-        segment.accepted_kf_ids = [k for k in segment.accepted_kf_ids if k >= min(inliers)]
         if offset_m < cfg.relocalize_min_offset_m:
-            return False
-        if alignment.n_inliers < cfg.relocalize_support_ratio * support:
-            return False
+            return None
+        support, support_new = int(agrees.sum()), int(self._consensus(alignment, history)[0].sum())
+        if support_new < cfg.relocalize_support_ratio * support:
+            return None
         logger.warning(
-            "relocalizing VO segment %d: %d rejected priors agree on a pose %.1f m from the "
-            "estimate (%d priors accepted meanwhile)",
-            segment.vo_segment_id,
-            alignment.n_inliers,
+            "re-aligning VO segment %d: %d priors agree on a pose %.1f m from the estimate, "
+            "against %d that agree with it",
+            self.segments[segment_id].vo_segment_id,
+            support_new,
             offset_m,
             support,
         )
         self.stats.n_relocalizations += 1
-        segment.challengers = []
-        new_id = self.new_segment(segment.vo_segment_id)
-        self.segments[new_id].pending_alignment = alignment
-        return True
+        return alignment
+
+    def realignment(
+        self, segment_id: int, alignment: Sim3Alignment
+    ) -> tuple[dict[int, np.ndarray], list[Prior]]:
+        """The segment re-placed by ``alignment``: ``T_world_cam`` ``[4, 4]`` of each of its
+        keyframes in the graph (the rigid alignment plus the local drift correction of
+        ``consensus.local_offsets``), and the priors of its history that agree with it."""
+        segment = self.segments[segment_id]
+        kf_ids = [k for k in segment.kf_ids if self.keyframes[k].in_graph]
+        agrees, residual_m = self._consensus(alignment, segment.history)
+        member_kf_ids = np.array([p[0] for p in segment.history])[agrees]
+        order = np.argsort(member_kf_ids, kind="stable")
+        offsets_m = local_offsets(
+            np.array(kf_ids),
+            member_kf_ids[order],
+            residual_m[agrees][order],
+            self.config.relocalize_drift_window,
+        )
+        poses = {}
+        for kf_id, offset_m in zip(kf_ids, offsets_m):
+            poses[kf_id] = aligned_pose(alignment, self.keyframes[kf_id].T_vo_cam)
+            poses[kf_id][:3, 3] += offset_m
+        return poses, [p for p, ok in zip(segment.history, agrees) if ok]
+
+    def _consensus(
+        self, alignment: Sim3Alignment, priors: list[Prior]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``[len(priors)]`` bool: the priors that back ``alignment`` along the drifting VO
+        (``consensus.grow_consensus``), and their residuals ``[len(priors), 3]`` (m)."""
+        cfg = self.config
+        kf_ids = np.array([p[0] for p in priors])
+        p_vo = np.stack([self.keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
+        residual_m = np.stack([p[1] for p in priors]) - alignment.apply(p_vo)
+        limit_m = cfg.ransac_inlier_threshold_m + np.array([p[2] for p in priors])
+        order = np.argsort(kf_ids, kind="stable")  # keyframe ids follow the VO
+        agrees = np.zeros(len(priors), dtype=bool)
+        agrees[order] = grow_consensus(
+            kf_ids[order],
+            residual_m[order],
+            limit_m[order],
+            np.linalg.norm(residual_m[order], axis=1) < limit_m[order],
+            cfg.relocalize_drift_window,
+        )
+        return agrees, residual_m
+
+
+def aligned_pose(alignment: Sim3Alignment, T_vo_cam: np.ndarray) -> np.ndarray:
+    """``T_world_cam`` ``[4, 4]`` (metric) of a VO pose ``[4, 4]`` placed by ``alignment``."""
+    T_world_cam = np.eye(4)
+    T_world_cam[:3, :3] = alignment.R_world_vo @ T_vo_cam[:3, :3]
+    T_world_cam[:3, 3] = alignment.apply(T_vo_cam[:3, 3][None])[0]
+    return T_world_cam
+
+
+def _evenly(items: list, at_most: int) -> list:
+    """At most ``at_most`` of ``items``, evenly spread, first and last included."""
+    if len(items) <= at_most:
+        return items
+    return [items[i] for i in np.linspace(0, len(items) - 1, at_most).round().astype(int)]

@@ -67,13 +67,27 @@ class BackendConfig(StrictModel):
         "sigma / (RMS spread of the inlier priors x sqrt(distinct places))",
     )
     relocalize: bool = Field(
-        True, description="cut a segment whose gated-out priors agree on another alignment"
+        True,
+        description="re-align a whole VO segment when the priors its estimate rejects agree "
+        "on another alignment with a larger consensus",
     )
     relocalize_min_offset_m: float = Field(
         10.0, gt=0, description="... that moves their keyframes at least this far"
     )
     relocalize_support_ratio: float = Field(
-        2.0, gt=0, description="... with this many times the priors accepted meanwhile"
+        1.25,
+        gt=0,
+        description="... and is backed by this many times the segment's priors that agree "
+        "with its current estimate",
+    )
+    relocalize_max_priors: int = Field(
+        300, ge=10, description="the segment's priors weighed, evenly subsampled (bounds cost)"
+    )
+    relocalize_drift_window: int = Field(
+        10,
+        ge=1,
+        description="a challenger's consensus follows the VO's drift: the mean residual of "
+        "this many neighbouring priors",
     )
     match_tolerance_sec: float = Field(0.05, ge=0, description="prior-to-odometry time match")
 

@@ -4,7 +4,9 @@
 
 * ``SegmentAligner`` (``aligner.py``, numpy): keyframes in their VO frames, segments, when a
   segment is aligned to the map (RANSAC-Umeyama over its buffered priors, gravity-aware with
-  ``up_axis_cam``) and when a wrong alignment is left (relocalization).
+  ``up_axis_cam``) and when a wrong alignment is left (relocalization: the whole VO segment
+  is re-aligned, ``Sim3Smoother.reseat``, when the priors it rejects outnumber those that
+  agree with it).
 * ``Sim3Smoother`` (``smoother.py``, gtsam): the Sim(3) graph of ``S_world_cam`` per keyframe
   -- VO steps with a log-scale random walk (``scale_drift_sigma``; ``metric_scale_sigma`` for
   metric odometry), a weak anchor per aligned segment, robust position priors, tilt factors
@@ -14,7 +16,8 @@ The back end's own policy sits here: a segment enters the graph from its first i
 prior on (earlier keyframes, and all keyframes of unaligned segments, are not localized);
 each prior on an aligned segment is gated by its Mahalanobis distance to the current
 estimate (``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma
-and ``gate_inflation_m``); the priors it rejects are the relocalization's challengers.
+and ``gate_inflation_m``); accepted or rejected, each joins its segment's history, the
+evidence a relocalization weighs.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
 not used.
@@ -26,7 +29,7 @@ import numpy as np
 
 from ..geometry import Trajectory
 from . import factors as F
-from .aligner import AlignmentDecision, SegmentAligner
+from .aligner import AlignmentDecision, SegmentAligner, aligned_pose
 from .config import BackendConfig
 from .smoother import Sim3Smoother
 from .state import BackendStats, KeyframeRecord, PositionPrediction, SegmentRecord
@@ -70,12 +73,8 @@ class FusionBackend:
             cov_prev_cur,
         )
         self._smoother.track(kf_id)
-        segment = self._aligner.segments[kf.segment_id]
-        if segment.aligned:
+        if self._aligner.segments[kf.segment_id].aligned:
             self._add_odometry(prev, kf)
-        elif segment.pending_alignment is not None:  # the first keyframe after a relocalization
-            self._insert_aligned(segment, segment.pending_alignment, start=0)
-            segment.pending_alignment = None
 
     def add_prior(self, kf_id: int, position_world_m: np.ndarray, sigma_m: float) -> None:
         """A map-frame position prior (m) on keyframe ``kf_id``; gated and used at ``update``."""
@@ -100,48 +99,60 @@ class FusionBackend:
             for prior in self._pending_priors:
                 kf_id, p_world, sigma_m = prior
                 kf = self._aligner.keyframes[kf_id]
-                usable = kf.in_graph and not self._smoother.is_frozen(kf_id)
-                if usable and self._passes_gate(kf_id, p_world, sigma_m):
-                    self._add_prior(kf, p_world, sigma_m)
-                elif usable:
+                if not kf.in_graph or self._smoother.is_frozen(kf_id):
+                    self.stats.n_priors_unused += 1  # before the segment's start, or marginalized
+                    continue
+                self._aligner.segments[kf.segment_id].history.append(prior)
+                if self._passes_gate(kf_id, p_world, sigma_m):
+                    self._smoother.add_position_prior(kf_id, p_world, sigma_m)
+                else:
                     self.stats.n_priors_gated_out += 1
-                    self._aligner.segments[kf.segment_id].challengers.append(prior)
                     challenged.add(kf.segment_id)
-                else:  # before the segment's first inlier prior, or already marginalized
-                    self.stats.n_priors_unused += 1
             self._pending_priors = []
             if self._smoother.has_new_factors:
                 self._smoother.solve()
             if self.config.relocalize:
                 for segment_id in challenged:
-                    self._aligner.try_relocalize(segment_id, self._centers_now_m)
+                    alignment = self._aligner.try_relocalize(segment_id, self._centers_now_m)
+                    if alignment is not None:
+                        self._realign(segment_id, alignment)
         newest = {s.kf_ids[-1] for s in self._aligner.segments.values() if s.kf_ids}
         self._smoother.marginalize_old(keep=newest)
 
     def _enter_graph(self, segment: SegmentRecord, decision: AlignmentDecision) -> None:
         """Insert an aligned segment and its buffered priors (the inliers become factors)."""
         self._insert_aligned(segment, decision.alignment, decision.start)
-        for (kf_id, p_world, sigma_m), inlier in zip(decision.priors, decision.inlier_mask):
-            kf = self._aligner.keyframes[kf_id]
-            if inlier and kf.in_graph:
-                self._add_prior(kf, p_world, sigma_m)
-            elif kf.in_graph:
-                self.stats.n_priors_ransac_out += 1
-            else:
+        for prior, inlier in zip(decision.priors, decision.inlier_mask):
+            if not self._aligner.keyframes[prior[0]].in_graph:
                 self.stats.n_priors_unused += 1
+                continue
+            segment.history.append(prior)
+            if inlier:
+                self._smoother.add_position_prior(*prior)
+            else:
+                self.stats.n_priors_ransac_out += 1
+
+    def _realign(self, segment_id: int, alignment) -> None:
+        """Re-place the whole segment by ``alignment``, with the priors that agree with it."""
+        poses, priors = self._aligner.realignment(segment_id, alignment)
+        first = next(iter(poses))
+        self._smoother.reseat(
+            {k: F.sim3_from_pose(T, alignment.scale) for k, T in poses.items()}, first
+        )
+        for prior in priors:
+            self._smoother.add_position_prior(*prior)
+        self._aligner.segments[segment_id].alignment_scale = alignment.scale
+        self._smoother.solve()
 
     def _insert_aligned(self, segment: SegmentRecord, alignment, start: int) -> None:
         """Put the segment's keyframes from its ``start``-th on into the graph: the first at
         ``alignment`` with a weak Sim(3) anchor (the gauge), the rest chained by VO."""
         segment.aligned, segment.alignment_scale = True, alignment.scale
-        T_world_vo = np.eye(4)
-        T_world_vo[:3, :3], T_world_vo[:3, 3] = alignment.R_world_vo, alignment.t_world_vo
         keyframes = self._aligner.keyframes
         for i, kf_id in enumerate(segment.kf_ids[start:]):
             kf = keyframes[kf_id]
             if i == 0:
-                T_world_cam = T_world_vo @ kf.T_vo_cam
-                T_world_cam[:3, 3] = alignment.apply(kf.T_vo_cam[:3, 3][None])[0]
+                T_world_cam = aligned_pose(alignment, kf.T_vo_cam)
                 self._smoother.add_anchor(kf_id, T_world_cam, alignment.scale)
                 kf.in_graph = True
             else:
@@ -150,10 +161,6 @@ class FusionBackend:
     def _add_odometry(self, prev: KeyframeRecord, kf: KeyframeRecord) -> None:
         self._smoother.add_odometry(prev.kf_id, kf.kf_id, kf.T_prev_cur, kf.cov_prev_cur)
         kf.in_graph = True
-
-    def _add_prior(self, kf: KeyframeRecord, p_world: np.ndarray, sigma_m: float) -> None:
-        self._smoother.add_position_prior(kf.kf_id, p_world, sigma_m)
-        self._aligner.segments[kf.segment_id].accepted_kf_ids.append(kf.kf_id)
 
     def _passes_gate(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> bool:
         prediction = self.predicted_position(kf_id)
@@ -211,9 +218,6 @@ class FusionBackend:
         extra_m2, solved = 0.0, kf
         while not smoother.is_solved(solved.kf_id):  # inserted, not yet solved: chain back
             position = segment.kf_ids.index(solved.kf_id)
-            if position == 0:  # a relocalized segment's anchor, not yet solved
-                anchor_m2 = self.config.anchor_sigma_trans_m**2 + extra_m2
-                return PositionPrediction(F.center_of(smoother.guess(kf_id)), anchor_m2 * np.eye(3))
             S = smoother.guess(solved.kf_id)
             extra_m2 += S.scale() ** 2 * float(np.trace(solved.cov_prev_cur[3:, 3:])) / 3.0
             solved = keyframes[segment.kf_ids[position - 1]]
@@ -241,8 +245,7 @@ class FusionBackend:
         return Trajectory(np.array([keyframes[k].t_sec for k in ids]), T), mask
 
     def scales(self) -> dict[int, float]:
-        """Median estimated metres per VO unit of each aligned VO segment (its part after
-        the last relocalization)."""
+        """Median estimated metres per VO unit of each aligned VO segment."""
         values = self._smoother.values()
         out = {}
         for segment in self._aligner.segments.values():  # in creation order: later parts win
@@ -252,7 +255,7 @@ class FusionBackend:
         return out
 
     def alignment_scales(self) -> dict[int, float]:
-        """Metres per VO unit found by each VO segment's (latest) alignment."""
+        """Metres per VO unit found by each VO segment's latest (re-)alignment."""
         segments = self._aligner.segments.values()
         return {s.vo_segment_id: s.alignment_scale for s in segments if s.aligned}
 
@@ -262,6 +265,6 @@ class FusionBackend:
 
     def same_alignment(self, kf_a: int, kf_b: int) -> bool:
         """True when two keyframes lie in one back-end segment (one alignment to the map,
-        chained by odometry): not across tracking loss, nor across a relocalization."""
+        chained by odometry): not across a loss of tracking."""
         keyframes = self._aligner.keyframes
         return keyframes[kf_a].segment_id == keyframes[kf_b].segment_id

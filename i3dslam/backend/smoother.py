@@ -47,6 +47,8 @@ class Sim3Smoother:
         self._factorization = config.factorization
         self._isam = self._new_isam()
         self._graph = gtsam.NonlinearFactorGraph()  # every factor, for recovery and refinement
+        self._tags: list[tuple[str, int] | None] = []  # per factor of _graph: map-frame ones
+        self._restart: gtsam.Values | None = None  # reseated: the next solve restarts here
         self._new_factors = gtsam.NonlinearFactorGraph()
         self._new_values = gtsam.Values()
         self._order: list[int] = []  # every keyframe the back end knows, in its order
@@ -75,8 +77,12 @@ class Sim3Smoother:
         ``scale``, held there by a weak Sim(3) prior (a segment's gauge)."""
         S0 = F.sim3_from_pose(T_world_cam, scale)
         self._new_values.insert(X(kf_id), S0)
-        self._push(gtsam.PriorFactorSimilarity3(X(kf_id), S0, self._anchor_noise(S0)))
+        self._push_anchor(kf_id, S0)
         self._activate(kf_id)
+
+    def _push_anchor(self, kf_id: int, S0: gtsam.Similarity3) -> None:
+        factor = gtsam.PriorFactorSimilarity3(X(kf_id), S0, self._anchor_noise(S0))
+        self._push(factor, ("anchor", kf_id))
 
     def add_position_prior(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> None:
         """A robust map-frame position prior ``p_world`` ``[3]`` (m) on keyframe ``kf_id``."""
@@ -85,7 +91,7 @@ class Sim3Smoother:
             self.config.robust_kernel,
             self.config.kernel_param,
         )
-        self._push(F.position_prior_factor(X(kf_id), p_world, noise))
+        self._push(F.position_prior_factor(X(kf_id), p_world, noise), ("prior", kf_id))
         self.stats.n_priors_accepted += 1
 
     def _activate(self, kf_id: int) -> None:
@@ -106,9 +112,34 @@ class Sim3Smoother:
             )
         )
 
-    def _push(self, factor: gtsam.NonlinearFactor) -> None:
+    def _push(self, factor: gtsam.NonlinearFactor, tag: tuple[str, int] | None = None) -> None:
         self._new_factors.push_back(factor)
         self._graph.push_back(factor)
+        self._tags.append(tag)
+
+    def reseat(self, values: dict[int, gtsam.Similarity3], anchor_kf_id: int) -> int:
+        """Move keyframes to ``values`` (a segment re-aligned to the map): their anchors and
+        position priors are dropped, a new anchor holds ``anchor_kf_id`` at its new value, and
+        the next ``solve`` restarts iSAM2 over the remaining graph there (O(N), rare).
+        Returns how many position priors were dropped (the caller adds those that agree)."""
+        if self.has_new:
+            raise ValueError("reseat after solve: factors or values are pending")
+        current = self.values()
+        graph, tags, n_dropped = gtsam.NonlinearFactorGraph(), [], 0
+        for i, tag in enumerate(self._tags):
+            if tag is not None and tag[1] in values:
+                n_dropped += tag[0] == "prior"
+                continue
+            graph.push_back(self._graph.at(i))
+            tags.append(tag)
+        self._graph, self._tags = graph, tags
+        current.update(values)
+        self._restart = gtsam.Values()
+        for kf_id, S in current.items():
+            self._restart.insert(X(kf_id), S)
+        self._push_anchor(anchor_kf_id, values[anchor_kf_id])
+        self.stats.n_priors_accepted -= n_dropped
+        return n_dropped
 
     # ------------------------------------------------------------------ solve
 
@@ -122,6 +153,11 @@ class Sim3Smoother:
 
     def solve(self) -> None:
         """One iSAM2 update with the buffered factors and values (rebuilds on failure)."""
+        if self._restart is not None:  # reseated: a fresh iSAM2 over the whole graph
+            self._restart.insert(self._new_values)
+            self._new_values, self._restart, self._frozen = self._restart, None, {}
+            self._active = [k for k in self._order if self._new_values.exists(X(k))]
+            self._isam, self._new_factors = self._new_isam(), self._graph
         try:
             self._isam.update(self._new_factors, self._new_values)
         except RuntimeError as exc:  # e.g. "Indeterminate linear system detected"

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import I3dslamError
-from .alignment import Sim3Alignment
 
 
 class BackendError(I3dslamError):
@@ -40,8 +39,10 @@ class KeyframeRecord:
 
 @dataclass
 class SegmentRecord:
-    """A run of keyframes sharing one map alignment: a VO segment, or the part of it after a
-    relocalization (``vo_segment_id`` is the VO segment; the record's key is the back end's)."""
+    """A VO segment as the back end holds it: one alignment to the map, chained by odometry
+    (``vo_segment_id`` is the VO segment; the record's key is the back end's). ``history``:
+    every prior that reached the graph's decision once the segment was aligned, accepted or
+    not -- the evidence a re-alignment weighs."""
 
     vo_segment_id: int
     kf_ids: list[int] = field(default_factory=list, init=False)
@@ -49,11 +50,7 @@ class SegmentRecord:
     buffered: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
     alignment_scale: float | None = field(default=None, init=False)
     dirty: bool = field(default=False, init=False)  # priors buffered since the last attempt
-    # relocalized: the alignment its first keyframe starts at
-    pending_alignment: Sim3Alignment | None = field(default=None, init=False)
-    # gated-out priors (relocalization's challengers), keyframes with accepted priors
-    challengers: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
-    accepted_kf_ids: list[int] = field(default_factory=list, init=False)
+    history: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
 
 
 @dataclass
