@@ -2,21 +2,34 @@
 
 The camera faults (20 % dropped frames, 5 s and 10 s black-outs, a frozen camera, a corrupt
 frame) are written into copies of the traversal and tracked by ``i3dslam vo``; the prior
-faults (scattered outliers 30 / 50 %, a consistent 30 % burst shifted 50 m at the start or in
-the middle) corrupt the position priors. Every row then runs ``i3dslam fuse`` (VO odometry +
-priors -> map-frame trajectory), each command in its own process, so that exit codes and
-stderr are the user's. Priors stand in for the localizer's retrievals: the ground truth every
-second with 0.5 m noise (sigma 1 m), so that the faults are the only errors. Per row: exit
-codes, the fraction of frames with a fused pose, fused APE (no alignment) and its ratio to the
-clean run, the VO-only APE with a Sim(3) alignment over its first 30 m (the do-no-harm bar)
-and the fused error after the fault. Prints a markdown table, writes ``bench_faults.{md,json}``.
+faults corrupt the position priors: scattered outliers 30 / 50 %, a consistent 30 % burst
+shifted 50 m at the start or in the middle, and wrong retrievals 40 / 60 % (map keyframe
+positions, as a model that does not know the world returns them: half in runs of 5-15 that
+move along the map with the camera, half at random). Every row then runs ``i3dslam fuse``
+(VO odometry + priors -> map-frame trajectory), each command in its own process, so that
+exit codes and stderr are the user's. Priors stand in for the localizer's retrievals: the
+ground truth every second with 0.5 m noise (sigma 1 m), so that the faults are the only
+errors. Per row: exit codes, the fraction of frames with a fused pose, fused APE (no
+alignment) and its ratio to the clean run, the VO-only APE with a Sim(3) alignment over its
+first 30 m (the do-no-harm bar: fused must not be worse) and the fused error after the fault.
+Prints a markdown table, writes ``bench_faults.{md,json}``.
 
     .venv/bin/python eval/bench_faults.py --out /work/runs/bench_faults --frames 400 \
         [--dataset DIR --sequence NAME]   # default: simulates the tiny campus (256 x 128)
 
-On the tiny preset 150 frames (30 s at 5 Hz) take about 7 minutes on 2 busy cores, 400
-frames (80 s, about 100 m) about 12; with 150 the VO segments around a black-out are too
-short (9 s) for the back end to align them, so the black-out rows localize nothing.
+Do no harm on a long traversal of a world no model knows (largescale, 1.5 km, 256 x 128;
+simulating takes about 20 min, its VO about 40 on 2 busy cores):
+
+    i3dslam sim --world largescale --preset LS.yaml --seed 0 --out data/ls_1500
+    .venv/bin/python eval/bench_faults.py --out runs/no_harm --dataset data/ls_1500 \
+        --faults "retrievals 40% wrong,retrievals 60% wrong,burst 30% in middle"
+
+(``LS.yaml``: the tiny preset's camera and LiDAR, ``max_frames_per_traversal: null`` and
+``worlds: {largescale: {route_length_m: 1500, traversals: {train: [], eval: [overcast]}}}``.)
+``--faults`` picks rows (clean always runs); ``--reuse-vo`` keeps the finished VO runs of an
+earlier call. On the tiny preset 150 frames (30 s at 5 Hz) take about 7 minutes on 2 busy
+cores, 400 frames (80 s, about 100 m) about 12; with 150 the VO segments around a black-out
+are too short (9 s) for the back end to align them, so the black-out rows localize nothing.
 """
 
 from __future__ import annotations
@@ -38,7 +51,14 @@ FRAME_FAULTS = (
     "frozen 30 frames",
     "corrupt frame",
 )
-PRIOR_FAULTS = ("outliers 30%", "outliers 50%", "burst 30% at start", "burst 30% in middle")
+PRIOR_FAULTS = (
+    "outliers 30%",
+    "outliers 50%",
+    "burst 30% at start",
+    "burst 30% in middle",
+    "retrievals 40% wrong",
+    "retrievals 60% wrong",
+)
 TARGET_RATIO = {
     "outliers 30%": 1.1,
     "outliers 50%": 1.3,
@@ -113,14 +133,21 @@ def faulty_sequence(clean: Path, out: Path, fault: str, rng: np.random.Generator
     return out
 
 
-def priors_of(gt, fault: str, rng: np.random.Generator):
-    """GT positions every second (0.5 m noise, sigma 1 m) with ``fault`` injected."""
+def priors_of(gt, fault: str, rng: np.random.Generator, map_xyz: np.ndarray):
+    """GT positions every second (0.5 m noise, sigma 1 m) with ``fault`` injected;
+    ``map_xyz`` ``[K, 3]``: the map keyframes a wrong retrieval returns."""
     from i3dslam.backend import PriorSet
 
     rate = 1.0 / np.median(np.diff(gt.t_sec))
     idx = np.arange(0, len(gt), max(1, round(rate)))
     p = gt.positions_xyz[idx] + rng.normal(0.0, 0.5, (len(idx), 3)) * [1.0, 1.0, 0.2]
     m = len(idx)
+    if fault.startswith("retrievals"):
+        step_m = np.linalg.norm(np.diff(gt.positions_xyz[idx], axis=0), axis=1)
+        travelled_m = np.concatenate([[0.0], np.cumsum(step_m)])
+        share = float(fault.split()[1].rstrip("%")) / 100.0
+        bad, p_bad = wrong_retrievals(travelled_m, share, rng, map_xyz)
+        p[bad] = p_bad[bad]
     if fault.startswith("outliers"):
         bad = rng.random(m) < float(fault.split()[1].rstrip("%")) / 100.0
         angle = rng.uniform(0, 2 * np.pi, bad.sum())
@@ -130,6 +157,47 @@ def priors_of(gt, fault: str, rng: np.random.Generator):
         first = 0 if "start" in fault else int(0.35 * m)
         p[first : first + int(0.3 * m), :2] += [50.0, 0.0]  # one block, consistent shift
     return PriorSet(gt.t_sec[idx], p, np.ones(m))
+
+
+def wrong_retrievals(
+    travelled_m: np.ndarray, share: float, rng: np.random.Generator, map_xyz: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """What a model that does not know the world returns for ``share`` of the priors (at
+    travelled distances ``[M]``): map keyframe positions ``map_xyz`` ``[K, 3]``, half of them
+    in runs of 5-15 consecutive priors that move along the map with the camera (a similar
+    place elsewhere), the rest at random. Returns the wrong mask ``[M]`` and positions."""
+    m, k = len(travelled_m), len(map_xyz)
+    bad, p = np.zeros(m, dtype=bool), np.zeros((m, 3))
+    n_bad = int(share * m)
+    for _ in range(10 * m):  # runs, until half the wrong ones are placed
+        if bad.sum() >= n_bad // 2:
+            break
+        length = int(rng.integers(5, 16))
+        first = int(rng.integers(0, max(1, m - length)))
+        if bad[first : first + length].any():
+            continue
+        along_m = travelled_m[first : first + length] - travelled_m[first]
+        j = int(rng.integers(k)) + rng.choice([-1, 1]) * np.round(along_m).astype(int)
+        p[first : first + length] = map_xyz[np.clip(j, 0, k - 1)]
+        bad[first : first + length] = True
+    rest = rng.choice(np.flatnonzero(~bad), max(0, n_bad - int(bad.sum())), replace=False)
+    p[rest], bad[rest] = map_xyz[rng.integers(k, size=len(rest))], True
+    return bad, p
+
+
+def map_keyframe_positions(dataset: Path) -> np.ndarray:
+    """``[K, 3]`` camera positions of the map keyframes (every metre of the mapping route)."""
+    import yaml
+
+    from i3dslam.geometry import read_tum
+    from i3dslam.loc.map_keyframes import map_keyframe_poses
+
+    rig = dataset / "map" / "rig.yaml"
+    offset_m = (
+        yaml.safe_load(rig.read_text())["camera_height_above_lidar_m"] if rig.is_file() else 0
+    )
+    lidar_poses = read_tum(dataset / "map" / "lidar_poses.tum")
+    return map_keyframe_poses(lidar_poses, 1.0, float(offset_m))[:, :3, 3]
 
 
 def score(gt, fused_path: Path, vo_dir: Path, n_frames: int, after_sec: float | None) -> dict:
@@ -164,8 +232,17 @@ def _rmse(err: np.ndarray) -> float:
     return float(np.sqrt((np.linalg.norm(err, axis=1) ** 2).mean()))
 
 
-def run_row(fault: str, seq_dir: Path, work: Path, clean_vo: Path | None, seed: int) -> dict:
-    """Track (unless a prior fault reuses ``clean_vo``), write priors, fuse, score."""
+def run_row(
+    fault: str,
+    seq_dir: Path,
+    work: Path,
+    clean_vo: Path | None,
+    seed: int,
+    map_xyz: np.ndarray,
+    reuse_vo: bool = False,
+) -> dict:
+    """Track (unless a prior fault reuses ``clean_vo``; ``reuse_vo``: keep a finished VO run
+    of an earlier call), write priors, fuse, score."""
     from i3dslam.backend import write_priors
     from i3dslam.dataset import Sequence
     from i3dslam.vo.results import read_vo_trajectory
@@ -177,14 +254,17 @@ def run_row(fault: str, seq_dir: Path, work: Path, clean_vo: Path | None, seed: 
         if fault != "clean":
             seq_dir = faulty_sequence(seq_dir, row_dir / "sequence", fault, rng)
         vo_dir = row_dir / "vo"
-        vo_exit, vo_msg = cli("vo", str(seq_dir), "--out", str(vo_dir), "--overwrite")
+        if reuse_vo and (vo_dir / "vo_stats.json").is_file():
+            vo_exit, vo_msg = 0, ""
+        else:
+            vo_exit, vo_msg = cli("vo", str(seq_dir), "--out", str(vo_dir), "--overwrite")
     else:
         vo_dir, vo_exit, vo_msg = clean_vo, 0, ""
     gt = Sequence.open(seq_dir).poses_gt if vo_exit == 0 else None
     row = {"fault": fault, "vo_exit": vo_exit, "fuse_exit": None, "message": vo_msg}
     if gt is None:
         return row
-    priors = write_priors(row_dir / "priors.txt", priors_of(gt, fault, rng))
+    priors = write_priors(row_dir / "priors.txt", priors_of(gt, fault, rng, map_xyz))
     traj, segment_ids = read_vo_trajectory(vo_dir)
     np.savetxt(row_dir / "segments.txt", segment_ids, fmt="%d")
     fused = row_dir / "fused.tum"
@@ -277,6 +357,12 @@ def main() -> None:
     parser.add_argument("--sequence", help="traversal name (default: the first eval one)")
     parser.add_argument("--frames", type=int, default=150, help="frames of the simulated one")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--faults", help="comma-separated rows to run (default: all; clean always runs)"
+    )
+    parser.add_argument(
+        "--reuse-vo", action="store_true", help="keep finished VO runs of an earlier call"
+    )
     args = parser.parse_args()
     from i3dslam.dataset import Dataset
     from i3dslam.geometry import read_tum
@@ -285,13 +371,17 @@ def main() -> None:
     name = args.sequence or Dataset.open(data).splits.eval[0]
     seq_dir = Path(data) / "sequences" / name
     work = args.out / "rows"
-    rows = []
-    for fault in FRAME_FAULTS:
-        rows.append(run_row(fault, seq_dir, work, None, args.seed))
-        print(f"{fault}: {rows[-1]}", file=sys.stderr, flush=True)
-    clean_vo = work / "clean" / "vo"
-    for fault in PRIOR_FAULTS:
-        rows.append(run_row(fault, seq_dir, work, clean_vo, args.seed))
+    chosen = FRAME_FAULTS + PRIOR_FAULTS
+    if args.faults:
+        chosen = [f.strip() for f in args.faults.split(",")]
+        unknown = sorted(set(chosen) - set(FRAME_FAULTS + PRIOR_FAULTS))
+        if unknown:
+            parser.error(f"unknown faults {unknown}; known: {FRAME_FAULTS + PRIOR_FAULTS}")
+    map_xyz = map_keyframe_positions(Path(data))
+    rows, clean_vo = [], work / "clean" / "vo"
+    for fault in ["clean"] + [f for f in chosen if f != "clean"]:
+        vo = clean_vo if fault in PRIOR_FAULTS else None
+        rows.append(run_row(fault, seq_dir, work, vo, args.seed, map_xyz, args.reuse_vo))
         print(f"{fault}: {rows[-1]}", file=sys.stderr, flush=True)
     clean_fused = work / "clean" / "fused.tum"
     for r in rows:  # the clean run's error over the same stretch, for comparison

@@ -8,6 +8,7 @@ from test_backend_fuse import VO_SCALE, drifting_vo, noisy_priors, route
 
 from i3dslam.backend import BackendConfig, BackendStats
 from i3dslam.backend.aligner import SegmentAligner
+from i3dslam.backend.consensus import grow_consensus, local_offsets
 
 
 def _aligner(n: int, **config) -> tuple[SegmentAligner, object, object]:
@@ -103,3 +104,22 @@ def test_keyframe_input_errors_and_time_lookup():
     with pytest.raises(ValueError, match="T_vo_cam or T_prev_cur"):
         aligner.add_keyframe(5, 5.0, 0, None, None, lambda T: np.eye(6))
     assert aligner.latest_at(-1.0) is None and aligner.latest_at(1.5) == 1
+
+
+def test_consensus_follows_the_drift_but_not_a_jump():
+    """Residuals that drift 0.5 m per prior (beyond the 4 m tolerance after 8) stay in the
+    consensus; priors 40 m off (another alignment) and random ones do not."""
+    rng = np.random.default_rng(0)
+    n = 60
+    residual_m = np.zeros((n, 3))
+    residual_m[:, 0] = 0.5 * (np.arange(n) - 20) + rng.normal(0.0, 0.3, n)
+    other = np.zeros(n, dtype=bool)
+    other[[5, 30, 31, 32, 50]] = True
+    residual_m[other] += [0.0, 40.0, 0.0]
+    limit_m = np.full(n, 4.0)
+    core = np.linalg.norm(residual_m, axis=1) < limit_m
+    assert 0 < core.sum() < 20
+    member = grow_consensus(np.arange(n), residual_m, limit_m, core, window=10)
+    np.testing.assert_array_equal(member, ~other)
+    offsets_m = local_offsets(np.array([0, 59]), np.flatnonzero(member), residual_m[member], 10)
+    assert abs(offsets_m[0, 0] - (-7.5)) < 1.5 and abs(offsets_m[1, 0] - 17.0) < 1.5

@@ -45,6 +45,10 @@ from .state import BackendStats, KeyframeRecord, SegmentRecord
 logger = logging.getLogger(__name__)
 
 Prior = tuple[int, np.ndarray, float]  # kf_id, position_world_m [3], sigma_m
+# A challenger is weighed only once the rejected priors of the history are at least this
+# share of what they must outnumber (the graph's priors, some of which the RANSAC threshold,
+# tighter than the gate, may count as disagreeing): keeps the cost of healthy updates low.
+REJECTED_SHARE_TO_TEST = 0.5
 
 
 @dataclass(frozen=True)
@@ -210,7 +214,11 @@ class SegmentAligner:
         """The alignment that should replace the segment's, or None (see the module
         docstring); ``centers_now_m(kf_ids)`` ``[K, 3]``: the current estimates (m)."""
         cfg = self.config
-        history = _evenly(self.segments[segment_id].history, cfg.relocalize_max_priors)
+        segment = self.segments[segment_id]
+        n_rejected = len(segment.history) - segment.n_agreeing
+        if n_rejected < REJECTED_SHARE_TO_TEST * cfg.relocalize_support_ratio * segment.n_agreeing:
+            return None  # cheap bound: the rejected priors cannot outnumber the agreeing ones
+        history = _evenly(segment.history, cfg.relocalize_max_priors)
         kf_ids = [p[0] for p in history]
         p_world = np.stack([p[1] for p in history])
         limit_m = cfg.ransac_inlier_threshold_m + np.array([p[2] for p in history])
@@ -234,7 +242,7 @@ class SegmentAligner:
         logger.warning(
             "re-aligning VO segment %d: %d priors agree on a pose %.1f m from the estimate, "
             "against %d that agree with it",
-            self.segments[segment_id].vo_segment_id,
+            segment.vo_segment_id,
             support_new,
             offset_m,
             support,

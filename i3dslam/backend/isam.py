@@ -102,9 +102,11 @@ class FusionBackend:
                 if not kf.in_graph or self._smoother.is_frozen(kf_id):
                     self.stats.n_priors_unused += 1  # before the segment's start, or marginalized
                     continue
-                self._aligner.segments[kf.segment_id].history.append(prior)
+                segment = self._aligner.segments[kf.segment_id]
+                segment.history.append(prior)
                 if self._passes_gate(kf_id, p_world, sigma_m):
                     self._smoother.add_position_prior(kf_id, p_world, sigma_m)
+                    segment.n_agreeing += 1
                 else:
                     self.stats.n_priors_gated_out += 1
                     challenged.add(kf.segment_id)
@@ -129,6 +131,7 @@ class FusionBackend:
             segment.history.append(prior)
             if inlier:
                 self._smoother.add_position_prior(*prior)
+                segment.n_agreeing += 1
             else:
                 self.stats.n_priors_ransac_out += 1
 
@@ -141,7 +144,8 @@ class FusionBackend:
         )
         for prior in priors:
             self._smoother.add_position_prior(*prior)
-        self._aligner.segments[segment_id].alignment_scale = alignment.scale
+        segment = self._aligner.segments[segment_id]
+        segment.alignment_scale, segment.n_agreeing = alignment.scale, len(priors)
         self._smoother.solve()
 
     def _insert_aligned(self, segment: SegmentRecord, alignment, start: int) -> None:

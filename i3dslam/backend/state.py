@@ -51,6 +51,7 @@ class SegmentRecord:
     alignment_scale: float | None = field(default=None, init=False)
     dirty: bool = field(default=False, init=False)  # priors buffered since the last attempt
     history: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
+    n_agreeing: int = field(default=0, init=False)  # of the history: taken into the graph
 
 
 @dataclass
