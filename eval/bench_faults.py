@@ -18,7 +18,7 @@ Prints a markdown table, writes ``bench_faults.{md,json}``.
         [--dataset DIR --sequence NAME]   # default: simulates the tiny campus (256 x 128)
 
 Do no harm on a long traversal of a world no model knows (largescale, 1.5 km, 256 x 128;
-simulating takes about 20 min, its VO about 40 on 2 busy cores):
+simulating took 22 min, its VO 23, each fuse row 3-7 min on 2 busy cores):
 
     i3dslam sim --world largescale --preset LS.yaml --seed 0 --out data/ls_1500
     .venv/bin/python eval/bench_faults.py --out runs/no_harm --dataset data/ls_1500 \
