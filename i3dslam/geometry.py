@@ -134,9 +134,16 @@ def R_world_cam_from_yaw_pitch_roll(
 
 
 def yaw_of_R_world_cam(R_world_cam: np.ndarray) -> float:
-    """Heading (rad) of the optical axis projected on the world's horizontal plane."""
+    """Heading (rad) of the optical axis projected on the world's horizontal plane: the yaw
+    of ``T_world_cam`` counter-clockwise from world ``+x`` about world ``+z`` (the one yaw
+    convention: priors, their factors and the heading error use it)."""
     z_axis = R_world_cam[:3, 2]
     return float(np.arctan2(z_axis[1], z_axis[0]))
+
+
+def wrap_angle_rad(angle_rad):
+    """Angle(s) wrapped to ``[-pi, pi)``."""
+    return (np.asarray(angle_rad) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def pose_from_tum_row(row: np.ndarray) -> np.ndarray:

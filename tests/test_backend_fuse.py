@@ -11,8 +11,15 @@ import pytest
 from evo.core import metrics, sync
 from scipy.spatial.transform import Rotation
 
-from i3dslam.backend import BackendConfig, PriorSet, fuse
-from i3dslam.geometry import R_world_cam_from_yaw_pitch_roll, Trajectory, invert_pose, make_pose
+from i3dslam.backend import BackendConfig, PriorSet, fuse, get_backend
+from i3dslam.geometry import (
+    R_world_cam_from_yaw_pitch_roll,
+    Trajectory,
+    invert_pose,
+    make_pose,
+    wrap_angle_rad,
+    yaw_of_R_world_cam,
+)
 
 VO_SCALE = 0.37  # VO units per metre
 
@@ -146,3 +153,81 @@ def test_bad_arguments(gt, vo):
         fuse(vo, noisy_priors(gt), BackendConfig(), odometry_scale="meters")
     with pytest.raises(ValueError, match="segment ids"):
         fuse(vo, noisy_priors(gt), BackendConfig(), segment_ids=np.zeros(3))
+
+
+def _feed_one_shot(gt, vo, priors: dict, scale_noise: float = 0.02, seed: int = 3):
+    """A ``FusionBackend`` fed ``vo`` keyframe by keyframe, each with a camera-height scale
+    (the true metres per unit, ``scale_noise`` relative noise), and ``priors`` ``{kf_id:
+    (position, sigma_m, yaw, sigma_yaw)}``; returns it and the pose error (m) and heading
+    error (deg) of each keyframe right after its update (NaN: not localized)."""
+    rng = np.random.default_rng(seed)
+    backend = get_backend(BackendConfig())
+    error_m, heading_deg = np.full(len(gt), np.nan), np.full(len(gt), np.nan)
+    for i in range(len(gt)):
+        T_prev_cur = invert_pose(vo.T_world_cam[i - 1]) @ vo.T_world_cam[i] if i else None
+        scale = (1.0 + scale_noise * rng.normal()) / VO_SCALE
+        backend.add_keyframe(i, float(gt.t_sec[i]), 0, T_prev_cur=T_prev_cur, metres_per_unit=scale)
+        if i in priors:
+            backend.add_prior(i, *priors[i])
+        backend.update()
+        T = backend.pose(i)
+        if T is not None:
+            error_m[i] = np.linalg.norm(T[:3, 3] - gt.positions_xyz[i])
+            d_yaw = yaw_of_R_world_cam(T[:3, :3]) - yaw_of_R_world_cam(gt.T_world_cam[i, :3, :3])
+            heading_deg[i] = abs(np.degrees(wrap_angle_rad(d_yaw)))
+    return backend, error_m, heading_deg
+
+
+def _head(traj: Trajectory, n: int) -> Trajectory:
+    return Trajectory(traj.t_sec[:n], traj.T_world_cam[:n])
+
+
+def _prior(gt, i: int, offset_m=(0.0, 0.0, 0.0), rng=None):
+    rng = rng or np.random.default_rng(i)
+    p = gt.positions_xyz[i] + np.asarray(offset_m) + rng.normal(0.0, 1.0, 3) * [1, 1, 0.2]
+    yaw = yaw_of_R_world_cam(gt.T_world_cam[i, :3, :3]) + np.radians(rng.normal(0.0, 1.0))
+    return p, 2.0, yaw, np.radians(2.0)
+
+
+def test_one_prior_with_yaw_and_the_camera_height_align_a_chain(gt, vo):
+    """Monocular VO with its scale from the camera height: one 4-DoF prior localizes the
+    segment at once, and it stays localized by VO alone."""
+    backend, error_m, heading_deg = _feed_one_shot(
+        _head(gt, 60), _head(vo, 60), {10: _prior(gt, 10)}
+    )
+    assert np.isnan(error_m[:10]).all()  # nothing before the first fix
+    assert not np.isnan(error_m[10:]).any()  # localized from that prior on
+    assert error_m[10] < 3.0 and heading_deg[10] < 3.0
+    assert np.nanmax(error_m[10:40]) < 4.0  # VO drifts 0.17 deg per keyframe in yaw:
+    assert np.nanmax(heading_deg[10:25]) < 5.0
+    assert backend.stats.n_yaw_priors_accepted == 1
+    assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.05)
+    # without the height the same prior aligns nothing (the scale is unknown)
+    plain = get_backend(BackendConfig())
+    for i in range(20):
+        T_prev_cur = invert_pose(vo.T_world_cam[i - 1]) @ vo.T_world_cam[i] if i else None
+        plain.add_keyframe(i, float(gt.t_sec[i]), 0, T_prev_cur=T_prev_cur)
+        if i == 10:
+            plain.add_prior(i, *_prior(gt, 10))
+        plain.update()
+    assert not plain.is_localized(19)
+
+
+def test_wrong_first_fix_is_corrected_by_the_next_consistent_priors(gt, vo):
+    priors = {10: _prior(gt, 10, offset_m=(30.0, -12.0, 0.0))}
+    priors.update({i: _prior(gt, i) for i in range(11, 60)})
+    backend, error_m, heading_deg = _feed_one_shot(_head(gt, 60), _head(vo, 60), priors)
+    assert error_m[10] > 10.0  # the wrong fix is taken
+    assert backend.stats.n_relocalizations >= 1
+    fixed = 10 + np.argmax(error_m[10:] < 5.0)
+    assert fixed - 10 <= 10  # corrected within 10 keyframes
+    assert np.nanmax(error_m[fixed:]) < 5.0 and np.nanmedian(heading_deg[fixed:]) < 3.0
+
+
+def test_a_yaw_off_by_a_half_turn_is_gated_out(gt, vo):
+    priors = {i: _prior(gt, i) for i in range(10, 40, 2)}
+    p, sigma, yaw, sigma_yaw = priors[30]
+    priors[30] = (p, sigma, yaw + np.pi, sigma_yaw)
+    backend, _, heading_deg = _feed_one_shot(_head(gt, 40), _head(vo, 40), priors)
+    assert backend.stats.n_yaw_priors_gated_out == 1
+    assert np.nanmax(heading_deg[10:]) < 5.0

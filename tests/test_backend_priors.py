@@ -69,3 +69,35 @@ def test_match_priors_within_tolerance():
     np.testing.assert_array_equal(
         match_priors(np.array([5.0]), np.array([5.01, 6.0]), 0.05), [0, -1]
     )
+
+
+def test_round_trip_with_yaw_and_position_only_rows(tmp_path):
+    yaw, sigma_yaw = [0.5, np.nan, -3.1], [0.02, np.nan, 0.1]
+    priors = PriorSet(
+        [0.0, 1.5, 3.0], np.arange(9.0).reshape(3, 3), [1.0, 2.5, 0.3], yaw, sigma_yaw
+    )
+    path = write_priors(tmp_path / "p.txt", priors)
+    assert all(len(line.split()) == 7 for line in path.read_text().splitlines()[1:])
+    back = read_priors(path)
+    np.testing.assert_array_equal(back.has_yaw, [True, False, True])
+    np.testing.assert_allclose(back.yaw_world_rad[[0, 2]], [0.5, -3.1])
+    np.testing.assert_allclose(back.sigma_yaw_rad[[0, 2]], [0.02, 0.1])
+    assert back.yaw_of(1) == (None, None) and back.yaw_of(0)[0] == pytest.approx(0.5)
+    # a file without any yaw stays in the 5-column format
+    plain = read_priors(write_priors(tmp_path / "q.txt", PriorSet([0.0], [[1, 2, 3]], [1.0])))
+    assert not plain.has_yaw.any()
+    assert len((tmp_path / "q.txt").read_text().splitlines()[1].split()) == 5
+
+
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("1.0 2 3 4 1", "expected 7 numbers"),
+        ("1.0 2 3 4 1 0.1 -0.2", "sigma_yaw_rad must be positive"),
+    ],
+)
+def test_malformed_yaw_prior_names_line(tmp_path, line, message):
+    path = tmp_path / "p.txt"
+    path.write_text(f"0.0 1 2 3 1 0.1 0.02\n{line}\n")
+    with pytest.raises(DataError, match=rf"p\.txt:2: .*{message}"):
+        read_priors(path)

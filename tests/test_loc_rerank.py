@@ -1,5 +1,6 @@
 """Range re-ranking: yaw NCC against brute force, shift recovery on real map projections,
-re-ordering of candidates, and the database round trip of the range images."""
+sub-column yaw to half a degree, re-ordering of candidates, and the database round trip of
+the range images."""
 
 from __future__ import annotations
 
@@ -7,10 +8,13 @@ import numpy as np
 import pytest
 
 from i3dslam.dataset import Dataset
+from i3dslam.geometry import wrap_angle_rad, yaw_of_R_world_cam
+from i3dslam.loc.config import YawConfig
 from i3dslam.loc.database import MapDatabase, Retrieval
 from i3dslam.loc.inputs import range_input
 from i3dslam.loc.map_keyframes import map_keyframe_poses
-from i3dslam.loc.rerank import rerank, yaw_ncc
+from i3dslam.loc.rerank import refine_yaw, rerank, yaw_ncc
+from i3dslam.loc.retriever import prior_yaw
 from i3dslam.projection import MapProjector
 
 
@@ -93,3 +97,48 @@ def test_database_keeps_range_images_and_loads_without_them(tmp_path):
     assert MapDatabase.load(MapDatabase(desc, T).save(tmp_path / "old.npz")).range_db is None
     with pytest.raises(Exception, match="range images"):
         MapDatabase(desc, T, {}, ranges[:3])
+
+
+def test_prior_yaw_recovers_a_turn_of_the_camera(tiny_campus):
+    """A map keyframe turned about the vertical by a fraction of a column (5.6 deg at W = 64):
+    its range image against the keyframe's gives the turned camera's map-frame yaw, to well
+    under a column (points splatted into 64 columns are not exactly a shifted image: ~1 deg),
+    and the sigma covers the error."""
+    dataset = Dataset.open(tiny_campus)
+    keys = map_keyframe_poses(dataset.lidar_poses, 1.0)
+    projector = MapProjector(dataset.map_points())
+    key = range_input(projector.project(keys[5], 30.0, 64, 64))[0]
+    for turn_deg in (7.3, -41.0, 123.4):
+        a = np.radians(turn_deg)
+        T_turned = keys[5].copy()
+        R_turn = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        T_turned[:3, :3] = R_turn @ keys[5][:3, :3]
+        turned = range_input(projector.project(T_turned, 30.0, 64, 64))[0]
+        yaw_rad, sigma_rad = prior_yaw(turned, key, keys[5], YawConfig())
+        error_rad = wrap_angle_rad(yaw_rad - yaw_of_R_world_cam(T_turned[:3, :3]))
+        assert abs(np.degrees(error_rad)) <= 1.0
+        assert abs(error_rad) <= 2.0 * sigma_rad < np.radians(5.0)
+        # the same image turned by exactly that angle (a fractional circular shift): 0.5 deg
+        k = np.fft.rfftfreq(64) * 64
+        shifted = np.fft.irfft(
+            np.fft.rfft(key, axis=1) * np.exp(-2j * np.pi * k * turn_deg / 360.0), n=64, axis=1
+        )
+        yaw_rad, _ = prior_yaw(shifted, key, keys[5], YawConfig())
+        error_rad = wrap_angle_rad(yaw_rad - yaw_of_R_world_cam(T_turned[:3, :3]))
+        assert abs(np.degrees(error_rad)) <= 0.5
+    # another place matches worse and less sharply
+    other = range_input(projector.project(keys[-1], 30.0, 64, 64))[0]
+    assert refine_yaw(other, key).ncc < 0.9
+    assert refine_yaw(other, key).sigma_cols > refine_yaw(turned, key).sigma_cols
+
+
+def test_refine_yaw_is_exact_for_a_fractional_shift_of_a_band_limited_image():
+    rng = np.random.default_rng(3)
+    spectrum = np.fft.rfft(rng.normal(size=(8, 64)), axis=1)
+    spectrum[:, 10:] = 0
+    image = np.fft.irfft(spectrum, n=64, axis=1)
+    k = np.fft.rfftfreq(64) * 64
+    for shift in (0.0, 0.37, -12.8, 31.5):
+        moved = np.fft.irfft(spectrum * np.exp(-2j * np.pi * k * shift / 64), n=64, axis=1)
+        fit = refine_yaw(moved, image)
+        assert fit.shift_cols == pytest.approx(shift, abs=0.01) and fit.ncc > 0.999

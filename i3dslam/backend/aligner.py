@@ -10,6 +10,11 @@ then holds the graph.
   to the priors must find a non-degenerate consensus (``ransac_umeyama``). With
   ``up_axis_cam`` (the camera carried roughly level) the fit is gravity-aware: yaw,
   translation and scale only.
+* **Single-shot alignment** (``single_shot_alignment``): once a segment's scale is known
+  (metres per VO unit from the camera height, or metric odometry), one prior with a yaw
+  fixes the levelled 4-DoF + scale alignment alone: the hypothesis of each such prior is
+  scored by the buffered priors it agrees with and the best taken at once; later priors
+  confirm it through the gate, and a wrong one is left by the relocalization.
 * **Relocalization**: priors that an aligned segment gates out are kept as *challengers*;
   when RANSAC finds a consensus among them that moves their keyframes at least
   ``relocalize_min_offset_m`` from the current estimate and outnumbers the priors accepted
@@ -26,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import invert_pose
-from .alignment import Sim3Alignment, ransac_umeyama
+from ..geometry import invert_pose, wrap_angle_rad, yaw_of_R_world_cam
+from .alignment import Sim3Alignment, leveling_rotation, ransac_umeyama
 from .config import BackendConfig
 from .state import BackendStats, KeyframeRecord, SegmentRecord
 
@@ -65,6 +70,8 @@ class SegmentAligner:
         self._ids_by_t: list[int] = []
         self._current_segment: dict[int, int] = {}  # VO segment id -> its back-end segment
         self._last_kf_of_vo_segment: dict[int, KeyframeRecord] = {}  # the VO chain
+        self.yaw_priors: dict[int, tuple[float, float]] = {}  # kf_id -> yaw, sigma (rad)
+        self.height_scales: dict[int, float] = {}  # kf_id -> metres per VO unit (height)
 
     # ------------------------------------------------------------------ keyframes
 
@@ -144,7 +151,8 @@ class SegmentAligner:
         """Segments that gained priors since their last attempt and now align, with how."""
         due = []
         for segment_id, segment in self.segments.items():
-            if segment.dirty and len(segment.buffered) >= self.config.min_priors_for_alignment:
+            enough = len(segment.buffered) >= self.config.min_priors_for_alignment
+            if segment.dirty and (enough or self._single_shot_ready(segment, segment.buffered)):
                 decision = self._try_align(segment_id, segment)
                 if decision is not None:
                     due.append((segment, decision))
@@ -152,7 +160,11 @@ class SegmentAligner:
         return due
 
     def _try_align(self, segment_id: int, segment: SegmentRecord) -> AlignmentDecision | None:
-        alignment = self.align(segment.buffered)
+        alignment = None
+        if len(segment.buffered) >= self.config.min_priors_for_alignment:
+            alignment = self.align(segment.buffered)
+        if alignment is None and self._single_shot_ready(segment, segment.buffered):
+            alignment = self.align_single_shot(segment.buffered, segment)
         if alignment is None:
             return None
         logger.info(
@@ -169,7 +181,21 @@ class SegmentAligner:
         return AlignmentDecision(alignment, start, priors)
 
     def align(self, priors: list[Prior]) -> Sim3Alignment | None:
-        """RANSAC alignment of the VO positions of the priors' keyframes to the priors."""
+        """RANSAC alignment of the VO positions of the priors' keyframes to the priors; when
+        that finds none and the segment's scale is known, the single-shot hypothesis that at
+        least ``min_inliers_for_alignment`` of them agree with (a relocalization's test)."""
+        alignment = self._ransac_align(priors)
+        segment = self.segment_of(priors[0][0]) if priors else None
+        if alignment is None and segment is not None and self._single_shot_ready(segment, priors):
+            alignment = self.align_single_shot(priors, segment)
+            if (
+                alignment is not None
+                and alignment.n_inliers < self.config.min_inliers_for_alignment
+            ):
+                return None
+        return alignment
+
+    def _ransac_align(self, priors: list[Prior]) -> Sim3Alignment | None:
         cfg = self.config
         kf_ids = [p[0] for p in priors]
         p_vo = np.stack([self.keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
@@ -190,6 +216,51 @@ class SegmentAligner:
             up_vo=up_vo,
             max_rel_std=cfg.max_alignment_rel_std,
         )
+
+    def scale_of(self, segment: SegmentRecord) -> float | None:
+        """Metres per VO unit of a segment known without priors: 1 for metric odometry, else
+        the median camera-height scale of its keyframes (None before any)."""
+        if self.metric_scale:
+            return 1.0
+        scales = [self.height_scales[k] for k in segment.kf_ids if k in self.height_scales]
+        return float(np.median(scales)) if scales else None
+
+    def _single_shot_ready(self, segment: SegmentRecord, priors: list[Prior]) -> bool:
+        """Whether ``priors`` of ``segment`` include one with a yaw and its scale is known."""
+        if not self.config.single_shot_alignment or self.up_axis_cam is None:
+            return False
+        if not any(p[0] in self.yaw_priors for p in priors):
+            return False
+        return self.scale_of(segment) is not None
+
+    def align_single_shot(
+        self, priors: list[Prior], segment: SegmentRecord
+    ) -> Sim3Alignment | None:
+        """The levelled yaw + translation alignment at the segment's known scale that one
+        prior with a yaw fixes alone; of the hypotheses of all such priors, the one most of
+        ``priors`` agree with (ties: the most recent)."""
+        cfg = self.config
+        scale = self.scale_of(segment)
+        up_vo = sum(self.keyframes[k].T_vo_cam[:3, :3] @ self.up_axis_cam for k in segment.kf_ids)
+        R_level = leveling_rotation(up_vo)
+        p_vo = np.stack([self.keyframes[p[0]].T_vo_cam[:3, 3] for p in priors])
+        p_world = np.stack([p[1] for p in priors])
+        limit_m = cfg.ransac_inlier_threshold_m + np.array([p[2] for p in priors])
+        best, best_count = None, 0
+        for kf_id, position_world_m, _ in priors:
+            if kf_id not in self.yaw_priors:
+                continue
+            T_vo_cam = self.keyframes[kf_id].T_vo_cam
+            yaw_level = yaw_of_R_world_cam(R_level @ T_vo_cam[:3, :3])
+            turn = float(wrap_angle_rad(self.yaw_priors[kf_id][0] - yaw_level))
+            c, s = np.cos(turn), np.sin(turn)
+            R_world_vo = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_level
+            t_world_vo = position_world_m - scale * R_world_vo @ T_vo_cam[:3, 3]
+            alignment = Sim3Alignment(R_world_vo, t_world_vo, scale, np.zeros(len(priors), bool))
+            mask = np.linalg.norm(alignment.apply(p_vo) - p_world, axis=1) < limit_m
+            if mask.sum() >= best_count:
+                best, best_count = Sim3Alignment(R_world_vo, t_world_vo, scale, mask), mask.sum()
+        return best
 
     # ------------------------------------------------------------------ relocalization
 

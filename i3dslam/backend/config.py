@@ -66,6 +66,20 @@ class BackendConfig(StrictModel):
         description="align a segment once its scale is pinned this well: prior "
         "sigma / (RMS spread of the inlier priors x sqrt(distinct places))",
     )
+    yaw_gate_chi2: float = Field(
+        6.63, gt=0, description="squared normalized yaw residual gate (1 dof; 6.63 = p 0.99)"
+    )
+    yaw_gate_inflation_deg: float = Field(
+        5.0, ge=0, description="extra std added to the yaw gate (VO heading drift)"
+    )
+    height_scale_sigma: float = Field(
+        0.05, gt=0, description="log-scale sigma of the scale from the camera height"
+    )
+    single_shot_alignment: bool = Field(
+        True,
+        description="align a segment from one prior with a yaw once its scale is known "
+        "(camera height, or metric odometry); needs up_axis_cam",
+    )
     relocalize: bool = Field(
         True, description="cut a segment whose gated-out priors agree on another alignment"
     )

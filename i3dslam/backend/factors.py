@@ -12,7 +12,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from ..geometry import make_pose
+from ..geometry import make_pose, wrap_angle_rad, yaw_of_R_world_cam
 
 SIM3_DIM = 7
 
@@ -93,6 +93,53 @@ def up_direction_factor(
             J[:, :3] = (-R @ skew_u)[:2]  # d(R Exp(w) u)/dw = -R [u]x
             H[0] = J
         return (R @ u)[:2]
+
+    return gtsam.CustomFactor(noise, [key], error)
+
+
+def yaw_jacobian(S_world_cam: gtsam.Similarity3) -> np.ndarray:
+    """``d yaw / d xi`` ``[1, 7]`` of ``geometry.yaw_of_R_world_cam`` (the optical axis'
+    heading about map ``+z``) for the right perturbation ``S * Expmap(xi)``."""
+    R = S_world_cam.rotation().matrix()
+    f = R[:, 2]  # optical axis in the map; d(R Exp(w) e_z)/dw = -R [e_z]x
+    d_yaw_d_f = np.array([-f[1], f[0], 0.0]) / max(f[0] ** 2 + f[1] ** 2, 1e-12)
+    skew_z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    H = np.zeros((1, SIM3_DIM))
+    H[0, :3] = d_yaw_d_f @ (-R @ skew_z)
+    return H
+
+
+def yaw_prior_factor(
+    key: int, yaw_world_rad: float, noise: gtsam.noiseModel.Base
+) -> gtsam.CustomFactor:
+    """Unary factor: the camera's map-frame yaw (``geometry.yaw_of_R_world_cam``) minus
+    ``yaw_world_rad``, wrapped to ``[-pi, pi)`` (1-d, radians)."""
+    measured = float(yaw_world_rad)
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        S = values.atSimilarity3(this.keys()[0])
+        if H is not None:
+            H[0] = yaw_jacobian(S)
+        yaw = yaw_of_R_world_cam(S.rotation().matrix())
+        return np.array([float(wrap_angle_rad(yaw - measured))])
+
+    return gtsam.CustomFactor(noise, [key], error)
+
+
+def log_scale_prior_factor(
+    key: int, metres_per_unit: float, noise: gtsam.noiseModel.Base
+) -> gtsam.CustomFactor:
+    """Unary factor ``log(scale(S_world_cam)) - log(metres_per_unit)`` (1-d): a metric scale
+    measured at that keyframe (e.g. the carrying height over the VO's height)."""
+    measured = float(np.log(metres_per_unit))
+    H_scale = np.zeros((1, SIM3_DIM))
+    H_scale[0, 6] = 1.0  # S * Exp(xi) scales by exp(xi[6])
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, H: list | None) -> np.ndarray:
+        S = values.atSimilarity3(this.keys()[0])
+        if H is not None:
+            H[0] = H_scale
+        return np.array([np.log(S.scale()) - measured])
 
     return gtsam.CustomFactor(noise, [key], error)
 

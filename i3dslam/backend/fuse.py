@@ -2,7 +2,8 @@
 
 ``fuse`` replays the odometry through the online ``FusionBackend`` exactly as the live
 pipeline would (one ``update`` per pose, priors matched to odometry timestamps within
-``match_tolerance_sec``), then refines the whole graph once in batch. With
+``match_tolerance_sec``; priors with a yaw are 4-DoF), then refines the whole graph once in
+batch. With
 ``odometry_scale="unknown"`` (monocular) the scale is estimated per pose in the Sim(3) graph;
 with ``"metric"`` it is pinned to 1 and the alignment is rigid.
 """
@@ -88,7 +89,9 @@ def fuse(
             i, float(odometry.t_sec[i]), int(segment_ids[i]), T_vo_cam=odometry.T_world_cam[i]
         )
         for j in priors_of.get(i, []):
-            backend.add_prior(i, priors.position_world_m[j], float(priors.sigma_m[j]))
+            backend.add_prior(
+                i, priors.position_world_m[j], float(priors.sigma_m[j]), *priors.yaw_of(j)
+            )
         backend.update()
         advance(1)
     backend.refine()

@@ -14,7 +14,9 @@ The back end's own policy sits here: a segment enters the graph from its first i
 prior on (earlier keyframes, and all keyframes of unaligned segments, are not localized);
 each prior on an aligned segment is gated by its Mahalanobis distance to the current
 estimate (``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma
-and ``gate_inflation_m``); the priors it rejects are the relocalization's challengers.
+and ``gate_inflation_m``); the priors it rejects are the relocalization's challengers. A
+prior's yaw (4-DoF priors) enters only with its accepted position, through a gate of its own
+(``yaw_gate_chi2``); a keyframe's camera-height scale becomes a log-scale prior.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
 not used.
@@ -24,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import Trajectory
+from ..geometry import Trajectory, wrap_angle_rad, yaw_of_R_world_cam
 from . import factors as F
 from .aligner import AlignmentDecision, SegmentAligner
 from .config import BackendConfig
@@ -53,11 +55,19 @@ class FusionBackend:
         T_vo_cam: np.ndarray | None = None,
         T_prev_cur: np.ndarray | None = None,
         cov_prev_cur: np.ndarray | None = None,
+        metres_per_unit: float | None = None,
     ) -> None:
         """Add a keyframe: its pose ``T_vo_cam`` ``[4, 4]`` in its segment's VO frame, or its
         motion ``T_prev_cur`` from the segment's previous keyframe (VO units), with optional
-        covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units)."""
+        covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units).
+        ``metres_per_unit``: the VO scale measured at this keyframe (the carrying height over
+        the VO's camera height), a log-scale prior of sigma ``height_scale_sigma`` in the
+        graph and what lets one prior with a yaw align its segment."""
         cfg = self.config
+        if metres_per_unit is not None:
+            if not metres_per_unit > 0:
+                raise ValueError(f"metres_per_unit must be positive, got {metres_per_unit}")
+            self._aligner.height_scales[kf_id] = float(metres_per_unit)
         kf, prev = self._aligner.add_keyframe(
             kf_id,
             t_sec,
@@ -77,12 +87,25 @@ class FusionBackend:
             self._insert_aligned(segment, segment.pending_alignment, start=0)
             segment.pending_alignment = None
 
-    def add_prior(self, kf_id: int, position_world_m: np.ndarray, sigma_m: float) -> None:
-        """A map-frame position prior (m) on keyframe ``kf_id``; gated and used at ``update``."""
+    def add_prior(
+        self,
+        kf_id: int,
+        position_world_m: np.ndarray,
+        sigma_m: float,
+        yaw_world_rad: float | None = None,
+        sigma_yaw_rad: float | None = None,
+    ) -> None:
+        """A map-frame position prior (m) on keyframe ``kf_id``, optionally with the camera's
+        yaw (rad, ``geometry.yaw_of_R_world_cam``): a 4-DoF prior; gated (position, then yaw)
+        and used at ``update``."""
         if kf_id not in self._aligner.keyframes:
             raise ValueError(f"prior on unknown keyframe {kf_id}")
         if not sigma_m > 0:
             raise ValueError(f"prior sigma must be positive, got {sigma_m}")
+        if yaw_world_rad is not None:
+            if sigma_yaw_rad is None or not sigma_yaw_rad > 0:
+                raise ValueError(f"yaw prior sigma must be positive, got {sigma_yaw_rad}")
+            self._aligner.yaw_priors[kf_id] = (float(yaw_world_rad), float(sigma_yaw_rad))
         prior = (kf_id, np.asarray(position_world_m, dtype=np.float64).reshape(3), float(sigma_m))
         if self._aligner.buffer_prior(prior):
             self._pending_priors.append(prior)
@@ -144,16 +167,42 @@ class FusionBackend:
                 T_world_cam[:3, 3] = alignment.apply(kf.T_vo_cam[:3, 3][None])[0]
                 self._smoother.add_anchor(kf_id, T_world_cam, alignment.scale)
                 kf.in_graph = True
+                self._add_scale_prior(kf_id)
             else:
                 self._add_odometry(keyframes[segment.kf_ids[start + i - 1]], kf)
 
     def _add_odometry(self, prev: KeyframeRecord, kf: KeyframeRecord) -> None:
         self._smoother.add_odometry(prev.kf_id, kf.kf_id, kf.T_prev_cur, kf.cov_prev_cur)
         kf.in_graph = True
+        self._add_scale_prior(kf.kf_id)
 
     def _add_prior(self, kf: KeyframeRecord, p_world: np.ndarray, sigma_m: float) -> None:
         self._smoother.add_position_prior(kf.kf_id, p_world, sigma_m)
         self._aligner.segments[kf.segment_id].accepted_kf_ids.append(kf.kf_id)
+        self._add_yaw_prior(kf.kf_id)
+
+    def _add_scale_prior(self, kf_id: int) -> None:
+        """The keyframe's camera-height scale, if measured, as a log-scale prior."""
+        scale = self._aligner.height_scales.get(kf_id)
+        if scale is not None and not self.metric_scale:
+            self._smoother.add_scale_prior(kf_id, scale, self.config.height_scale_sigma)
+
+    def _add_yaw_prior(self, kf_id: int) -> None:
+        """The yaw that came with the keyframe's accepted position prior, if it passes its
+        own gate: ``wrap(yaw - estimate)^2 / (sigma^2 + marginal^2 + inflation^2)``."""
+        yaw = self._aligner.yaw_priors.get(kf_id)
+        if yaw is None:
+            return
+        yaw_world_rad, sigma_yaw_rad = yaw
+        smoother = self._smoother
+        S = smoother.guess(kf_id)
+        r = float(wrap_angle_rad(yaw_of_R_world_cam(S.rotation().matrix()) - yaw_world_rad))
+        marginal = smoother.yaw_sigma_rad(kf_id) if smoother.is_solved(kf_id) else 0.0
+        inflation = np.radians(self.config.yaw_gate_inflation_deg)
+        if r**2 > self.config.yaw_gate_chi2 * (sigma_yaw_rad**2 + marginal**2 + inflation**2):
+            self.stats.n_yaw_priors_gated_out += 1
+            return
+        smoother.add_yaw_prior(kf_id, yaw_world_rad, sigma_yaw_rad)
 
     def _passes_gate(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> bool:
         prediction = self.predicted_position(kf_id)

@@ -3,8 +3,9 @@
 * **Variables**: one ``Similarity3`` ``S_world_cam`` per keyframe (``factors``): rotation,
   metric centre and a per-keyframe scale (metres per VO unit).
 * **Factors**: VO steps as ``BetweenFactorSimilarity3`` (VO covariance plus a log-scale random
-  walk), a weak Sim(3) anchor per aligned segment (the gauge), robust position priors, and a
-  weak tilt factor every ``TILT_EVERY``-th keyframe holding ``up_axis_cam`` near map ``+z``.
+  walk), a weak Sim(3) anchor per aligned segment (the gauge), robust position and yaw
+  priors, log-scale priors (metric scale from the camera height), and a weak tilt factor
+  every ``TILT_EVERY``-th keyframe holding ``up_axis_cam`` near map ``+z``.
 * **Robustness**: QR factorization by default; if iSAM2 still throws (indeterminate system),
   the graph is rebuilt from its factors at the current estimate.
 * **Bounded cost**: keyframes older than ``smoother_lag_keyframes`` are marginalized
@@ -80,13 +81,29 @@ class Sim3Smoother:
 
     def add_position_prior(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> None:
         """A robust map-frame position prior ``p_world`` ``[3]`` (m) on keyframe ``kf_id``."""
-        noise = F.robust_noise(
-            gtsam.noiseModel.Isotropic.Sigma(3, sigma_m),
-            self.config.robust_kernel,
-            self.config.kernel_param,
-        )
-        self._push(F.position_prior_factor(X(kf_id), p_world, noise))
+        self._push(F.position_prior_factor(X(kf_id), p_world, self._robust(3, sigma_m)))
         self.stats.n_priors_accepted += 1
+
+    def add_yaw_prior(self, kf_id: int, yaw_world_rad: float, sigma_yaw_rad: float) -> None:
+        """A robust map-frame yaw prior (rad, ``geometry.yaw_of_R_world_cam``) on ``kf_id``."""
+        self._push(F.yaw_prior_factor(X(kf_id), yaw_world_rad, self._robust(1, sigma_yaw_rad)))
+        self.stats.n_yaw_priors_accepted += 1
+
+    def add_scale_prior(self, kf_id: int, metres_per_unit: float, sigma_log: float) -> None:
+        """A robust prior on keyframe ``kf_id``'s metres per VO unit (log-scale sigma)."""
+        noise = self._robust(1, sigma_log)
+        self._push(F.log_scale_prior_factor(X(kf_id), metres_per_unit, noise))
+
+    def _robust(self, dim: int, sigma: float) -> gtsam.noiseModel.Base:
+        """Isotropic ``dim``-d noise of ``sigma`` in the configured robust kernel."""
+        base = gtsam.noiseModel.Isotropic.Sigma(dim, sigma)
+        return F.robust_noise(base, self.config.robust_kernel, self.config.kernel_param)
+
+    def yaw_sigma_rad(self, kf_id: int) -> float:
+        """Marginal standard deviation (rad) of a solved keyframe's map-frame yaw."""
+        key = X(kf_id)
+        H = F.yaw_jacobian(self._isam.calculateEstimateSimilarity3(key))
+        return float(np.sqrt(max((H @ self._isam.marginalCovariance(key) @ H.T)[0, 0], 0.0)))
 
     def _activate(self, kf_id: int) -> None:
         # Gravity is a weak, global constraint: one tilt factor every TILT_EVERY keyframes

@@ -64,3 +64,5 @@ class BackendStats:
     n_priors_unused: int = 0
     n_recoveries: int = 0
     n_relocalizations: int = 0
+    n_yaw_priors_accepted: int = 0
+    n_yaw_priors_gated_out: int = 0

@@ -43,6 +43,19 @@ class PriorSigmaConfig(StrictModel):
     margin_ref: float = Field(0.2, gt=0, description="margin to 2nd candidate for full trust")
 
 
+class YawConfig(StrictModel):
+    """The map-frame yaw of a prior from the re-ranking's range match (``rerank.refine_yaw``):
+    the matched map keyframe's yaw plus the sub-column shift of the best NCC, with a sigma of
+    ``sigma_scale`` x the shift at which the NCC falls by its shortfall, clipped."""
+
+    enabled: bool = Field(True, description="give priors a yaw (needs range re-ranking)")
+    min_ncc: float = Field(0.3, ge=-1, le=1, description="a weaker range match gives no yaw")
+    upsample: int = Field(16, ge=1, description="finer shift grid before the parabola")
+    sigma_scale: float = Field(1.0, gt=0, description="sigma = scale x NCC-shortfall width")
+    sigma_min_deg: float = Field(1.0, gt=0, description="floor of the yaw sigma")
+    sigma_max_deg: float = Field(20.0, gt=0, description="ceiling of the yaw sigma")
+
+
 _RENAMED = {
     "gate_k_sigma": "search_radius_k_sigma",
     "gate_min_radius_m": "search_radius_min_m",
@@ -85,6 +98,7 @@ class RetrievalConfig(StrictModel):
         2.0, gt=0, le=2, description="a best distance above this gives no prior (2 = keep all)"
     )
     prior_sigma: PriorSigmaConfig = PriorSigmaConfig()
+    yaw: YawConfig = YawConfig()
 
     @model_validator(mode="before")
     @classmethod

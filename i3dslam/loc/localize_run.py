@@ -8,7 +8,7 @@ only the past) and writes the run folder::
     fused_online.tum       each frame's pose as it was output online (causal)
     fused_keyframes.tum    the back end's final keyframe estimates
     vo.tum, vo_keyframes.json   the VO-only baseline (``write_vo_results``)
-    priors.txt             the retrieval priors used (``t x y z sigma_m``, ``write_priors``)
+    priors.txt             the retrieval priors used (``t x y z sigma_m [yaw_rad sigma_yaw_rad]``)
     timing.json            ms per stage per frame, mean / p95, real-time factor
     localize_config.yaml   the resolved config
     metrics.json           run statistics (``Localizer.summary`` and the queries made)
@@ -120,6 +120,8 @@ def _write_results(
         np.array(t_used),
         np.array([p.position_world_m for p in used]).reshape(-1, 3),
         np.array([p.sigma_m for p in used]),
+        np.array([np.nan if p.yaw_world_rad is None else p.yaw_world_rad for p in used]),
+        np.array([np.nan if p.sigma_yaw_rad is None else p.sigma_yaw_rad for p in used]),
     )
     write_priors(out_dir / "priors.txt", priors)
     timing = timing_summary(steps, rate_hz, cpu_ms)

@@ -11,15 +11,32 @@ horizon each structure is). Candidates are re-ordered by
 
 The column shift of the best NCC is the yaw of the query relative to the keyframe, quantized
 to ``2 pi / W``. All shifts come at once from FFTs along the longitude: O(K H W log W).
+``refine_yaw`` sharpens the best candidate's shift to a fraction of a column: the
+correlation is band-limited, so zero-padding its spectrum interpolates it exactly on a finer
+grid, and a parabola through the finest peak gives the shift and, from its curvature and
+height, an uncertainty (``YawFit``).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .database import Retrieval
+
+
+@dataclass(frozen=True)
+class YawFit:
+    """Sub-column yaw of a query against one candidate: ``np.roll(candidate, shift_cols,
+    axis=1)`` (fractional) best matches the query with correlation ``ncc``; ``curvature``
+    is ``-d2 NCC / d shift^2`` at the peak (per column^2) and ``sigma_cols`` the shift at
+    which the NCC falls by its own shortfall ``1 - ncc``: ``sqrt((1 - ncc) / curvature)``."""
+
+    shift_cols: float
+    ncc: float
+    curvature: float
+    sigma_cols: float
 
 
 def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -33,6 +50,38 @@ def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.n
         ``np.roll(range_candidates[k], s, axis=1)`` best matching ``range_query``.
         A constant image (no structure) has NCC 0.
     """
+    spectrum, n_pixels = _cross_spectrum(range_query, range_candidates)
+    width = np.shape(range_query)[1]
+    corr = np.fft.irfft(spectrum, n=width, axis=1) / n_pixels  # [K, W]: per shift
+    shift_cols = corr.argmax(axis=1)
+    return corr[np.arange(len(corr)), shift_cols], shift_cols
+
+
+def refine_yaw(range_query: np.ndarray, range_candidate: np.ndarray, upsample: int = 16) -> YawFit:
+    """The circular column shift of ``range_candidate`` ``[H, W]`` best matching
+    ``range_query`` ``[H, W]`` to a fraction of a column (see ``YawFit``): the NCC over
+    shifts interpolated ``upsample`` times finer (spectrum zero-padded), then a parabola
+    through its peak."""
+    spectrum, n_pixels = _cross_spectrum(range_query, np.asarray(range_candidate)[None])
+    width = np.shape(range_query)[1]
+    if width % 2 == 0:  # the Nyquist term splits evenly between +-W/2 on the finer grid
+        spectrum[:, -1] *= 0.5
+    n_fine = width * upsample
+    corr = np.fft.irfft(spectrum[0], n=n_fine) * upsample / n_pixels  # [W * upsample]
+    m = int(corr.argmax())
+    left, peak, right = corr[m - 1], corr[m], corr[(m + 1) % n_fine]
+    second = left - 2.0 * peak + right  # per fine step^2, negative at a maximum
+    delta = 0.5 * (left - right) / second if second < 0 else 0.0
+    ncc = float(peak - 0.25 * (left - right) * delta)
+    curvature = max(-second * upsample**2, 1e-12)  # per column^2
+    shift = float(np.mod((m + delta) / upsample + 0.5 * width, width) - 0.5 * width)
+    sigma_cols = float(np.sqrt(max(1.0 - ncc, 1e-6) / curvature))
+    return YawFit(shift, float(np.clip(ncc, -1.0, 1.0)), float(curvature), sigma_cols)
+
+
+def _cross_spectrum(range_query: np.ndarray, range_candidates: np.ndarray):
+    """Row-summed cross spectrum ``[K, W // 2 + 1]`` of the standardized query ``[H, W]``
+    with each standardized candidate ``[K, H, W]``, and the pixel count ``H * W``."""
     q = np.asarray(range_query, dtype=np.float64)
     c = np.asarray(range_candidates, dtype=np.float64)
     if q.ndim != 2 or c.ndim != 3 or c.shape[1:] != q.shape:
@@ -43,11 +92,8 @@ def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.n
     # mean and std over the whole image do not change under a circular shift
     q = _standardized(q.ravel()).reshape(q.shape)
     c = _standardized(c.reshape(len(c), -1)).reshape(c.shape)
-    width = q.shape[1]
     spectrum = np.fft.rfft(q, axis=1)[None] * np.conj(np.fft.rfft(c, axis=2))  # [K, H, F]
-    corr = np.fft.irfft(spectrum.sum(axis=1), n=width, axis=1) / q.size  # [K, W]: per shift
-    shift_cols = corr.argmax(axis=1)
-    return corr[np.arange(len(c)), shift_cols], shift_cols
+    return spectrum.sum(axis=1), q.size
 
 
 def _standardized(x: np.ndarray) -> np.ndarray:

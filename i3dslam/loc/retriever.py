@@ -13,7 +13,8 @@ by recall (``search_batch``):
   estimate may be what is wrong; the back end's gate and relocalization sort it out).
 * **Prior**: the best candidate, if its descriptor distance is at most
   ``max_descriptor_distance``, with a sigma from that distance and the ranking margin to the
-  best candidate of a different place (``prior_sigma_m``).
+  best candidate of a different place (``prior_sigma_m``), and a map-frame yaw when the
+  range match holds (``prior_yaw``): the keyframe's yaw plus the match's sub-column shift.
 """
 
 from __future__ import annotations
@@ -27,21 +28,26 @@ import torch
 
 from ..backend import PositionPrediction
 from ..errors import DataError
+from ..geometry import wrap_angle_rad, yaw_of_R_world_cam
 from ..models.base import DescriptorModel
-from .config import PriorSigmaConfig, RetrievalConfig
+from .config import PriorSigmaConfig, RetrievalConfig, YawConfig
 from .database import MapDatabase, Retrieval
 from .inputs import image_input, to_batch
-from .rerank import rerank
+from .rerank import refine_yaw, rerank
 
 logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class Prior:
-    """A map-frame position prior: ``position_world_m`` ``[3]``, isotropic ``sigma_m``."""
+    """A map-frame prior: ``position_world_m`` ``[3]``, isotropic ``sigma_m``, and the
+    camera's yaw ``yaw_world_rad`` (``geometry.yaw_of_R_world_cam``) with ``sigma_yaw_rad``
+    (both None without a yaw)."""
 
     position_world_m: np.ndarray
     sigma_m: float
+    yaw_world_rad: float | None = None
+    sigma_yaw_rad: float | None = None
 
 
 @dataclass(frozen=True)
@@ -142,8 +148,20 @@ class Retriever:
         prior = None
         if self._confident(found):
             sigma_m = prior_sigma_m(found.distances[0], margin, cfg.prior_sigma)
-            prior = Prior(found.positions_xyz[0], sigma_m)
+            yaw = self._yaw(found, range_pred)
+            prior = Prior(found.positions_xyz[0], sigma_m, *(yaw or (None, None)))
         return RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances, margin, prior)
+
+    def _yaw(self, found: Retrieval, range_pred: np.ndarray | None) -> tuple[float, float] | None:
+        """Map-frame yaw and sigma (rad) of the query from its best re-ranked candidate."""
+        if not self.config.yaw.enabled or found.shift_cols is None or range_pred is None:
+            return None
+        if found.shift_cols[0] < 0:  # not re-ranked
+            return None
+        key = int(found.indices[0])
+        return prior_yaw(
+            range_pred, self.db.range_db[key], self.db.T_world_key[key], self.config.yaw
+        )
 
     def _confident(self, found: Retrieval) -> bool:
         max_distance = self.config.max_descriptor_distance
@@ -163,6 +181,28 @@ def prior_sigma_m(distance: float, margin: float, config: PriorSigmaConfig | Non
     c_margin = np.clip(margin / cfg.margin_ref, 0.0, 1.0)
     confidence = float(c_distance * c_margin)
     return float(cfg.sigma_min_m * (cfg.sigma_max_m / cfg.sigma_min_m) ** (1.0 - confidence))
+
+
+def prior_yaw(
+    range_query: np.ndarray, range_key: np.ndarray, T_world_key: np.ndarray, config: YawConfig
+) -> tuple[float, float] | None:
+    """Map-frame yaw (rad, ``geometry.yaw_of_R_world_cam``) and its sigma (rad) of a camera
+    whose range image ``range_query`` ``[H, W]`` matches the map keyframe's ``range_key``
+    ``[H, W]`` taken at ``T_world_key`` ``[4, 4]``; None when the match is weaker than
+    ``min_ncc``. A column shift ``s`` (``np.roll(range_key, s, axis=1)`` ~ query) puts every
+    direction ``2 pi s / W`` further right in the query (longitude grows to the right): the
+    query is turned ``2 pi s / W`` counter-clockwise about map ``+z`` from the keyframe."""
+    fit = refine_yaw(range_query, range_key, config.upsample)
+    if fit.ncc < config.min_ncc:
+        return None
+    rad_per_col = 2.0 * np.pi / np.shape(range_query)[1]
+    yaw_rad = wrap_angle_rad(yaw_of_R_world_cam(T_world_key[:3, :3]) + fit.shift_cols * rad_per_col)
+    sigma_rad = np.clip(
+        config.sigma_scale * fit.sigma_cols * rad_per_col,
+        np.radians(config.sigma_min_deg),
+        np.radians(config.sigma_max_deg),
+    )
+    return float(yaw_rad), float(sigma_rad)
 
 
 def distinct_margin(found: Retrieval, distinct_place_m: float) -> float:
