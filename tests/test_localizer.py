@@ -14,18 +14,19 @@ import torch
 
 from i3dslam.backend import read_priors
 from i3dslam.config import load_config
-from i3dslam.dataset import Dataset
+from i3dslam.dataset import Dataset, Sequence
 from i3dslam.errors import DataError
 from i3dslam.evaluation.trajectory_metrics import ape
-from i3dslam.geometry import read_tum
+from i3dslam.geometry import read_tum, wrap_angle_rad, yaw_of_R_world_cam
 from i3dslam.loc.config import LocalizeConfig, RetrievalConfig
 from i3dslam.loc.database import MapDatabase
-from i3dslam.loc.inputs import image_input
+from i3dslam.loc.inputs import image_input, range_input
 from i3dslam.loc.localize_run import localize
 from i3dslam.loc.localizer import STAGES, get_localizer
 from i3dslam.loc.map_keyframes import map_keyframe_poses
 from i3dslam.models.base import DescriptorModel
 from i3dslam.pipelines.localize_eval import evaluate_and_plot
+from i3dslam.projection import MapProjector
 
 # The tiny route is ~10 m: align a segment after 4 priors (the default 6 would take half of it)
 # whatever their spread (pinning the scale to the default 10 % would take most of it).
@@ -234,3 +235,76 @@ def test_vo_keyframes_cross_to_the_localizer_as_values(campus, oracle_db):
     assert scale == pytest.approx(summary["scale_per_segment"][0], rel=0.5)
     assert new[0].kf_id not in localized  # before the alignment: no scale either
     assert loc.backend.metres_per_unit(new[0].kf_id) is None
+
+
+class RangeOracleModel(OracleModel):
+    """The oracle that also predicts each frame's range image: the map's projection at its
+    true pose (a perfect cross-domain transfer), so priors get a yaw from the range match."""
+
+    has_transfer = True
+
+    def __init__(self, sequence, keys_xyz: np.ndarray, projector):
+        super().__init__(sequence, keys_xyz)
+        self.range_of = {
+            _key(image_input(sequence.load_image(i))): range_input(
+                projector.project(sequence.poses_gt.T_world_cam[i], 30.0, 64, 64), 30.0
+            )
+            for i in range(len(sequence))
+        }
+
+    def describe_images_and_ranges(self, x: torch.Tensor):
+        ranges = [self.range_of[_key(xi.numpy())] for xi in x]
+        return self.describe_images(x), torch.from_numpy(np.stack(ranges))
+
+
+@dataclasses.dataclass
+class BlackedOutSequence(Sequence):
+    """A sequence whose frames ``black[0] <= i < black[1]`` are black (a blackout)."""
+
+    black: tuple[int, int] = (0, 0)
+
+    def load_image(self, index: int) -> np.ndarray:
+        image = super().load_image(index)
+        return np.zeros_like(image) if self.black[0] <= index < self.black[1] else image
+
+
+def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
+    """Black frames in mid-traversal: never a pose for them, a new VO segment after them that
+    is localized again; priors carry the camera's yaw from the range match."""
+    dataset = Dataset.open(tiny_campus)
+    seq = dataset.sequences["train_00_sunny_noon"]
+    T_world_key = map_keyframe_poses(dataset.lidar_poses, 1.0)
+    keys = T_world_key[:, :3, 3]
+    projector = MapProjector(dataset.map_points())
+    range_db = np.stack(
+        [range_input(projector.project(T, 30.0, 64, 64), 30.0)[0] for T in T_world_key]
+    )
+    codes = np.stack([place_code(k, keys) for k in keys])
+    db = MapDatabase(codes, T_world_key, {"max_range_m": 30.0}, range_db)
+    model = RangeOracleModel(seq, keys, projector)
+    fields = {f.name: getattr(seq, f.name) for f in dataclasses.fields(Sequence)}
+    blacked = BlackedOutSequence(**fields, black=(12, 24))
+    config = LocalizeConfig.model_validate({**SMALL_ROUTE, "camera_height_m": 1.6})
+    steps = []
+    out = localize(
+        blacked,
+        db,
+        model,
+        config,
+        tmp_path / "run",
+        gt=seq.poses_gt,
+        on_frame=lambda s, _: steps.append(s),
+    )
+    assert not any(s.localized for s in steps[12:24])
+    metrics = json.loads((out / "metrics.json").read_text())
+    fix = metrics["fix"]
+    assert len(fix["segments"]) >= 2 and fix["time_to_first_fix_sec"] is not None
+    assert fix["time_to_refix_sec"][-1] is not None  # localized again after the blackout
+    assert any(s.localized for s in steps[24:])
+    priors = read_priors(out / "priors.txt")
+    assert priors.has_yaw.all()
+    t_index = np.searchsorted(seq.t_sec, priors.t_sec)
+    yaw_gt = [yaw_of_R_world_cam(seq.poses_gt.T_world_cam[i, :3, :3]) for i in t_index]
+    yaw_error_deg = np.degrees(np.abs(wrap_angle_rad(priors.yaw_world_rad - yaw_gt)))
+    assert np.median(yaw_error_deg) < 3.0
+    assert metrics["online_heading_error"]["median_deg"] < 5.0

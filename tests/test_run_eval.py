@@ -12,6 +12,12 @@ from typer.testing import CliRunner
 from i3dslam.cli import app
 from i3dslam.errors import DataError
 from i3dslam.evaluation import evaluate_run
+from i3dslam.evaluation.fix_metrics import (
+    fix_summary,
+    fix_times,
+    heading_errors_deg,
+    heading_summary,
+)
 from i3dslam.evaluation.run_eval import position_errors_m, sim3_aligned
 from i3dslam.evaluation.trajectory_metrics import ape
 from i3dslam.geometry import Trajectory, write_tum
@@ -77,3 +83,40 @@ def test_a_run_without_poses_is_scored_with_notes(tmp_path):
     (run_dir / "fused.tum").write_text("")
     report = evaluate_run(run_dir, write_tum(tmp_path / "gt.tum", gt))
     assert report["fused"]["note"] == "no localized poses" and report["vo"]["n_segments"] == 0
+
+
+def test_fix_times_count_from_the_light_after_a_loss():
+    """Frames 0-29 segment 0 (tracked from 5, localized from 12), 30-49 black (skipped),
+    50-99 segment 1 (tracked from 53, localized from 60); 10 Hz."""
+    n = 100
+    t = np.arange(n) / 10.0
+    seg = np.where(np.arange(n) < 50, 0, 1)
+    tracking = ((np.arange(n) >= 5) & (np.arange(n) < 30)) | (np.arange(n) >= 53)
+    skipped = (np.arange(n) >= 30) & (np.arange(n) < 50)
+    localized = ((np.arange(n) >= 12) & (np.arange(n) < 30)) | (np.arange(n) >= 60)
+    rows = fix_times(t, seg, tracking, skipped, localized)
+    assert [r["segment_id"] for r in rows] == [0, 1]
+    assert rows[0]["time_to_fix_sec"] == pytest.approx(1.2)
+    assert rows[1]["t_start_sec"] == pytest.approx(5.0)  # light returns at frame 50
+    assert rows[1]["time_to_fix_sec"] == pytest.approx(1.0)
+    summary = fix_summary(rows, t[0])
+    assert summary["time_to_first_fix_sec"] == pytest.approx(1.2)
+    assert summary["time_to_refix_sec"] == [pytest.approx(1.0)]
+    never = fix_times(t, seg, tracking, skipped, np.zeros(n, bool))
+    assert never[1]["time_to_fix_sec"] is None
+    assert fix_summary(never, 0.0)["time_to_first_fix_sec"] is None
+
+
+def test_heading_errors_of_a_turned_estimate():
+    gt = curvy_walk(50, dt_sec=0.5)
+    est = Trajectory(gt.t_sec, gt.T_world_cam.copy())
+    turn = np.radians(np.linspace(-4.0, 4.0, 50))
+    for i, a in enumerate(turn):
+        R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        est.T_world_cam[i, :3, :3] = R @ gt.T_world_cam[i, :3, :3]
+    errors = heading_errors_deg(gt, est)
+    np.testing.assert_allclose(errors, np.degrees(np.abs(turn)), atol=1e-6)
+    summary = heading_summary(errors)
+    assert summary["n"] == 50 and summary["median_deg"] == pytest.approx(2.0, abs=0.1)
+    assert 3.5 < summary["p95_deg"] <= 4.0
+    assert heading_summary(np.full(3, np.nan))["median_deg"] is None

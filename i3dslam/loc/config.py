@@ -126,5 +126,11 @@ class LocalizeConfig(StrictModel):
     vo: VOConfig = VOConfig()
     backend: BackendConfig = BackendConfig()
     retrieval: RetrievalConfig = RetrievalConfig()
+    camera_height_m: float | None = Field(
+        None,
+        gt=0,
+        description="carrying height of the camera above the ground: the VO's metric scale "
+        "(null: measured from the map database's range images)",
+    )
     device: str = Field("cpu", description="torch device of the descriptor model")
     threads: int = Field(1, ge=1, description="torch CPU threads (batch-1 inference)")

@@ -11,7 +11,8 @@ only the past) and writes the run folder::
     priors.txt             the retrieval priors used (``t x y z sigma_m [yaw_rad sigma_yaw_rad]``)
     timing.json            ms per stage per frame, mean / p95, real-time factor
     localize_config.yaml   the resolved config
-    metrics.json           run statistics (``Localizer.summary`` and the queries made)
+    metrics.json           run statistics (``Localizer.summary``, the queries made, time to
+                           first fix / re-fix per segment, online heading error with ``gt``)
 
 Scoring and plots are not made here: ``i3dslam.evaluation`` does them on the run folder
 (``pipelines.localize_eval.evaluate_and_plot``, as ``i3dslam localize`` does after it).
@@ -32,13 +33,14 @@ import torch
 from ..backend import PriorSet, write_priors
 from ..config import save_config
 from ..dataset import Sequence
+from ..evaluation.fix_metrics import fix_summary, fix_times, heading_errors_deg, heading_summary
 from ..geometry import Trajectory, write_tum
 from ..models.base import DescriptorModel
 from ..models.factory import resolve_device
 from ..prefetch import Prefetcher
 from ..progress import NoProgress, Progress
 from ..timesync import nearest_in_time
-from ..vo import write_vo_results
+from ..vo import TrackingStatus, write_vo_results
 from ..vo.config import adapt_to_width
 from .config import LocalizeConfig
 from .database import MapDatabase
@@ -96,9 +98,14 @@ def localize(
             on_frame(step, error_m)
         advance(1)
     peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    timing = _write_results(out_dir, localizer.trajectories(), steps, cpu_ms, cam.rate_hz)
+    trajectories = localizer.trajectories()
+    timing = _write_results(out_dir, trajectories, steps, cpu_ms, cam.rate_hz)
     metrics = _run_stats(sequence, steps, localizer.summary(), timing)
     metrics["peak_rss_mb"] = peak_rss_mb
+    metrics["fix"] = _fix_stats(steps)
+    if gt is not None:
+        errors = heading_errors_deg(gt, trajectories.online)
+        metrics["online_heading_error"] = heading_summary(errors)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
     logger.info("localize %s: %d/%d frames localized", sequence.name, metrics["n_localized"], n)
     return out_dir
@@ -166,6 +173,20 @@ def timing_summary(
         "frames_columns": ["frame_index", *STAGES],
         "frames": [[s.frame_index, *(round(s.timing_ms[k], 3) for k in STAGES)] for s in steps],
     }
+
+
+def _fix_stats(steps: list[StepResult]) -> dict:
+    """Time to first fix and to re-fix per VO segment (``evaluation.fix_metrics``)."""
+    if not steps:
+        return fix_summary([], 0.0)
+    rows = fix_times(
+        np.array([s.t_sec for s in steps]),
+        np.array([s.vo.segment_id for s in steps]),
+        np.array([s.vo_status is TrackingStatus.TRACKING for s in steps]),
+        np.array([s.vo_status is TrackingStatus.SKIPPED for s in steps]),
+        np.array([s.localized for s in steps]),
+    )
+    return fix_summary(rows, steps[0].t_sec)
 
 
 def _run_stats(sequence: Sequence, steps: list[StepResult], summary: dict, timing: dict):

@@ -113,6 +113,7 @@ class Localizer:
         retriever: Retriever,
         backend: FusionBackend,
         every_n_keyframes: int = 1,
+        camera_height_m: float | None = None,
     ) -> None:
         model = retriever.model
         if model.height != model.width:  # image_input squeezes the equirect to a square
@@ -126,6 +127,8 @@ class Localizer:
         self._ref: Keyframe | None = None  # latest keyframe of the current segment
         self._T_world_ref: np.ndarray | None = None  # its pose when it was localized
         self._scale_ref = 1.0  # its metres per VO unit (the back end's) when localized
+        self.camera_height_m = camera_height_m  # metres above the ground (None: unknown)
+        self._height_vo: dict[int, float | None] = {}  # VO segment -> latest camera height
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
@@ -140,6 +143,7 @@ class Localizer:
         result = StepResult(self._frame_index, t_sec, frame)
         result.timing_ms["vo"] = _ms_since(t0)
         self._keyframes.update((k.kf_id, k) for k in frame.updated_keyframes)
+        self._note_heights(frame.updated_keyframes)
         if frame.status is not TrackingStatus.TRACKING:
             self._ref, self._T_world_ref = None, None
             return result
@@ -222,7 +226,13 @@ class Localizer:
         t0 = time.perf_counter()
         prior = None if result.retrieval is None else result.retrieval.prior
         if prior is not None:
-            self.backend.add_prior(kf.kf_id, prior.position_world_m, prior.sigma_m)
+            self.backend.add_prior(
+                kf.kf_id,
+                prior.position_world_m,
+                prior.sigma_m,
+                prior.yaw_world_rad,
+                prior.sigma_yaw_rad,
+            )
         self.backend.update()  # iSAM2
         self._ref = kf
         self._T_world_ref = self.backend.pose(kf.kf_id)
@@ -231,8 +241,12 @@ class Localizer:
         result.timing_ms["backend"] = backend_ms + _ms_since(t0)
 
     def _add_to_backend(self, kf: Keyframe) -> None:
+        self._note_heights([kf])
+        scale = self._metres_per_unit(kf.segment_id)
         if kf.new_segment or kf.T_prev_cur is None:
-            self.backend.add_keyframe(kf.kf_id, kf.t_sec, kf.segment_id, T_vo_cam=kf.T_vo_cam)
+            self.backend.add_keyframe(
+                kf.kf_id, kf.t_sec, kf.segment_id, T_vo_cam=kf.T_vo_cam, metres_per_unit=scale
+            )
         else:
             self.backend.add_keyframe(
                 kf.kf_id,
@@ -240,7 +254,21 @@ class Localizer:
                 kf.segment_id,
                 T_prev_cur=kf.T_prev_cur,
                 cov_prev_cur=kf.cov_prev_cur,
+                metres_per_unit=scale,
             )
+
+    def _note_heights(self, keyframes) -> None:
+        """Keep each VO segment's latest camera height (VO units; None where the VO says the
+        cue does not hold: stairs, slopes, not measured yet)."""
+        for kf in sorted(keyframes, key=lambda k: k.kf_id):
+            self._height_vo[kf.segment_id] = getattr(kf, "camera_height_vo", None)
+
+    def _metres_per_unit(self, segment_id: int) -> float | None:
+        """The VO scale from the camera height: carrying height (m) over the VO's (units)."""
+        height_vo = self._height_vo.get(segment_id)
+        if self.camera_height_m is None or height_vo is None or not height_vo > 0:
+            return None
+        return self.camera_height_m / height_vo
 
     # ------------------------------------------------------------------ retrieval
 
@@ -274,9 +302,15 @@ def get_localizer(
     config: LocalizeConfig, model: DescriptorModel, db: MapDatabase, width: int, height: int
 ) -> Localizer:
     """A ``Localizer`` for ``width x height`` equirect frames built from ``config``."""
+    retriever = Retriever(db, model.eval(), config.retrieval)
+    camera_height_m = config.camera_height_m
+    if camera_height_m is None:
+        camera_height_m = retriever.map_camera_height_m()
+        logger.info("camera height above the ground from the map: %s m", camera_height_m)
     return Localizer(
         get_visual_odometry(config.vo, width, height),
-        Retriever(db, model.eval(), config.retrieval),
+        retriever,
         get_backend(config.backend, metric_scale=False),
         config.retrieval.every_n_keyframes,
+        camera_height_m,
     )

@@ -89,6 +89,15 @@ class Retriever:
         desc = desc[0].float().cpu().numpy()
         return desc, None if range_pred is None else range_pred[0, 0].float().cpu().numpy()
 
+    def map_camera_height_m(self) -> float | None:
+        """The carrying height above the ground (m) of the map keyframes, hence of the query
+        camera (``map build`` renders them at its height): ``camera_height_from_ranges`` of
+        the database's range images; None without them."""
+        if self.db.range_db is None or self.model is None:
+            return None
+        max_range_m = self.db.meta.get("max_range_m") or self.model.range_scale_m
+        return camera_height_from_ranges(self.db.range_db, float(max_range_m))
+
     def will_query(self, prediction: PositionPrediction | None) -> bool:
         """Whether a keyframe with this back-end ``prediction`` is looked up at all."""
         return prediction is not None or self.config.global_when_unlocalized
@@ -203,6 +212,23 @@ def prior_yaw(
         np.radians(config.sigma_max_deg),
     )
     return float(yaw_rad), float(sigma_rad)
+
+
+def camera_height_from_ranges(
+    range_db: np.ndarray, max_range_m: float, min_depression_deg: float = 40.0
+) -> float | None:
+    """Height (m) of equirect range images' viewpoints above the ground below them: per
+    image the median of ``range * sin(depression)`` over the returns at least
+    ``min_depression_deg`` below the horizon, then the median over images. ``range_db``
+    ``[N, H, W]`` normalized ranges (metres / ``max_range_m``, 0 = no return); None when
+    no image sees the ground."""
+    ranges = np.asarray(range_db, dtype=np.float64) * max_range_m
+    height = ranges.shape[1]
+    lat_rad = (0.5 - (np.arange(height) + 0.5) / height) * np.pi  # geometry's convention
+    rows = lat_rad < -np.radians(min_depression_deg)
+    h = ranges[:, rows] * np.sin(-lat_rad[rows])[None, :, None]  # [N, rows, W]
+    per_image = [np.median(hi[ri > 0]) for hi, ri in zip(h, ranges[:, rows]) if (ri > 0).any()]
+    return float(np.median(per_image)) if per_image else None
 
 
 def distinct_margin(found: Retrieval, distinct_place_m: float) -> float:

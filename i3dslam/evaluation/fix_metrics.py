@@ -1,0 +1,86 @@
+"""How soon a localization run is localized, and how well it knows its heading.
+
+* **Time to fix** per VO segment: from when the segment could have started -- the first frame
+  with light (not skipped by the frame check) after the previous segment's last tracked frame,
+  or after the start for the first segment -- to its first localized frame. The first
+  segment's is the *time to first fix*, the others' the *times to re-fix* after a loss.
+* **Heading error**: the yaw difference (``geometry.yaw_of_R_world_cam``, wrapped) of each
+  estimated pose to the ground-truth pose nearest in time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import Trajectory, wrap_angle_rad, yaw_of_R_world_cam
+from ..timesync import MAX_DIFF_SEC, nearest_in_time
+
+
+def fix_times(
+    t_sec: np.ndarray,
+    segment_id: np.ndarray,
+    tracking: np.ndarray,
+    skipped: np.ndarray,
+    localized: np.ndarray,
+) -> list[dict]:
+    """Per VO segment (in order) ``segment_id``, ``t_start_sec``, ``t_fix_sec`` and
+    ``time_to_fix_sec`` (None when never localized) from per-frame ``[N]`` arrays: time,
+    VO segment id, whether the frame was tracked, skipped (no light) and localized."""
+    t_sec = np.asarray(t_sec, dtype=np.float64)
+    tracking, skipped, localized = (
+        np.asarray(a, dtype=bool) for a in (tracking, skipped, localized)
+    )
+    segment_id = np.asarray(segment_id)
+    rows, after = [], 0  # frames from index `after` on may start the next segment
+    for seg in dict.fromkeys(segment_id[tracking].tolist()):
+        frames = np.flatnonzero(tracking & (segment_id == seg))
+        lit = np.flatnonzero(~skipped[after : frames[0] + 1])
+        start = after + (int(lit[0]) if len(lit) else frames[0] - after)
+        fixed = frames[localized[frames]]
+        t_fix = float(t_sec[fixed[0]]) if len(fixed) else None
+        rows.append(
+            {
+                "segment_id": int(seg),
+                "t_start_sec": float(t_sec[start]),
+                "t_fix_sec": t_fix,
+                "time_to_fix_sec": None if t_fix is None else t_fix - float(t_sec[start]),
+            }
+        )
+        after = int(frames[-1]) + 1
+    return rows
+
+
+def fix_summary(rows: list[dict], t_first_sec: float) -> dict:
+    """``time_to_first_fix_sec`` (from ``t_first_sec``, the run's first frame, to its first
+    localized frame; None if none), ``time_to_refix_sec`` of every later segment, and the
+    ``segments`` themselves."""
+    fixes = [r["t_fix_sec"] for r in rows if r["t_fix_sec"] is not None]
+    return {
+        "time_to_first_fix_sec": fixes[0] - t_first_sec if fixes else None,
+        "time_to_refix_sec": [r["time_to_fix_sec"] for r in rows[1:]],
+        "segments": rows,
+    }
+
+
+def heading_errors_deg(
+    traj_gt: Trajectory, traj_est: Trajectory, max_diff_sec: float = MAX_DIFF_SEC
+) -> np.ndarray:
+    """Absolute heading error ``[N]`` (deg) of each pose of ``traj_est`` against the
+    ground-truth pose nearest in time; NaN where none is within ``max_diff_sec``."""
+    idx = nearest_in_time(traj_gt.t_sec, traj_est.t_sec, max_diff_sec)
+    err = np.full(len(traj_est), np.nan)
+    for i in np.flatnonzero(idx >= 0):
+        d = yaw_of_R_world_cam(traj_est.T_world_cam[i, :3, :3]) - yaw_of_R_world_cam(
+            traj_gt.T_world_cam[idx[i], :3, :3]
+        )
+        err[i] = abs(float(np.degrees(wrap_angle_rad(d))))
+    return err
+
+
+def heading_summary(errors_deg: np.ndarray) -> dict:
+    """``median_deg``, ``p95_deg`` and ``n`` of heading errors (NaNs dropped; None if none)."""
+    e = np.asarray(errors_deg, dtype=np.float64)
+    e = e[np.isfinite(e)]
+    if not len(e):
+        return {"median_deg": None, "p95_deg": None, "n": 0}
+    return {"median_deg": float(np.median(e)), "p95_deg": float(np.percentile(e, 95)), "n": len(e)}
