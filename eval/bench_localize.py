@@ -11,7 +11,8 @@ processing time, image decoding excluded) and peak RSS. Scores come from
 ``bench_localize.{md,json}`` plus one run folder per traversal under ``--out``.
 
 Issue targets: fused APE mean <= 1/10 of the VO-only APE and <= 2 m; >= 2x real time at
-1024 x 512; peak RSS <= 1.5 GB.
+1024 x 512; peak RSS <= 1.5 GB; time to first fix <= 3 s, online heading error median <= 2
+deg and p95 <= 5 deg (``metrics.json``'s ``fix`` and ``online_heading_error``).
 
     .venv/bin/python eval/bench_localize.py --data data/campus_small --db runs/db.npz \
         [--ckpt i3dslam/checkpoints/i3dloc_small.pt] [--sequences NAME ...] --out runs/bench
@@ -136,6 +137,10 @@ def run_one(args: dict) -> dict:
         "fused_online_ape_m": (e.get("fused_online", {}).get("ape") or {}).get("rmse_m"),
         "ape_ratio": e["ape_ratio_fused_to_vo"],
         "localized_fraction": m["localized_fraction"],
+        "time_to_first_fix_sec": m["fix"]["time_to_first_fix_sec"],
+        "time_to_refix_sec": m["fix"]["time_to_refix_sec"],
+        "heading_error_median_deg": m["online_heading_error"]["median_deg"],
+        "heading_error_p95_deg": m["online_heading_error"]["p95_deg"],
         "rate_hz": timing["rate_hz"],
         "realtime_factor": timing["realtime_factor"],
         "realtime_factor_cpu": timing["realtime_factor_cpu"],
@@ -151,8 +156,9 @@ def markdown(rows: list[dict], summary: dict, title: str) -> str:
         f"## {title}",
         "",
         "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | online APE (m) | "
-        "ratio | localized | real time | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "ratio | localized | first fix (s) | re-fix (s) | heading median / p95 (deg) | "
+        "real time | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ms = r["mean_ms"]
@@ -163,6 +169,10 @@ def markdown(rows: list[dict], summary: dict, title: str) -> str:
             f"| {r['sequence']} | {r['condition']} | {fmt(r['vo_ape_sim3_m'], '.2f')} | "
             f"{fmt(r['fused_ape_m'], '.2f')} | {fmt(r['fused_online_ape_m'], '.2f')} | "
             f"{fmt(r['ape_ratio'])} | {r['localized_fraction']:.0%} | "
+            f"{fmt(r['time_to_first_fix_sec'], '.1f')} | "
+            f"{', '.join(fmt(x, '.1f') for x in r['time_to_refix_sec']) or '-'} | "
+            f"{fmt(r['heading_error_median_deg'], '.1f')} / "
+            f"{fmt(r['heading_error_p95_deg'], '.1f')} | "
             f"{fmt(r['realtime_factor'], '.1f', 'x')} @ {r['rate_hz']:g} Hz | {stages} | "
             f"{r['peak_rss_mb']:.0f} |"
         )

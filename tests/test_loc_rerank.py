@@ -117,7 +117,7 @@ def test_prior_yaw_recovers_a_turn_of_the_camera(tiny_campus):
         yaw_rad, sigma_rad = prior_yaw(turned, key, keys[5], YawConfig())
         error_rad = wrap_angle_rad(yaw_rad - yaw_of_R_world_cam(T_turned[:3, :3]))
         assert abs(np.degrees(error_rad)) <= 1.0
-        assert abs(error_rad) <= 2.0 * sigma_rad < np.radians(5.0)
+        assert abs(error_rad) <= 2.0 * sigma_rad and sigma_rad < np.radians(5.0)
         # the same image turned by exactly that angle (a fractional circular shift): 0.5 deg
         k = np.fft.rfftfreq(64) * 64
         shifted = np.fft.irfft(

@@ -87,6 +87,10 @@ class FusionBackend:
             self._insert_aligned(segment, segment.pending_alignment, start=0)
             segment.pending_alignment = None
 
+    def keyframe_time(self, kf_id: int) -> float:
+        """Time (s) of keyframe ``kf_id``."""
+        return self._aligner.keyframes[kf_id].t_sec
+
     def add_prior(
         self,
         kf_id: int,

@@ -39,6 +39,7 @@ def demo(
         "VO APE (Sim3)",
         "fused APE",
         "online APE",
+        "first fix",
         "real time",
     ):
         table.add_column(col)
@@ -52,6 +53,7 @@ def demo(
             fmt(row["vo_ape_sim3_m"], ".2f", " m"),
             fmt(row["fused_ape_m"], ".2f", " m"),
             fmt(row["fused_online_ape_m"], ".2f", " m"),
+            fmt(row["time_to_first_fix_sec"], ".1f", " s"),
             f"{fmt(row['realtime_factor'], '.1f', 'x')} / "
             f"{fmt(row['realtime_factor_cpu'], '.1f', 'x')}",
         )

@@ -99,6 +99,13 @@ class RetrievalConfig(StrictModel):
     )
     prior_sigma: PriorSigmaConfig = PriorSigmaConfig()
     yaw: YawConfig = YawConfig()
+    bridge_max_sec: float = Field(
+        30.0, ge=0, description="after a loss, search near the last pose for this long (0: off)"
+    )
+    bridge_sigma_m: float = Field(5.0, gt=0, description="... with this sigma at the loss")
+    bridge_sigma_growth_mps: float = Field(
+        1.0, ge=0, description="... growing this much per second since the last pose"
+    )
 
     @model_validator(mode="before")
     @classmethod

@@ -8,7 +8,9 @@ One frame's path, short and forward::
 * **Descriptor** (i3dLoc, batch 1) of every ``every_n_keyframes``-th keyframe image.
 * **Retrieval** (``Retriever``, ``retriever.py``) against the ``MapDatabase``: *local*
   (within a search radius of the back end's predicted position) when the keyframe's segment
-  is aligned to the map, *global* otherwise, and global again when nothing near is confident;
+  is aligned to the map, or of a constant-velocity guess from the last online poses when a
+  new segment starts shortly after a loss (``bridge_*``); *global* otherwise, and global
+  again when nothing near is confident;
   re-ranked by range NCC; the best candidate becomes a map-frame position prior with a sigma
   from its confidence.
 * **Back end** (``FusionBackend``): the VO's new keyframes (values, ``FrameResult.
@@ -37,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..backend import FusionBackend, get_backend
+from ..backend import FusionBackend, PositionPrediction, get_backend
 from ..errors import DataError
 from ..geometry import Trajectory, invert_pose
 from ..models.base import DescriptorModel
@@ -49,6 +51,7 @@ from .retriever import RetrievalInfo, Retriever
 logger = logging.getLogger(__name__)
 
 STAGES = ("vo", "descriptor", "retrieval", "backend")
+BRIDGE_FIXES = 20  # online poses behind the constant-velocity guess after a loss
 
 
 @dataclass
@@ -128,12 +131,16 @@ class Localizer:
         self._T_world_ref: np.ndarray | None = None  # its pose when it was localized
         self._scale_ref = 1.0  # its metres per VO unit (the back end's) when localized
         self.camera_height_m = camera_height_m  # metres above the ground (None: unknown)
+        self._recent_fixes: list[tuple[float, np.ndarray]] = []  # (t_sec, centre) online
         self._height_vo: dict[int, float | None] = {}  # VO segment -> latest camera height
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
         result = self._step(image_rgb, t_sec)
         self._frames.append((t_sec, result.ref_kf_id, result.T_ref_cam, result.T_world_cam))
+        if result.T_world_cam is not None:
+            self._recent_fixes = [*self._recent_fixes[-(BRIDGE_FIXES - 1) :]]
+            self._recent_fixes.append((t_sec, result.T_world_cam[:3, 3].copy()))
         return result
 
     def _step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
@@ -277,6 +284,8 @@ class Localizer:
         the keyframe (None: no query made)."""
         t0 = time.perf_counter()
         prediction = self.backend.predicted_position(kf_id)
+        if prediction is None:  # a segment not aligned (yet): near the last pose, if recent
+            prediction = self._bridge(self.backend.keyframe_time(kf_id))
         if not self.retriever.will_query(prediction):
             timing_ms["retrieval"] = _ms_since(t0)
             return None
@@ -288,6 +297,19 @@ class Localizer:
         info = self.retriever.query(desc, range_pred, prediction)
         timing_ms["retrieval"] = predict_ms + _ms_since(t0)
         return info
+
+    def _bridge(self, t_sec: float) -> PositionPrediction | None:
+        """Constant-velocity guess of the position at ``t_sec`` from the last online poses,
+        its sigma ``bridge_sigma_m`` growing ``bridge_sigma_growth_mps`` per second since the
+        last one (None without a pose in the last ``bridge_max_sec``)."""
+        cfg = self.retriever.config
+        if not self._recent_fixes or t_sec - self._recent_fixes[-1][0] > cfg.bridge_max_sec:
+            return None
+        (t0, p0), (t1, p1) = self._recent_fixes[0], self._recent_fixes[-1]
+        velocity = (p1 - p0) / (t1 - t0) if t1 - t0 > 1e-6 else np.zeros(3)
+        dt_sec = max(t_sec - t1, 0.0)
+        sigma_m = cfg.bridge_sigma_m + cfg.bridge_sigma_growth_mps * dt_sec
+        return PositionPrediction(p1 + velocity * dt_sec, sigma_m**2 * np.eye(3))
 
     def describe(self, image_rgb: np.ndarray) -> np.ndarray:
         """The model's descriptor ``[D]`` (float32, unit length) of one RGB frame."""

@@ -93,6 +93,8 @@ def _summary_row(name: str, condition: str, metrics: dict, ev: dict) -> dict:
         "vo_ape_sim3_m": _get(ev, "vo", "ape_rmse_m"),
         "fused_ape_m": _get(ev, "fused", "ape", "rmse_m"),
         "fused_online_ape_m": _get(ev, "fused_online", "ape", "rmse_m"),
+        "time_to_first_fix_sec": _get(metrics, "fix", "time_to_first_fix_sec"),
+        "online_heading_error_median_deg": _get(metrics, "online_heading_error", "median_deg"),
         "realtime_factor": metrics.get("realtime_factor"),
         "realtime_factor_cpu": metrics.get("realtime_factor_cpu"),
     }
