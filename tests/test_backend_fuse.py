@@ -155,13 +155,13 @@ def test_bad_arguments(gt, vo):
         fuse(vo, noisy_priors(gt), BackendConfig(), segment_ids=np.zeros(3))
 
 
-def _feed_one_shot(gt, vo, priors: dict, scale_noise: float = 0.02, seed: int = 3):
+def _feed_one_shot(gt, vo, priors: dict, scale_noise=0.02, seed=3, config=BackendConfig()):
     """A ``FusionBackend`` fed ``vo`` keyframe by keyframe, each with a camera-height scale
     (the true metres per unit, ``scale_noise`` relative noise), and ``priors`` ``{kf_id:
     (position, sigma_m, yaw, sigma_yaw)}``; returns it and the pose error (m) and heading
     error (deg) of each keyframe right after its update (NaN: not localized)."""
     rng = np.random.default_rng(seed)
-    backend = get_backend(BackendConfig())
+    backend = get_backend(config)
     error_m, heading_deg = np.full(len(gt), np.nan), np.full(len(gt), np.nan)
     for i in range(len(gt)):
         T_prev_cur = invert_pose(vo.T_world_cam[i - 1]) @ vo.T_world_cam[i] if i else None
@@ -192,8 +192,9 @@ def _prior(gt, i: int, offset_m=(0.0, 0.0, 0.0), rng=None):
 def test_one_prior_with_yaw_and_the_camera_height_align_a_chain(gt, vo):
     """Monocular VO with its scale from the camera height: one 4-DoF prior localizes the
     segment at once, and it stays localized by VO alone."""
+    one = BackendConfig(single_shot_min_priors=1)
     backend, error_m, heading_deg = _feed_one_shot(
-        _head(gt, 60), _head(vo, 60), {10: _prior(gt, 10)}
+        _head(gt, 60), _head(vo, 60), {10: _prior(gt, 10)}, config=one
     )
     assert np.isnan(error_m[:10]).all()  # nothing before the first fix
     assert not np.isnan(error_m[10:]).any()  # localized from that prior on
@@ -211,17 +212,25 @@ def test_one_prior_with_yaw_and_the_camera_height_align_a_chain(gt, vo):
             plain.add_prior(i, *_prior(gt, 10))
         plain.update()
     assert not plain.is_localized(19)
+    # by default a second prior that agrees (position and yaw) confirms the first fix
+    priors = {10: _prior(gt, 10), 12: _prior(gt, 12)}
+    _, error_m, _ = _feed_one_shot(_head(gt, 20), _head(vo, 20), priors)
+    assert np.isnan(error_m[:12]).all() and error_m[12] < 3.0
 
 
 def test_wrong_first_fix_is_corrected_by_the_next_consistent_priors(gt, vo):
     priors = {10: _prior(gt, 10, offset_m=(30.0, -12.0, 0.0))}
     priors.update({i: _prior(gt, i) for i in range(11, 60)})
-    backend, error_m, heading_deg = _feed_one_shot(_head(gt, 60), _head(vo, 60), priors)
+    one = BackendConfig(single_shot_min_priors=1)  # trust the first prior alone
+    backend, error_m, heading_deg = _feed_one_shot(_head(gt, 60), _head(vo, 60), priors, config=one)
     assert error_m[10] > 10.0  # the wrong fix is taken
     assert backend.stats.n_relocalizations >= 1
     fixed = 10 + np.argmax(error_m[10:] < 5.0)
     assert fixed - 10 <= 10  # corrected within 10 keyframes
     assert np.nanmax(error_m[fixed:]) < 5.0 and np.nanmedian(heading_deg[fixed:]) < 3.0
+    # by default the first fix waits for a second prior that agrees: the wrong one never is
+    _, error_m, _ = _feed_one_shot(_head(gt, 30), _head(vo, 30), priors)
+    assert np.isnan(error_m[:11]).all() and np.nanmax(error_m) < 5.0
 
 
 def test_a_yaw_off_by_a_half_turn_is_gated_out(gt, vo):

@@ -2,7 +2,8 @@
 # `vo` and `backend` are the stages' own configs (configs/vo/default.yaml,
 # configs/backend/default.yaml); keys left out take their defaults. Each run folder gets the
 # resolved tree as localize_config.yaml. Measurements behind the values: docs/experiments.md.
-vo: {}
+vo:
+  refine: {ground_start_keyframes: 3}  # the camera height (metric scale) after 3 keyframes
 backend:
   scale_drift_sigma: 0.003     # log-scale random walk per keyframe (the VO holds its scale)
   gate_chi2: 7.81              # Mahalanobis^2 gate of a prior: p = 0.95 at 3 dof

@@ -165,6 +165,8 @@ class SegmentAligner:
             alignment = self.align(segment.buffered)
         if alignment is None and self._single_shot_ready(segment, segment.buffered):
             alignment = self.align_single_shot(segment.buffered, segment)
+            if alignment is not None and alignment.n_inliers < self.config.single_shot_min_priors:
+                alignment = None
         if alignment is None:
             return None
         logger.info(
@@ -238,7 +240,8 @@ class SegmentAligner:
     ) -> Sim3Alignment | None:
         """The levelled yaw + translation alignment at the segment's known scale that one
         prior with a yaw fixes alone; of the hypotheses of all such priors, the one most of
-        ``priors`` agree with (ties: the most recent)."""
+        ``priors`` agree with -- in position, and in yaw where they have one (within
+        ``sqrt(yaw_gate_chi2)`` of both sigmas and the gate inflation) -- ties: the latest."""
         cfg = self.config
         scale = self.scale_of(segment)
         up_vo = sum(self.keyframes[k].T_vo_cam[:3, :3] @ self.up_axis_cam for k in segment.kf_ids)
@@ -246,18 +249,28 @@ class SegmentAligner:
         p_vo = np.stack([self.keyframes[p[0]].T_vo_cam[:3, 3] for p in priors])
         p_world = np.stack([p[1] for p in priors])
         limit_m = cfg.ransac_inlier_threshold_m + np.array([p[2] for p in priors])
+        yaw, sigma_yaw = (
+            np.array([self.yaw_priors.get(p[0], (np.nan, np.nan))[j] for p in priors])
+            for j in (0, 1)
+        )
+        R_level_cam = np.stack([R_level @ self.keyframes[p[0]].T_vo_cam[:3, :3] for p in priors])
+        yaw_level = np.array([yaw_of_R_world_cam(R) for R in R_level_cam])  # [N]
+        inflation2 = np.radians(cfg.yaw_gate_inflation_deg) ** 2
         best, best_count = None, 0
         for kf_id, position_world_m, _ in priors:
             if kf_id not in self.yaw_priors:
                 continue
             T_vo_cam = self.keyframes[kf_id].T_vo_cam
-            yaw_level = yaw_of_R_world_cam(R_level @ T_vo_cam[:3, :3])
-            turn = float(wrap_angle_rad(self.yaw_priors[kf_id][0] - yaw_level))
+            yaw_0, sigma_0 = self.yaw_priors[kf_id]
+            turn = float(wrap_angle_rad(yaw_0 - yaw_of_R_world_cam(R_level @ T_vo_cam[:3, :3])))
             c, s = np.cos(turn), np.sin(turn)
             R_world_vo = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_level
             t_world_vo = position_world_m - scale * R_world_vo @ T_vo_cam[:3, 3]
             alignment = Sim3Alignment(R_world_vo, t_world_vo, scale, np.zeros(len(priors), bool))
             mask = np.linalg.norm(alignment.apply(p_vo) - p_world, axis=1) < limit_m
+            r_yaw = wrap_angle_rad(yaw_level + turn - yaw)  # NaN without a yaw: no say
+            var = sigma_yaw**2 + sigma_0**2 + inflation2
+            mask &= ~(r_yaw**2 > cfg.yaw_gate_chi2 * var)
             if mask.sum() >= best_count:
                 best, best_count = Sim3Alignment(R_world_vo, t_world_vo, scale, mask), mask.sum()
         return best

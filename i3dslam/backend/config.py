@@ -73,12 +73,15 @@ class BackendConfig(StrictModel):
         5.0, ge=0, description="extra std added to the yaw gate (VO heading drift)"
     )
     height_scale_sigma: float = Field(
-        0.05, gt=0, description="log-scale sigma of the scale from the camera height"
+        0.1, gt=0, description="log-scale sigma of the scale from the camera height"
     )
     single_shot_alignment: bool = Field(
         True,
         description="align a segment from one prior with a yaw once its scale is known "
         "(camera height, or metric odometry); needs up_axis_cam",
+    )
+    single_shot_min_priors: int = Field(
+        2, ge=1, description="... once this many priors agree with it (it included)"
     )
     relocalize: bool = Field(
         True, description="cut a segment whose gated-out priors agree on another alignment"

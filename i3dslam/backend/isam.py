@@ -43,6 +43,7 @@ class FusionBackend:
         self._aligner = SegmentAligner(config, metric_scale, self.stats)
         self._smoother = Sim3Smoother(config, metric_scale, self.stats)
         self._pending_priors: list[tuple[int, np.ndarray, float]] = []
+        self._scaled_segments: set[int] = set()  # back-end segments with a height scale prior
 
     # ------------------------------------------------------------------ input
 
@@ -64,10 +65,8 @@ class FusionBackend:
         the VO's camera height), a log-scale prior of sigma ``height_scale_sigma`` in the
         graph and what lets one prior with a yaw align its segment."""
         cfg = self.config
-        if metres_per_unit is not None:
-            if not metres_per_unit > 0:
-                raise ValueError(f"metres_per_unit must be positive, got {metres_per_unit}")
-            self._aligner.height_scales[kf_id] = float(metres_per_unit)
+        if metres_per_unit is not None and not metres_per_unit > 0:
+            raise ValueError(f"metres_per_unit must be positive, got {metres_per_unit}")
         kf, prev = self._aligner.add_keyframe(
             kf_id,
             t_sec,
@@ -81,6 +80,9 @@ class FusionBackend:
         )
         self._smoother.track(kf_id)
         segment = self._aligner.segments[kf.segment_id]
+        if metres_per_unit is not None:  # a known scale: buffered priors may align now
+            self._aligner.height_scales[kf_id] = float(metres_per_unit)
+            segment.dirty = not segment.aligned
         if segment.aligned:
             self._add_odometry(prev, kf)
         elif segment.pending_alignment is not None:  # the first keyframe after a relocalization
@@ -186,10 +188,15 @@ class FusionBackend:
         self._add_yaw_prior(kf.kf_id)
 
     def _add_scale_prior(self, kf_id: int) -> None:
-        """The keyframe's camera-height scale, if measured, as a log-scale prior."""
+        """The camera-height scale of the first keyframe of a back-end segment that has one,
+        as a log-scale prior: it sets the scale at the first fix, and the position priors
+        that follow (more, and unbiased) refine it over the segment."""
         scale = self._aligner.height_scales.get(kf_id)
-        if scale is not None and not self.metric_scale:
-            self._smoother.add_scale_prior(kf_id, scale, self.config.height_scale_sigma)
+        segment_id = self._aligner.keyframes[kf_id].segment_id
+        if scale is None or self.metric_scale or segment_id in self._scaled_segments:
+            return
+        self._scaled_segments.add(segment_id)
+        self._smoother.add_scale_prior(kf_id, scale, self.config.height_scale_sigma)
 
     def _add_yaw_prior(self, kf_id: int) -> None:
         """The yaw that came with the keyframe's accepted position prior, if it passes its

@@ -46,14 +46,15 @@ class PriorSigmaConfig(StrictModel):
 class YawConfig(StrictModel):
     """The map-frame yaw of a prior from the re-ranking's range match (``rerank.refine_yaw``):
     the matched map keyframe's yaw plus the sub-column shift of the best NCC, with a sigma of
-    ``sigma_scale`` x the shift at which the NCC falls by its shortfall, clipped."""
+    ``sigma_scale`` x the shift at which the NCC falls by its shortfall (at least
+    ``sigma_min_deg``); a match less sharp than ``sigma_max_deg`` gives no yaw."""
 
     enabled: bool = Field(True, description="give priors a yaw (needs range re-ranking)")
     min_ncc: float = Field(0.3, ge=-1, le=1, description="a weaker range match gives no yaw")
     upsample: int = Field(16, ge=1, description="finer shift grid before the parabola")
     sigma_scale: float = Field(1.0, gt=0, description="sigma = scale x NCC-shortfall width")
     sigma_min_deg: float = Field(1.0, gt=0, description="floor of the yaw sigma")
-    sigma_max_deg: float = Field(20.0, gt=0, description="ceiling of the yaw sigma")
+    sigma_max_deg: float = Field(15.0, gt=0, description="a less certain yaw is not given")
 
 
 _RENAMED = {
