@@ -308,3 +308,19 @@ def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
     yaw_error_deg = np.degrees(np.abs(wrap_angle_rad(priors.yaw_world_rad - yaw_gt)))
     assert np.median(yaw_error_deg) < 3.0
     assert metrics["online_heading_error"]["median_deg"] < 5.0
+
+
+def test_after_a_loss_the_search_is_near_a_constant_velocity_guess(campus, oracle_db):
+    """The last online poses (1 m/s along x) predict where a new segment's first keyframe
+    is searched, with a sigma growing with the time since; too long ago: global."""
+    db, keys = oracle_db
+    seq = campus.sequences["train_00_sunny_noon"]
+    loc = get_localizer(LocalizeConfig(), OracleModel(seq, keys), db, 256, 128)
+    for t in np.arange(0.0, 2.01, 0.5):  # as step() records localized frames
+        loc._recent_fixes.append((t, np.array([t, 0.0, 1.6])))
+    cfg = loc.retriever.config
+    guess = loc._bridge(5.0)
+    np.testing.assert_allclose(guess.position_world_m, [5.0, 0.0, 1.6], atol=1e-9)
+    sigma_m = cfg.bridge_sigma_m + 3.0 * cfg.bridge_sigma_growth_mps
+    np.testing.assert_allclose(guess.cov_world_m2, sigma_m**2 * np.eye(3))
+    assert loc._bridge(2.0 + cfg.bridge_max_sec + 0.1) is None
