@@ -17,7 +17,9 @@ prior on (earlier keyframes, and all keyframes of unaligned segments, are not lo
 each prior on an aligned segment is gated by its Mahalanobis distance to the current
 estimate (``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma
 and ``gate_inflation_m``); accepted or rejected, each joins its segment's history, the
-evidence a relocalization weighs.
+evidence a relocalization weighs. A prior's yaw (4-DoF priors) enters only with its accepted
+position, through a gate of its own (``yaw_gate_chi2``); a keyframe's camera-height scale
+becomes a log-scale prior.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
 not used.
@@ -27,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import Trajectory
+from ..geometry import Trajectory, wrap_angle_rad, yaw_of_R_world_cam
 from . import factors as F
 from .aligner import AlignmentDecision, SegmentAligner, aligned_pose
 from .config import BackendConfig
@@ -44,6 +46,7 @@ class FusionBackend:
         self._aligner = SegmentAligner(config, metric_scale, self.stats)
         self._smoother = Sim3Smoother(config, metric_scale, self.stats)
         self._pending_priors: list[tuple[int, np.ndarray, float]] = []
+        self._scaled_segments: set[int] = set()  # back-end segments with a height scale prior
 
     # ------------------------------------------------------------------ input
 
@@ -56,11 +59,17 @@ class FusionBackend:
         T_vo_cam: np.ndarray | None = None,
         T_prev_cur: np.ndarray | None = None,
         cov_prev_cur: np.ndarray | None = None,
+        metres_per_unit: float | None = None,
     ) -> None:
         """Add a keyframe: its pose ``T_vo_cam`` ``[4, 4]`` in its segment's VO frame, or its
         motion ``T_prev_cur`` from the segment's previous keyframe (VO units), with optional
-        covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units)."""
+        covariance ``[6, 6]`` (Pose3 tangent: rotation rad, translation VO units).
+        ``metres_per_unit``: the VO scale measured at this keyframe (the carrying height over
+        the VO's camera height), a log-scale prior of sigma ``height_scale_sigma`` in the
+        graph and what lets one prior with a yaw align its segment."""
         cfg = self.config
+        if metres_per_unit is not None and not metres_per_unit > 0:
+            raise ValueError(f"metres_per_unit must be positive, got {metres_per_unit}")
         kf, prev = self._aligner.add_keyframe(
             kf_id,
             t_sec,
@@ -73,15 +82,36 @@ class FusionBackend:
             cov_prev_cur,
         )
         self._smoother.track(kf_id)
-        if self._aligner.segments[kf.segment_id].aligned:
+        segment = self._aligner.segments[kf.segment_id]
+        if metres_per_unit is not None:  # a known scale: buffered priors may align now
+            self._aligner.height_scales[kf_id] = float(metres_per_unit)
+            segment.dirty = not segment.aligned
+        if segment.aligned:
             self._add_odometry(prev, kf)
 
-    def add_prior(self, kf_id: int, position_world_m: np.ndarray, sigma_m: float) -> None:
-        """A map-frame position prior (m) on keyframe ``kf_id``; gated and used at ``update``."""
+    def keyframe_time(self, kf_id: int) -> float:
+        """Time (s) of keyframe ``kf_id``."""
+        return self._aligner.keyframes[kf_id].t_sec
+
+    def add_prior(
+        self,
+        kf_id: int,
+        position_world_m: np.ndarray,
+        sigma_m: float,
+        yaw_world_rad: float | None = None,
+        sigma_yaw_rad: float | None = None,
+    ) -> None:
+        """A map-frame position prior (m) on keyframe ``kf_id``, optionally with the camera's
+        yaw (rad, ``geometry.yaw_of_R_world_cam``): a 4-DoF prior; gated (position, then yaw)
+        and used at ``update``."""
         if kf_id not in self._aligner.keyframes:
             raise ValueError(f"prior on unknown keyframe {kf_id}")
         if not sigma_m > 0:
             raise ValueError(f"prior sigma must be positive, got {sigma_m}")
+        if yaw_world_rad is not None:
+            if sigma_yaw_rad is None or not sigma_yaw_rad > 0:
+                raise ValueError(f"yaw prior sigma must be positive, got {sigma_yaw_rad}")
+            self._aligner.yaw_priors[kf_id] = (float(yaw_world_rad), float(sigma_yaw_rad))
         prior = (kf_id, np.asarray(position_world_m, dtype=np.float64).reshape(3), float(sigma_m))
         if self._aligner.buffer_prior(prior):
             self._pending_priors.append(prior)
@@ -105,8 +135,7 @@ class FusionBackend:
                 segment = self._aligner.segments[kf.segment_id]
                 segment.history.append(prior)
                 if self._passes_gate(kf_id, p_world, sigma_m):
-                    self._smoother.add_position_prior(kf_id, p_world, sigma_m)
-                    segment.n_agreeing += 1
+                    self._add_prior(segment, prior)
                 else:
                     self.stats.n_priors_gated_out += 1
                     challenged.add(kf.segment_id)
@@ -130,8 +159,7 @@ class FusionBackend:
                 continue
             segment.history.append(prior)
             if inlier:
-                self._smoother.add_position_prior(*prior)
-                segment.n_agreeing += 1
+                self._add_prior(segment, prior)
             else:
                 self.stats.n_priors_ransac_out += 1
 
@@ -159,12 +187,48 @@ class FusionBackend:
                 T_world_cam = aligned_pose(alignment, kf.T_vo_cam)
                 self._smoother.add_anchor(kf_id, T_world_cam, alignment.scale)
                 kf.in_graph = True
+                self._add_scale_prior(kf_id)
             else:
                 self._add_odometry(keyframes[segment.kf_ids[start + i - 1]], kf)
 
     def _add_odometry(self, prev: KeyframeRecord, kf: KeyframeRecord) -> None:
         self._smoother.add_odometry(prev.kf_id, kf.kf_id, kf.T_prev_cur, kf.cov_prev_cur)
         kf.in_graph = True
+        self._add_scale_prior(kf.kf_id)
+
+    def _add_prior(self, segment: SegmentRecord, prior) -> None:
+        """An accepted prior into the graph: its position, then its yaw if it has one."""
+        self._smoother.add_position_prior(*prior)
+        segment.n_agreeing += 1
+        self._add_yaw_prior(prior[0])
+
+    def _add_scale_prior(self, kf_id: int) -> None:
+        """The camera-height scale of the first keyframe of a back-end segment that has one,
+        as a log-scale prior: it sets the scale at the first fix, and the position priors
+        that follow (more, and unbiased) refine it over the segment."""
+        scale = self._aligner.height_scales.get(kf_id)
+        segment_id = self._aligner.keyframes[kf_id].segment_id
+        if scale is None or self.metric_scale or segment_id in self._scaled_segments:
+            return
+        self._scaled_segments.add(segment_id)
+        self._smoother.add_scale_prior(kf_id, scale, self.config.height_scale_sigma)
+
+    def _add_yaw_prior(self, kf_id: int) -> None:
+        """The yaw that came with the keyframe's accepted position prior, if it passes its
+        own gate: ``wrap(yaw - estimate)^2 / (sigma^2 + marginal^2 + inflation^2)``."""
+        yaw = self._aligner.yaw_priors.get(kf_id)
+        if yaw is None:
+            return
+        yaw_world_rad, sigma_yaw_rad = yaw
+        smoother = self._smoother
+        S = smoother.guess(kf_id)
+        r = float(wrap_angle_rad(yaw_of_R_world_cam(S.rotation().matrix()) - yaw_world_rad))
+        marginal = smoother.yaw_sigma_rad(kf_id) if smoother.is_solved(kf_id) else 0.0
+        inflation = np.radians(self.config.yaw_gate_inflation_deg)
+        if r**2 > self.config.yaw_gate_chi2 * (sigma_yaw_rad**2 + marginal**2 + inflation**2):
+            self.stats.n_yaw_priors_gated_out += 1
+            return
+        smoother.add_yaw_prior(kf_id, yaw_world_rad, sigma_yaw_rad)
 
     def _passes_gate(self, kf_id: int, p_world: np.ndarray, sigma_m: float) -> bool:
         prediction = self.predicted_position(kf_id)

@@ -43,6 +43,20 @@ class PriorSigmaConfig(StrictModel):
     margin_ref: float = Field(0.2, gt=0, description="margin to 2nd candidate for full trust")
 
 
+class YawConfig(StrictModel):
+    """The map-frame yaw of a prior from the re-ranking's range match (``rerank.refine_yaw``):
+    the matched map keyframe's yaw plus the sub-column shift of the best NCC, with a sigma of
+    ``sigma_scale`` x the shift at which the NCC falls by its shortfall (at least
+    ``sigma_min_deg``); a match less sharp than ``sigma_max_deg`` gives no yaw."""
+
+    enabled: bool = Field(True, description="give priors a yaw (needs range re-ranking)")
+    min_ncc: float = Field(0.3, ge=-1, le=1, description="a weaker range match gives no yaw")
+    upsample: int = Field(16, ge=1, description="finer shift grid before the parabola")
+    sigma_scale: float = Field(1.0, gt=0, description="sigma = scale x NCC-shortfall width")
+    sigma_min_deg: float = Field(1.0, gt=0, description="floor of the yaw sigma")
+    sigma_max_deg: float = Field(15.0, gt=0, description="a less certain yaw is not given")
+
+
 _RENAMED = {
     "gate_k_sigma": "search_radius_k_sigma",
     "gate_min_radius_m": "search_radius_min_m",
@@ -85,6 +99,14 @@ class RetrievalConfig(StrictModel):
         2.0, gt=0, le=2, description="a best distance above this gives no prior (2 = keep all)"
     )
     prior_sigma: PriorSigmaConfig = PriorSigmaConfig()
+    yaw: YawConfig = YawConfig()
+    bridge_max_sec: float = Field(
+        30.0, ge=0, description="after a loss, search near the last pose for this long (0: off)"
+    )
+    bridge_sigma_m: float = Field(5.0, gt=0, description="... with this sigma at the loss")
+    bridge_sigma_growth_mps: float = Field(
+        1.0, ge=0, description="... growing this much per second since the last pose"
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -112,5 +134,11 @@ class LocalizeConfig(StrictModel):
     vo: VOConfig = VOConfig()
     backend: BackendConfig = BackendConfig()
     retrieval: RetrievalConfig = RetrievalConfig()
+    camera_height_m: float | None = Field(
+        None,
+        gt=0,
+        description="carrying height of the camera above the ground: the VO's metric scale "
+        "(null: measured from the map database's range images)",
+    )
     device: str = Field("cpu", description="torch device of the descriptor model")
     threads: int = Field(1, ge=1, description="torch CPU threads (batch-1 inference)")
