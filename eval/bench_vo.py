@@ -1,13 +1,16 @@
-"""Benchmark: monocular VO on every traversal of a simulated dataset, per condition.
+"""Benchmark: monocular VO on every traversal of simulated datasets, per world and condition.
 
-Runs ``i3dslam.vo.run_vo`` on each train and eval traversal and scores it with
+Runs ``i3dslam.vo.run_vo`` on each train and eval traversal of each ``--data`` folder (one
+per world type: campus, multistory stairs, largescale hills) and scores it with
 ``evaluate_vo`` (APE with Sim(3) alignment per segment, RPE per 10 m, length-weighted
 over segments). Issue targets: RPE <= 2 % per 10 m in day conditions, >= 20 frames/s at
-1024 x 512 on the 2-core machine; failures (night, fog) are reported, not hidden. The
-frame rate is wall clock (tracking only) next to the 1-minute load average, plus the rate
-in CPU seconds of this process (what an idle machine would give).
+1024 x 512 on the 2-core machine, APE <= 1 % of the path on multistory and largescale;
+failures (night, fog) are reported, not hidden. The frame rate is wall clock (tracking
+only) next to the 1-minute load average, plus the rate in CPU seconds of this process
+(what an idle machine would give).
 
-    .venv/bin/python eval/bench_vo.py --data data/campus_small --out runs/bench_vo
+    .venv/bin/python eval/bench_vo.py --data data/campus_small data/vo_terrain_multistory \
+        data/vo_terrain_largescale --out runs/bench_vo
 
 A dataset still being written (no ``splits.yaml`` yet) is benchmarked on its finished
 traversals (those with ``poses_gt.tum``) and marked partial.
@@ -30,6 +33,7 @@ from i3dslam.vo.config import VOConfig
 from i3dslam.vo.run import run_vo
 
 ROOT = Path(__file__).resolve().parent.parent
+TERRAIN = {"multistory", "largescale"}  # stairs and hills: APE <= 1 % of the path
 DAY = {"sunny_noon", "overcast", "dusk", "rain", "autumn", "sunny_morning", "winter", "snow"}
 
 
@@ -51,15 +55,18 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
     )
     metrics = evaluate_vo(run_dir, gt)
     o = metrics["overall"]
+    length_m, ape_m = o["gt_length_m"], o["ape_rmse_m"]
     return {
         "sequence": seq.name,
+        "world": seq.meta.world,
         "condition": seq.meta.condition,
         "frames": stats["frames"],
         "tracked_fraction": stats["tracked_frames"] / stats["frames"],
         "segments": stats["segments"],
         "lost_frames": stats["lost_frames"],
         "gt_length_m": o["gt_length_m"],
-        "ape_sim3_m": o["ape_rmse_m"],
+        "ape_sim3_m": ape_m,
+        "ape_percent_of_path": None if ape_m is None or not length_m else 100 * ape_m / length_m,
         "rpe_percent_10m": o["rpe_percent"],
         "rpe_length_m": o["rpe_length_m"],
         "fps": stats["fps"],
@@ -74,15 +81,16 @@ def bench_sequence(seq: Sequence, config: VOConfig, out: Path, max_frames: int |
 
 def markdown(rows: list[dict], complete: bool) -> str:
     head = (
-        "| sequence | condition | frames | tracked | segments | APE Sim(3) (m) | "
-        "RPE (% / 10 m) | fps (wall) | fps (wall, I/O) | fps (CPU) | fps (CPU, I/O) | "
-        "load 1 min |"
+        "| world | sequence | condition | frames | tracked | segments | length (m) | "
+        "APE Sim(3) (m) | APE (% of path) | RPE (% / 10 m) | fps (wall) | fps (wall, I/O) | "
+        "fps (CPU) | fps (CPU, I/O) | load 1 min |"
     )
-    lines = [head, "|" + "---|" * 12]
+    lines = [head, "|" + "---|" * 15]
     for r in rows:
         lines.append(
-            f"| {r['sequence']} | {r['condition']} | {r['frames']} | "
-            f"{r['tracked_fraction']:.0%} | {r['segments']} | {fmt(r['ape_sim3_m'])} | "
+            f"| {r['world']} | {r['sequence']} | {r['condition']} | {r['frames']} | "
+            f"{r['tracked_fraction']:.0%} | {r['segments']} | {r['gt_length_m']:.1f} | "
+            f"{fmt(r['ape_sim3_m'])} | {fmt(r['ape_percent_of_path'], '.2f')} | "
             f"{fmt(r['rpe_percent_10m'], '.2f')} | {r['fps']:.1f} | "
             f"{fmt(r.get('fps_with_io'), '.1f')} | {r['fps_cpu']:.1f} | "
             f"{r['fps_cpu_with_io']:.1f} | "
@@ -104,7 +112,9 @@ def markdown(rows: list[dict], complete: bool) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=ROOT / "data" / "campus_small")
+    parser.add_argument(
+        "--data", type=Path, nargs="+", default=[ROOT / "data" / "campus_small"], help="datasets"
+    )
     parser.add_argument("--config", type=Path, default=ROOT / "configs" / "vo" / "default.yaml")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_vo")
     parser.add_argument("--max-frames", type=int, default=None, help="per traversal")
@@ -113,29 +123,40 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
 
     config = load_config(args.config, VOConfig)
-    sequences, complete = sequences_of(args.data)
+    sequences, complete = [], True
+    for data in args.data:
+        found, done = sequences_of(data)
+        sequences += [(data, s) for s in found]
+        complete &= done
     if args.only:
-        sequences = [s for s in sequences if s.meta.condition in args.only]
+        sequences = [(d, s) for d, s in sequences if s.meta.condition in args.only]
     rows = []
-    for seq in sequences:
-        row = bench_sequence(seq, config, args.out, args.max_frames)
+    for data, seq in sequences:
+        out = args.out / data.name if len(args.data) > 1 else args.out
+        row = bench_sequence(seq, config, out, args.max_frames)
         rows.append(row)
         print(
-            f"{seq.name}: tracked {row['tracked_fraction']:.0%}, {row['segments']} segments, "
-            f"APE {fmt(row['ape_sim3_m'])} m, RPE {fmt(row['rpe_percent_10m'], '.2f')} %, "
+            f"{seq.meta.world} {seq.name}: tracked {row['tracked_fraction']:.0%}, "
+            f"{row['segments']} segments, APE {fmt(row['ape_sim3_m'])} m "
+            f"({fmt(row['ape_percent_of_path'], '.2f')} % of the path), "
+            f"RPE {fmt(row['rpe_percent_10m'], '.2f')} %, "
             f"{row['fps']:.1f} fps, {row['fps_cpu']:.1f} per CPU s",
             flush=True,
         )
     day = [r for r in rows if r["condition"] in DAY and r["rpe_percent_10m"] is not None]
+    terrain = [r for r in rows if r["world"] in TERRAIN and r["ape_percent_of_path"] is not None]
     summary = {
-        "dataset": str(args.data),
+        "datasets": [str(d) for d in args.data],
         "complete": complete,
         "max_frames": args.max_frames,
         "cpu_count": os.cpu_count(),
         "day_rpe_percent_max": max((r["rpe_percent_10m"] for r in day), default=None),
+        "terrain_ape_percent_of_path_max": max(
+            (r["ape_percent_of_path"] for r in terrain), default=None
+        ),
         "fps_min": min((r["fps"] for r in rows), default=None),
         "fps_cpu_min": min((r["fps_cpu"] for r in rows), default=None),
-        "target": {"day_rpe_percent": 2.0, "fps": 20.0},
+        "target": {"day_rpe_percent": 2.0, "fps": 20.0, "terrain_ape_percent_of_path": 1.0},
         "rows": rows,
     }
     args.out.mkdir(parents=True, exist_ok=True)
