@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from i3dslam.train.augment import (
+    add_fog,
     add_point_lights,
     augment_images,
     empty_above_horizon,
@@ -90,3 +91,22 @@ def test_relighting_is_a_smooth_field_that_only_darkens():
     rng = np.random.default_rng(7)
     assert relight(x, AugmentConfig(), rng) is x
     assert rng.uniform() == np.random.default_rng(7).uniform()  # off: nothing drawn
+
+
+def test_fog_hides_far_structure_first_and_the_sky_entirely():
+    x, ranges = _batch(B=16)
+    cfg = AugmentConfig(fog_probability=1.0, fog_visibility_m=(40.0, 40.0))
+    out = add_fog(x, ranges, cfg, np.random.default_rng(8), range_scale_m=30.0)
+    # out = x t + a (1 - t): the airlight a per image and channel is where t = 0 (sky)
+    air = out[:, :, 0, 0]
+    assert np.allclose(out[:, :, :4], air[:, :, None, None], atol=1e-6)  # sky: airlight only
+    contrast = x - air[:, :, None, None]
+    ok = np.abs(contrast[:, 0, 4:]) > 0.05  # where t is well determined
+    t = (out - air[:, :, None, None])[:, 0, 4:][ok] / contrast[:, 0, 4:][ok]
+    d_m = 30.0 * ranges[:, 0, 4:]
+    expected = np.exp(-3.0 * np.where(d_m > 0, d_m, 30.0) / 40.0)  # holes: the cut-off
+    assert ok.mean() > 0.5 and np.allclose(t, expected[ok], atol=1e-3)
+    assert 0.5 * 0.95 - 1e-6 <= air.min() and air.max() <= 0.95 * 1.05 + 1e-6
+    rng = np.random.default_rng(9)
+    assert add_fog(x, ranges, AugmentConfig(), rng) is x
+    assert rng.uniform() == np.random.default_rng(9).uniform()  # off: nothing drawn

@@ -1,7 +1,9 @@
-# i3dLoc for many worlds (one general model): i3dloc_small's losses, data and augmentation
-# with a cheaper network and batched tuples (eval/bench_train.py; numbers in the README).
+# i3dLoc for many worlds (one general model): i3dloc_small's losses and data with a 32x32
+# network, coarse spherical grids, batched in-batch tuples and fog augmentation.
 model:
   name: i3dloc
+  height: 32  # inputs squeezed to 32x32 (64x64 samples are pooled to it when training)
+  width: 32
   range_scale_m: 30.0  # range inputs are range / this (the shipped checkpoints' scale)
   transfer:
     input_norm: local_contrast  # p_theta1 sees local-contrast-normalized luminance
@@ -12,7 +14,7 @@ model:
   spherical:
     channels: [8, 16, 32]  # spherical CNN widths (the default)
     lmax: [16, 8, 8]  # band limit per layer (default 24, 16, 8)
-    grids: [[16, 32], [16, 32], [16, 32]]  # grid each layer resamples to (default 32x64 first)
+    grids: [[16, 32], [8, 16], [8, 16]]  # grid each layer resamples to (NetVLAD on 8x16)
 loss:
   transfer_terms: recon_gan  # L_Recon + L_GAN, as i3dloc_small
   weight_recon_range: 5.0  # supervised range L1 weight, as i3dloc_small
@@ -28,9 +30,10 @@ tuples:
   n_neg: 2  # negatives per anchor
   mining: hard  # half the negatives from the anchor's nearest in descriptor space
   hard_pool: 10  # hard negatives drawn from this many nearest
+  mine_every: 3  # re-mine every third epoch (all samples: ~1 min of CPU for 70 worlds)
   negatives: in_batch  # negatives from the batch's other tuples: nothing encoded twice
-transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}  # stage 1
-descriptor_stage: {epochs: 32, batch_size: 16, lr: 0.0005}  # stage 2 (every anchor per epoch)
-augment: {enabled: true, relight_probability: 0.8}  # jitter + light pools, as i3dloc_small
+transfer_stage: {epochs: 2, samples_per_epoch: 3000, batch_size: 32, lr: 0.002}  # stage 1
+descriptor_stage: {epochs: 8, samples_per_epoch: 2500, batch_size: 32, lr: 0.0005}  # stage 2
+augment: {enabled: true, relight_probability: 0.8, fog_probability: 0.25}  # + distance fog
 seed: 0  # weights, tuples and augmentation
 threads: 1  # torch CPU threads per process (more processes: torchrun)

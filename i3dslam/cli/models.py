@@ -56,6 +56,9 @@ def train(
     init: Path = typer.Option(
         None, help="start from this checkpoint's weights (fine-tuning; same model config)"
     ),
+    val_data: list[Path] = typer.Option(
+        None, help="held-out world files / folders: recall per epoch, keep the best epoch"
+    ),
 ):
     """Train a descriptor model (stage 1 transfer, stage 2 descriptors), resumably; runs
     unchanged under ``torchrun --nproc-per-node N`` (DistributedDataParallel)."""
@@ -69,7 +72,13 @@ def train(
         cfg = cfg.model_copy(update={"device": device})
     with progress_bar() as bar:
         path = train_model(
-            data, cfg, out, progress=RichProgress(bar), resume=resume, init_ckpt=init
+            data,
+            cfg,
+            out,
+            progress=RichProgress(bar),
+            resume=resume,
+            init_ckpt=init,
+            val_data=val_data or None,
         )
     console.print(f"checkpoint written to [bold]{path}[/bold]")
 

@@ -4,6 +4,7 @@
     x = invert_structure(x, empty, cfg, rng) # facades: dark panes by day, lit ones at night
     x = add_point_lights(x, empty, cfg, rng) # lit windows, lamp heads: bright specks
     x = relight(x, cfg, rng)                 # lamp pools, shadows: light that varies in space
+    x = add_fog(x, ranges, cfg, rng)         # haze: contrast falls with the paired range
     x = photometric_jitter(x, cfg, rng)      # brightness, gamma, colour gain, contrast, noise
 
 The sky (and whatever lies beyond the projection's cut-off range) has no counterpart in a
@@ -115,6 +116,33 @@ def relight(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.n
     return (x * field[:, None]).astype(np.float32)
 
 
+def add_fog(
+    x: np.ndarray,
+    ranges: np.ndarray,
+    cfg: AugmentConfig,
+    rng: np.random.Generator,
+    range_scale_m: float = 30.0,
+) -> np.ndarray:
+    """Images ``[B, 3, H, W]`` in [0, 1]: with ``cfg.fog_probability`` per image, the
+    atmospheric scattering model ``x t + a (1 - t)``, ``t = exp(-3 d / visibility)`` (5 %
+    contrast at the visibility, as the renderer's fog), ``d`` the paired range in metres
+    (``ranges [B, 1, H, W]`` normalized by ``range_scale_m``); sky and whatever lies beyond
+    the cut-off above the horizon get the airlight ``a`` (grey in [0.5, 0.95], slightly
+    tinted), holes below it the cut-off range. Draws nothing when the probability is 0."""
+    if cfg.fog_probability <= 0:
+        return x
+    B = len(x)
+    on = rng.uniform(size=B) < cfg.fog_probability
+    lo, hi = np.log(cfg.fog_visibility_m)
+    visibility = np.exp(rng.uniform(lo, hi, B))
+    air = rng.uniform(0.5, 0.95, (B, 1)) * rng.uniform(0.95, 1.05, (B, 3))
+    d = np.where(ranges > 0, ranges, 1.0) * range_scale_m
+    t = np.exp(-3.0 * d / visibility[:, None, None, None])
+    t = np.where(empty_above_horizon(ranges), 0.0, t)
+    t = np.where(on[:, None, None, None], t, 1.0)
+    return (x * t + air[:, :, None, None] * (1.0 - t)).astype(np.float32)
+
+
 def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.ndarray:
     """Jitter images ``[B, 3, H, W]`` float32 in [0, 1] (see ``AugmentConfig``)."""
     B = len(x)
@@ -133,13 +161,18 @@ def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generat
 
 
 def augment_images(
-    x: np.ndarray, ranges: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator
+    x: np.ndarray,
+    ranges: np.ndarray,
+    cfg: AugmentConfig,
+    rng: np.random.Generator,
+    range_scale_m: float = 30.0,
 ) -> np.ndarray:
-    """Images ``[B, 3, H, W]`` and their paired normalized ranges ``[B, 1, H, W]`` ->
-    augmented images ``[B, 3, H, W]`` float32 in [0, 1]."""
+    """Images ``[B, 3, H, W]`` and their paired ranges ``[B, 1, H, W]`` (normalized by
+    ``range_scale_m``) -> augmented images ``[B, 3, H, W]`` float32 in [0, 1]."""
     empty = empty_above_horizon(ranges)
     x = randomize_sky(x, empty, cfg, rng)
     x = invert_structure(x, empty, cfg, rng)
     x = add_point_lights(x, empty, cfg, rng)
     x = relight(x, cfg, rng)
+    x = add_fog(x, ranges, cfg, rng, range_scale_m)
     return photometric_jitter(x, cfg, rng)

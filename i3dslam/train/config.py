@@ -57,6 +57,9 @@ class TupleConfig(StrictModel):
         "hard", description="hard: half the negatives from the anchor's nearest in descriptor space"
     )
     hard_pool: int = Field(10, ge=1, description="hard negatives are drawn from this many nearest")
+    mine_every: int = Field(
+        1, ge=1, description="descriptor epochs between hard-negative minings (all samples)"
+    )
     negatives: Literal["sampled", "in_batch"] = Field(
         "sampled",
         description="in_batch: no extra negatives are encoded; each anchor's n_neg come from "
@@ -113,6 +116,12 @@ class AugmentConfig(StrictModel):
         0.0, ge=0, le=1, description="share multiplied by a smooth field of light pools"
     )
     max_pools: int = Field(4, ge=1, description="at most this many pools of light per image")
+    fog_probability: float = Field(
+        0.0, ge=0, le=1, description="share given distance fog from the paired ranges"
+    )
+    fog_visibility_m: tuple[float, float] = Field(
+        (30.0, 300.0), description="log-uniform range of the visibility (5 % contrast)"
+    )
 
 
 class TrainConfig(StrictModel):

@@ -29,7 +29,7 @@ import torch
 from ..config import save_config
 from ..dataset import Dataset
 from ..errors import ConfigError
-from ..models import DescriptorModel, ModelConfig, get_model, save_checkpoint
+from ..models import DescriptorModel, ModelConfig, get_model, load_checkpoint, save_checkpoint
 from ..models.losses import gan_discriminator_loss
 from ..progress import NoProgress, Progress
 from .augment import augment_images
@@ -41,6 +41,7 @@ from .netvlad_init import describe_all_samples, init_netvlad_clusters
 from .sampler import TupleSampler, hard_negative_candidates
 from .steps import JointStep, TransferStep
 from .tuples import TrainingSamples, cache_key, load_training_samples
+from .validate import sample_recall, validation_summary
 from .worlds import gather_samples
 
 logger = logging.getLogger(__name__)
@@ -90,7 +91,8 @@ class Trainer:
         ranks: Ranks | None = None,
         init_ckpt: Path | None = None,
     ):
-        self.config, self.samples, self.device = config, samples, device
+        self.config, self.device = config, device
+        self.samples = samples.at_input_size(config.model.height)  # smaller models: pooled
         self.ranks = ranks or Ranks()
         self.model_config = fit_model_config(config.model, len(samples.condition_names))
         torch.manual_seed(config.seed)
@@ -150,7 +152,8 @@ class Trainer:
         x = self.samples.image_batch(sample, rotation)
         if self.config.augment.enabled:
             y = self.samples.range_batch(sample, rotation)
-            x = augment_images(x, y, self.config.augment, self.rng)
+            scale = self.config.model.range_scale_m
+            x = augment_images(x, y, self.config.augment, self.rng, scale)
         return torch.from_numpy(x).to(self.device)
 
     def range_batch(self, sample: np.ndarray, rotation: np.ndarray) -> torch.Tensor:
@@ -313,6 +316,24 @@ def _load_state(path: Path, config_json: str) -> dict | None:
     return state
 
 
+def best_path(out_ckpt: Path) -> Path:
+    """Where the best validation epoch's weights are kept during a run."""
+    return out_ckpt.with_name(out_ckpt.stem + "_best.pt")
+
+
+def _validate_epoch(trainer: Trainer, val: TrainingSamples, run: RunState, out_ckpt: Path):
+    """Recall on the validation worlds into the last history entry; the weights to
+    ``best_path`` when its score is the best so far (ties: the later epoch)."""
+    summary = validation_summary(sample_recall(trainer.model, val))
+    scores = [h["val"]["score"] for h in run.history[:-1] if "val" in h]
+    run.history[-1]["val"] = summary
+    logger.info("validation recall@1 (5 m): %s", {k: round(v, 3) for k, v in summary.items()})
+    if not scores or summary["score"] >= max(scores):
+        epoch = run.history[-1]["epoch"]
+        extra = {"best_epoch": epoch, "val": summary}
+        save_checkpoint(best_path(out_ckpt), trainer.model, trainer.model_config, extra)
+
+
 def _file_digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
@@ -324,6 +345,7 @@ def train(
     progress: Progress | None = None,
     resume: bool = True,
     init_ckpt: Path | None = None,
+    val_data: list[Path] | None = None,
 ) -> Path:
     """Train ``config.model`` on ``data``; write ``out_ckpt``.
 
@@ -331,6 +353,9 @@ def train(
         data: a dataset folder (its train traversals), a world ``.npz``, a folder of them,
             or a list of these (concatenated, one ``world_index`` each: ``worlds.py``).
         init_ckpt: start from this checkpoint's weights (same model config): fine-tuning.
+        val_data: held-out world files / dataset folders: after each descriptor epoch the
+            sample recall on them (``validate.py``) joins the history, and ``out_ckpt``
+            gets the weights of the best epoch (``<stem>_best.pt`` holds them meanwhile).
 
     Also writes, next to it: ``<out_ckpt>.state`` (resumable run state),
     ``<stem>_config.yaml`` (the resolved config), ``<stem>_loss.png`` (loss curves) and
@@ -364,6 +389,9 @@ def train(
     if ranks.is_main:
         ranks.barrier()
     trainer = Trainer(config, samples, device, ranks, init_ckpt)
+    val_samples = None
+    if val_data and ranks.is_main:
+        val_samples = gather_samples([Path(v) for v in val_data], load_dataset)[0]
     # The state belongs to this config and these training samples (wherever the dataset lives).
     identity = config.model_dump(mode="json", exclude={"device", "threads", "checkpoint_every"})
     init_key = None if init_ckpt is None else _file_digest(init_ckpt)
@@ -393,8 +421,11 @@ def train(
                 steps = trainer.transfer_epoch(advance)
             else:
                 if epoch == 0 and not trainer.initialized:
-                    init_netvlad_clusters(trainer.model, samples, device, config.seed)
-                elif config.tuples.mining == "hard":
+                    init_netvlad_clusters(trainer.model, trainer.samples, device, config.seed)
+                elif config.tuples.mining == "hard" and (
+                    trainer.sampler.hard_negatives is None
+                    or (epoch - 1) % config.tuples.mine_every == 0
+                ):
                     trainer.mine_hard_negatives()
                 n = config.descriptor_stage.samples_per_epoch or len(trainer.sampler.anchors)
                 advance = progress.task(f"descriptor epoch {epoch + 1}/{epochs[stage]}", n)
@@ -403,6 +434,8 @@ def train(
             run.history.append({"stage": stage, "epoch": epoch, "losses": epoch_means(steps)})
             run.epochs_done[stage] = epoch + 1
             last = epoch + 1 == epochs[stage]
+            if val_samples is not None and stage == "descriptor":
+                _validate_epoch(trainer, val_samples, run, out_ckpt)
             if ranks.is_main:
                 logger.info("%s epoch %d: %s", stage, epoch + 1, run.history[-1]["losses"])
                 if last or (epoch + 1) % config.checkpoint_every == 0:
@@ -424,6 +457,10 @@ def train(
             "train_seconds": round(run.train_seconds, 1),
             "history": run.history,
         }
+        if val_samples is not None and best_path(out_ckpt).is_file():
+            best, _, best_extra = load_checkpoint(best_path(out_ckpt))
+            trainer.model.load_state_dict(best.state_dict())
+            extra |= {"best_epoch": best_extra["best_epoch"], "val": best_extra["val"]}
         save_checkpoint(out_ckpt, trainer.model.eval(), trainer.model_config, extra)
         logger.info("checkpoint written to %s (%.0f s of training)", out_ckpt, run.train_seconds)
     teardown(ranks)

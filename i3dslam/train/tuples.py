@@ -38,7 +38,7 @@ import json
 import logging
 import math
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -63,7 +63,9 @@ class TrainingSamples:
     images ``[S, R, 3, H, W]`` uint8; ranges ``[S, R, 1, H, W]`` float16 in [0, 1];
     positions_xyz ``[S, 3]`` (each in its world's frame); sequence_index, frame_index,
     condition, world_index ``[S]`` int64; sequence_names, condition_names, world_names:
-    lists; rotations_deg ``[R]``. ``world_index`` None: all of world 0.
+    lists; rotations_deg ``[R]``. ``world_index`` None: all of world 0. ``input_size``:
+    the batches' size when a model's input is smaller than the stored ``H = W`` (a whole
+    fraction of it; see ``at_input_size``), None: as stored.
     """
 
     images: np.ndarray
@@ -77,6 +79,7 @@ class TrainingSamples:
     rotations_deg: np.ndarray
     world_index: np.ndarray | None = None
     world_names: list[str] | None = None
+    input_size: int | None = None
 
     def __post_init__(self) -> None:
         if self.world_index is None:
@@ -92,13 +95,43 @@ class TrainingSamples:
     def n_rotations(self) -> int:
         return self.images.shape[1]
 
+    @property
+    def pool_factor(self) -> int:
+        return 1 if self.input_size is None else self.images.shape[-1] // self.input_size
+
+    def at_input_size(self, size: int) -> TrainingSamples:
+        """These samples (arrays shared) with batches of ``size x size``: images area-averaged
+        and ranges nearest-return pooled by ``H / size``, as ``image_input`` and a projection
+        at ``size`` would make them from the full-resolution frame and the map."""
+        H = self.images.shape[-1]
+        if size == H:
+            return self
+        if size > H or H % size:
+            raise DataError(
+                f"samples of {H}x{H} cannot feed a {size}x{size} model (needs a whole fraction)"
+            )
+        return replace(self, input_size=size)
+
     def image_batch(self, sample: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-        """Images ``[*shape, 3, H, W]`` float32 in [0, 1] of index arrays of one shape."""
-        return self.images[sample, rotation].astype(np.float32) / 255.0
+        """Images ``[*shape, 3, h, h]`` float32 in [0, 1] of index arrays of one shape
+        (``h`` = ``input_size`` or the stored size)."""
+        x = self.images[sample, rotation]
+        f = self.pool_factor
+        if f == 1:
+            return x.astype(np.float32) / 255.0
+        h = x.shape[-1] // f
+        x = x.reshape(*x.shape[:-2], h, f, h, f).astype(np.float32).mean(axis=(-3, -1))
+        return x / 255.0
 
     def range_batch(self, sample: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-        """Normalized ranges ``[*shape, 1, H, W]`` float32 of index arrays of one shape."""
-        return self.ranges[sample, rotation].astype(np.float32)
+        """Normalized ranges ``[*shape, 1, h, h]`` float32 of index arrays of one shape."""
+        y = self.ranges[sample, rotation].astype(np.float32)
+        f = self.pool_factor
+        if f == 1:
+            return y
+        h = y.shape[-1] // f
+        y = np.where(y > 0, y, np.inf).reshape(*y.shape[:-2], h, f, h, f).min(axis=(-3, -1))
+        return np.where(np.isfinite(y), y, 0.0).astype(np.float32)
 
     # ------------------------------------------------------------------ files
 
