@@ -74,15 +74,15 @@ def main() -> None:
     vgg = get_model(
         ModelConfig(name="netvlad", cnn=CNNConfig(backbone="vgg16")), device=args.device
     ).eval()
-    H, W = ours.height, ours.width
-    cases = {
-        "i3dLoc images (transfer + spherical + NetVLAD)": (ours.describe_images, 3, ours),
-        "i3dLoc ranges (spherical + NetVLAD)": (ours.describe_ranges, 1, ours),
-        "VGG16-conv5 + NetVLAD images": (vgg.describe_images, 3, vgg.image_branch),
+    cases = {  # (descriptor fn, channels, module counted, model: its input size)
+        "i3dLoc images (transfer + spherical + NetVLAD)": (ours.describe_images, 3, ours, ours),
+        "i3dLoc ranges (spherical + NetVLAD)": (ours.describe_ranges, 1, ours, ours),
+        "VGG16-conv5 + NetVLAD images": (vgg.describe_images, 3, vgg.image_branch, vgg),
     }
     rows = []
-    for name, (fn, channels, module) in cases.items():
+    for name, (fn, channels, module, model) in cases.items():
         row = {"model": name, "params": count_parameters(module), "descriptor_dim": None}
+        H, W = model.height, model.width  # VGG: always 64 x 64
         for b in (1, args.batch):
             x = torch.rand(b, channels, H, W, device=args.device)
             ms = time_per_image_ms(fn, x, args.min_time_s)
@@ -95,7 +95,11 @@ def main() -> None:
             row[f"speedup_vs_vgg_b{b}"] = base[f"ms_per_image_b{b}"] / row[f"ms_per_image_b{b}"]
 
     b = args.batch
-    print(f"\nDescriptor extraction, {H}x{W} input, {args.threads} threads, device {args.device}\n")
+    H, W = ours.height, ours.width
+    print(
+        f"\nDescriptor extraction, {H}x{W} input (VGG 64x64), {args.threads} threads, "
+        f"device {args.device}\n"
+    )
     print("ms per image: best block (median block)\n")
     print(f"| model | params | D | ms/img b1 | ms/img b{b} | speedup vs VGG b1 | b{b} |")
     print("|---|---:|---:|---:|---:|---:|---:|")

@@ -1,9 +1,8 @@
-# i3dLoc for many worlds (one general model): i3dloc_small's losses and data with a 32x32
-# network, coarse spherical grids, batched in-batch tuples and fog augmentation.
+# i3dLoc for many worlds (one general model): i3dloc_small's losses and data with a cheaper
+# network, batched in-batch tuples and distance-fog augmentation. finetune.yaml and the
+# general checkpoints share this model block (i3dloc_general_fast: the 32x32 variant).
 model:
   name: i3dloc
-  height: 32  # inputs squeezed to 32x32 (64x64 samples are pooled to it when training)
-  width: 32
   range_scale_m: 30.0  # range inputs are range / this (the shipped checkpoints' scale)
   transfer:
     input_norm: local_contrast  # p_theta1 sees local-contrast-normalized luminance
@@ -14,7 +13,7 @@ model:
   spherical:
     channels: [8, 16, 32]  # spherical CNN widths (the default)
     lmax: [16, 8, 8]  # band limit per layer (default 24, 16, 8)
-    grids: [[16, 32], [8, 16], [8, 16]]  # grid each layer resamples to (NetVLAD on 8x16)
+    grids: [[16, 32], [16, 32], [16, 32]]  # grid each layer resamples to (default 32x64 first)
 loss:
   transfer_terms: recon_gan  # L_Recon + L_GAN, as i3dloc_small
   weight_recon_range: 5.0  # supervised range L1 weight, as i3dloc_small
@@ -30,10 +29,10 @@ tuples:
   n_neg: 2  # negatives per anchor
   mining: hard  # half the negatives from the anchor's nearest in descriptor space
   hard_pool: 10  # hard negatives drawn from this many nearest
-  mine_every: 3  # re-mine every third epoch (all samples: ~1 min of CPU for 70 worlds)
+  mine_every: 3  # re-mine every third epoch (all samples of ~70 worlds: minutes)
   negatives: in_batch  # negatives from the batch's other tuples: nothing encoded twice
-transfer_stage: {epochs: 2, samples_per_epoch: 3000, batch_size: 32, lr: 0.002}  # stage 1
-descriptor_stage: {epochs: 8, samples_per_epoch: 2500, batch_size: 32, lr: 0.0005}  # stage 2
+transfer_stage: {epochs: 1, samples_per_epoch: 1500, batch_size: 32, lr: 0.002}  # stage 1
+descriptor_stage: {epochs: 5, samples_per_epoch: 1500, batch_size: 32, lr: 0.0005}  # stage 2
 augment: {enabled: true, relight_probability: 0.8, fog_probability: 0.25}  # + distance fog
 seed: 0  # weights, tuples and augmentation
 threads: 1  # torch CPU threads per process (more processes: torchrun)
