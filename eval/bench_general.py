@@ -69,10 +69,11 @@ def main() -> None:
     print("| checkpoint | world type | worlds | queries | R@1 2 m | R@1 5 m | R@1% 5 m | storey |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     for ckpt, r in result["checkpoints"].items():
+        name = f"{Path(ckpt).parent.name}/{Path(ckpt).name}"
         for t, row in r["per_type"].items():
             storey = f"{100 * row['same_storey']:.1f} %" if t == "multistory" else ""
             print(
-                f"| {Path(ckpt).name} | {t} | {row.get('worlds', '')} | {row.get('queries', '')} "
+                f"| {name} | {t} | {row.get('worlds', '')} | {row.get('queries', '')} "
                 f"| {100 * row['recall@1_2m']:.1f} % | {100 * row['recall@1_5m']:.1f} % "
                 f"| {100 * row['recall@1%_5m']:.1f} % | {storey} |"
             )

@@ -97,3 +97,23 @@ def test_range_scale_is_saved_in_the_checkpoint(tmp_path):
     path = save_checkpoint(tmp_path / "m.pt", get_model(config), config)
     model, loaded, _ = load_checkpoint(path)
     assert loaded.range_scale_m == 50.0 and model.range_scale_m == 50.0
+
+
+def test_shipped_general_checkpoint_fits_the_general_and_finetune_presets():
+    """``--init i3dloc_general.pt --config finetune`` needs the presets' model block."""
+    from pathlib import Path
+
+    from i3dslam.train import load_train_config
+
+    path = Path(__file__).parents[1] / "i3dslam" / "checkpoints" / "i3dloc_general.pt"
+    model, config, extra = load_checkpoint(path)
+    for preset in ("i3dloc_general", "finetune"):
+        want = load_train_config(preset).model.model_dump(exclude={"transfer": {"n_conditions"}})
+        assert config.model_dump(exclude={"transfer": {"n_conditions"}}) == want, preset
+    assert len(extra["condition_names"]) == config.transfer.n_conditions
+    assert extra["val"]["score"] > 0.253  # the shipped i3dloc_small's on the validation worlds
+    with torch.inference_mode():
+        d = model.describe_images(
+            torch.rand(2, 3, 64, 64, generator=torch.Generator().manual_seed(0))
+        )
+    assert d.shape == (2, 512) and torch.allclose(d.norm(dim=1), torch.ones(2), atol=1e-5)
