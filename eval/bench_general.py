@@ -51,7 +51,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="query rotations")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    samples, _, metas = gather_samples(args.data, load_dataset=None)
+    samples, _, metas = gather_samples(args.data, load_dataset=None, allow_test=True)
     splits = sorted({m.get("split", "?") for m in metas})
     result: dict = {"data": [str(d) for d in args.data], "splits": splits, "checkpoints": {}}
     for ckpt in args.ckpt:

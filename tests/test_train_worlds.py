@@ -83,6 +83,11 @@ def test_in_batch_negatives_respect_the_mask():
 def test_test_worlds_are_refused_and_old_caches_load(tmp_path):
     with pytest.raises(DataError, match="test-split world"):
         read_world(_write_world(tmp_path / "campus_9.npz", 9, split="test"))
+    with pytest.raises(DataError, match="test-split world"):
+        gather_samples([tmp_path], load_dataset=None)
+    _, metas = gather_samples([tmp_path], load_dataset=None, allow_test=True)[1:]
+    assert metas[0]["split"] == "test"  # evaluation (eval/bench_general.py) may read them
+    (tmp_path / "campus_9.npz").unlink()
     old = synthetic_world(12, 2, size=16, n_rotations=4)
     names = json.dumps({"sequences": old.sequence_names, "conditions": old.condition_names})
     np.savez(

@@ -72,9 +72,10 @@ def mmap_member(path: Path, name: str) -> np.ndarray | None:
     return np.memmap(path, dtype, "r", offset, shape, "F" if fortran else "C")
 
 
-def read_world(path: Path) -> tuple[TrainingSamples, dict]:
+def read_world(path: Path, allow_test: bool = False) -> tuple[TrainingSamples, dict]:
     """One world file -> its samples (world 0; images and ranges memory-mapped) and its
-    ``meta`` dict (``{}`` if none)."""
+    ``meta`` dict (``{}`` if none). A test-split world is refused unless ``allow_test``
+    (evaluation only: ``eval/bench_general.py``)."""
     try:
         with np.load(path, allow_pickle=False) as f:
             meta = json.loads(str(f["meta"])) if "meta" in f else {}
@@ -83,7 +84,7 @@ def read_world(path: Path) -> tuple[TrainingSamples, dict]:
             samples = samples_from_arrays(arrays)
     except (OSError, ValueError, KeyError, json.JSONDecodeError, zipfile.BadZipFile) as exc:
         raise DataError(f"{path}: not a training-samples file ({exc})") from None
-    if meta.get("split") == "test":
+    if meta.get("split") == "test" and not allow_test:
         raise DataError(f"{path}: a test-split world; test worlds must never reach training")
     return samples, meta
 
@@ -141,12 +142,15 @@ def concat_samples(parts: list[TrainingSamples], names: list[str]) -> TrainingSa
 
 
 def gather_samples(
-    sources: list[Path], load_dataset: Callable[[Path], tuple[TrainingSamples, str]]
+    sources: list[Path],
+    load_dataset: Callable[[Path], tuple[TrainingSamples, str]],
+    allow_test: bool = False,
 ) -> tuple[TrainingSamples, str, list[dict]]:
     """All samples of ``sources`` (dataset folders and world files / folders of them).
 
     Args:
         load_dataset: a dataset folder -> its (cached) samples and their cache key.
+        allow_test: accept test-split worlds (evaluation; training never passes it).
     Returns:
         the concatenated samples, a key of all of them (for the resumable state) and the
         ``meta`` of each world (``{"dataset": path}`` for a dataset folder).
@@ -162,7 +166,7 @@ def gather_samples(
             metas.append({"dataset": str(source)})
             continue
         for path in world_files(source):
-            samples, meta = read_world(path)
+            samples, meta = read_world(path, allow_test)
             parts.append(samples)
             names.append(path.stem)
             keys.append(world_file_key(path))
