@@ -1,5 +1,6 @@
-# i3dLoc for many worlds (one general model): i3dloc_small's losses, data and augmentation
-# with a cheaper network and batched tuples (eval/bench_train.py; numbers in the README).
+# i3dLoc for many worlds (one general model): i3dloc_small's losses and data with a cheaper
+# network, batched in-batch tuples and distance-fog augmentation. finetune.yaml and the
+# general checkpoints share this model block (i3dloc_general_fast: the 32x32 variant).
 model:
   name: i3dloc
   range_scale_m: 30.0  # range inputs are range / this (the shipped checkpoints' scale)
@@ -28,9 +29,10 @@ tuples:
   n_neg: 2  # negatives per anchor
   mining: hard  # half the negatives from the anchor's nearest in descriptor space
   hard_pool: 10  # hard negatives drawn from this many nearest
+  mine_every: 3  # re-mine every third epoch (all samples of ~70 worlds: minutes)
   negatives: in_batch  # negatives from the batch's other tuples: nothing encoded twice
-transfer_stage: {epochs: 8, samples_per_epoch: 1800, batch_size: 16, lr: 0.002}  # stage 1
-descriptor_stage: {epochs: 32, batch_size: 16, lr: 0.0005}  # stage 2 (every anchor per epoch)
-augment: {enabled: true, relight_probability: 0.8}  # jitter + light pools, as i3dloc_small
+transfer_stage: {epochs: 1, samples_per_epoch: 1500, batch_size: 32, lr: 0.002}  # stage 1
+descriptor_stage: {epochs: 5, samples_per_epoch: 1500, batch_size: 32, lr: 0.0005}  # stage 2
+augment: {enabled: true, relight_probability: 0.8, fog_probability: 0.25}  # + distance fog
 seed: 0  # weights, tuples and augmentation
 threads: 1  # torch CPU threads per process (more processes: torchrun)
