@@ -14,7 +14,7 @@ alignment) and its ratio to the clean run, the VO-only APE with a Sim(3) alignme
 first 30 m (the do-no-harm bar: fused must not be worse) and the fused error after the fault.
 Prints a markdown table, writes ``bench_faults.{md,json}``.
 
-    .venv/bin/python eval/bench_faults.py --out /work/runs/bench_faults --frames 400 \
+    .venv/bin/python eval/bench_faults.py --out runs/bench_faults --frames 400 \
         [--dataset DIR --sequence NAME]   # default: simulates the tiny campus (256 x 128)
 
 Do no harm on a long traversal of a world no model knows (largescale, 1.5 km, 256 x 128;

@@ -9,7 +9,7 @@ the share of top-1 retrievals on the query's storey (|dz| <= 1.5 m: 5 m spans fl
 Descriptor only (no re-ranking, no VO). Prints a markdown table and writes JSON.
 
     .venv/bin/python eval/bench_general.py --ckpt i3dslam/checkpoints/i3dloc_small.pt \\
-        --ckpt runs/general/general.pt --data /work/data/general/val --out runs/bench_general
+        --ckpt runs/general/general.pt --data data/general/val --out runs/bench_general
 """
 
 from __future__ import annotations

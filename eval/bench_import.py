@@ -8,7 +8,7 @@
 
 The machine is shared: the 1-minute load average before each stage is reported beside it.
 
-    .venv/bin/python eval/bench_import.py --work /work/data/bench_import --out runs/bench_import
+    .venv/bin/python eval/bench_import.py --work data/bench_import --out runs/bench_import
 """
 
 from __future__ import annotations

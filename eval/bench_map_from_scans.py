@@ -14,7 +14,7 @@ map frame of ``map from-scans``) and once after an SE(3) fit of the trajectory:
 rig scans at 10 Hz: 0.1 m at walking speed), for the reference map too.
 
     .venv/bin/python eval/bench_map_from_scans.py --preset configs/sim/small.yaml \\
-        --work /work/data/from_scans_small --out runs/from_scans_small
+        --work data/from_scans_small --out runs/from_scans_small
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ markdown table and writes JSON.
 
     .venv/bin/python eval/bench_train.py --config i3dloc_small --out runs/bench_train
     .venv/bin/python eval/bench_train.py --config i3dloc_general --out runs/bench_train_general
-    .venv/bin/python eval/bench_train.py --recall CKPT --recall-data /work/data/general/val
+    .venv/bin/python eval/bench_train.py --recall CKPT --recall-data data/general/val
 
 ``--recall`` skips the timing and prints the sample-level recall of a checkpoint on world
 files instead (``i3dslam/train/validate.py``: first traversal's ranges as the map, the other
