@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_backend_fuse import VO_SCALE, drifting_vo, noisy_priors, route
+from helpers import VO_SCALE, drifting_vo, noisy_priors, route
 
 from i3dslam.backend import BackendConfig, BackendStats
 from i3dslam.backend.aligner import SegmentAligner

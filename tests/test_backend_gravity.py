@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_backend_fuse import ape_rmse_m, drifting_vo, noisy_priors, route
+from helpers import ape_rmse_m, drifting_vo, noisy_priors, route
 
 from i3dslam.backend import BackendConfig, fuse
 from i3dslam.backend.gravity import check_gravity, plane_normal, require_gravity

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
-from test_backend_fuse import VO_SCALE, ape_rmse_m, drifting_vo, noisy_priors, route
+from helpers import VO_SCALE, ape_rmse_m, drifting_vo, noisy_priors, route
 
 from i3dslam.backend import BackendConfig, fuse, get_backend
 from i3dslam.backend.isam import FusionBackend

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import VO_SCALE, drifting_vo, route
 from scipy.spatial.transform import Rotation
-from test_backend_fuse import VO_SCALE, drifting_vo, route
 
 from i3dslam.backend import BackendConfig, BackendStats
 from i3dslam.backend import factors as F
