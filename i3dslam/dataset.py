@@ -239,7 +239,7 @@ class Dataset:
     root: Path
     splits: Splits
     sequences: dict[str, Sequence]
-    lidar_poses: Trajectory
+    lidar_poses: Trajectory | None  # None: a map without its mapping trajectory (a survey)
     rig: RigMeta = field(default_factory=RigMeta)
     _map_points: np.ndarray | None = field(default=None, repr=False)
 
@@ -264,7 +264,9 @@ class Dataset:
         root = Path(root)
         if not root.is_dir():
             raise DataError(f"{root}: dataset folder not found")
-        splits = read_yaml(root / "splits.yaml", Splits)
+        # a map alone (`map import`, `map from-scans`): no traversals yet
+        map_only = not (root / "splits.yaml").is_file() and not any(root.glob("sequences/*"))
+        splits = Splits(train=[], eval=[]) if map_only else read_yaml(root / "splits.yaml", Splits)
         both = sorted(set(splits.train) & set(splits.eval))
         if both:
             raise DataError(
@@ -281,7 +283,9 @@ class Dataset:
             raise DataError(f"{root / 'map' / 'map.pcd'}: map file not found")
         rig_path = root / "map" / "rig.yaml"
         rig = read_yaml(rig_path, RigMeta) if rig_path.is_file() else RigMeta()
-        dataset = Dataset(root, splits, sequences, read_tum(root / "map" / "lidar_poses.tum"), rig)
+        poses_path = root / "map" / "lidar_poses.tum"
+        lidar_poses = read_tum(poses_path) if poses_path.is_file() else None
+        dataset = Dataset(root, splits, sequences, lidar_poses, rig)
         if load_map:
             dataset.map_points()
         return dataset

@@ -113,8 +113,8 @@ def test_transform_and_poses_move_together(tmp_path):
     assert same_cloud(got, reference_voxels(moved, 0.5))
     lidar = read_tum(tmp_path / "ds" / "map" / "lidar_poses.tum")
     assert np.allclose(lidar.T_world_cam, T_world_map @ traj.T_world_cam, atol=1e-6)
-    with pytest.raises(DataError, match="splits.yaml: file not found"):
-        Dataset.open(tmp_path / "ds")  # a map alone is not yet a dataset
+    alone = Dataset.open(tmp_path / "ds")  # a map alone: no traversals yet, `map build` runs
+    assert not alone.sequences and len(alone.lidar_poses) == len(traj)
 
 
 def test_bad_maps_give_one_clear_error(tmp_path):

@@ -53,6 +53,7 @@ def test_database_describes_every_keyframe(dataset, model, tmp_path):
     )
     assert np.allclose(np.linalg.norm(db.desc_db, axis=1), 1.0, atol=1e-5)
     assert db.meta["ckpt"] == "x.pt" and db.meta["model"] == "I3dLoc"
+    assert db.meta["keyframes"] == "trajectory"  # auto: the dataset has its mapping poses
     y = range_input(range_projection(dataset.map_points(), T_key[3], 30.0, 64, 64))
     with torch.no_grad():
         direct = model.describe_ranges(to_batch([y]))[0].numpy()

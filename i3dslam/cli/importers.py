@@ -115,8 +115,8 @@ def map_import(
     console.print(f"map written to [bold]{path}[/bold]")
     if poses is None and not (path.parent / "lidar_poses.tum").is_file():
         console.print(
-            "no --poses: `map build` renders its keyframes along map/lidar_poses.tum; give the"
-            " survey's trajectory with --poses, or take one from `map from-scans`"
+            "no --poses: `map build` places its keyframes on the map's walkable ground; give"
+            " the survey's trajectory with --poses to render them along it instead"
         )
 
 

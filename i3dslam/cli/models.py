@@ -13,6 +13,7 @@ import typer
 from ..config import config_from_options
 from ..errors import ConfigError
 from ..loc.config import RerankConfig
+from ..loc.map_keyframes import GridKeyframeConfig
 from .common import RichProgress, app, console, handle_errors, progress_bar
 
 # The same names as i3dslam.models.checkpoint.SHIPPED_METHODS (not imported: keeps torch
@@ -20,6 +21,9 @@ from .common import RichProgress, app, console, handle_errors, progress_bar
 SHIPPED_METHODS = ("i3dloc", "netvlad", "twobranch", "i3dnet")
 
 _RERANK_DEFAULT = RerankConfig()  # the CLI's defaults are the config's
+_GRID_DEFAULT = GridKeyframeConfig()
+_KEYFRAMES_HELP = "map keyframes: along map/lidar_poses.tum, on a grid over the map's ground, "
+_KEYFRAMES_HELP += "or auto (the trajectory when there is one)"
 
 map_app = typer.Typer(no_args_is_help=True, help="Map database commands.")
 app.add_typer(map_app, name="map")
@@ -90,11 +94,21 @@ def map_build(
     out: Path = typer.Option(..., help="map database to write (.npz)"),
     ckpt: Path = typer.Option(None, help="model checkpoint (default: the shipped one)"),
     method: str = typer.Option(None, help=f"shipped model to use: {', '.join(SHIPPED_METHODS)}"),
-    spacing: float = typer.Option(1.0, help="keyframe spacing along the mapping traversal (m)"),
+    spacing: float = typer.Option(1.0, help="keyframe spacing along the trajectory / grid (m)"),
     height_offset: float = typer.Option(
         None,
-        help="keyframes this far above the mapping LiDAR (m); default: the train "
+        help="trajectory keyframes this far above the mapping LiDAR (m); default: the train "
         "traversals' cameras' median height above it",
+    ),
+    keyframes: str = typer.Option("auto", help=_KEYFRAMES_HELP),
+    camera_height: float = typer.Option(
+        _GRID_DEFAULT.camera_height_m, help="grid keyframes this far above the ground (m)"
+    ),
+    max_from_ground: float = typer.Option(
+        None, "--max-from-ground-m", help="grid: only ground this far above the lowest (m)"
+    ),
+    max_keyframes: int = typer.Option(
+        _GRID_DEFAULT.max_keyframes, help="grid: refuse more keyframes than this"
     ),
     device: str = typer.Option("cpu", help="cpu or cuda"),
 ):
@@ -106,6 +120,20 @@ def map_build(
 
     check_output_file(out)
     check_build_options(spacing, height_offset)
+    flags = {
+        "spacing_m": "--spacing",
+        "camera_height_m": "--camera-height",
+        "max_from_ground_m": "--max-from-ground-m",
+        "max_keyframes": "--max-keyframes",
+    }
+    grid = config_from_options(
+        GridKeyframeConfig,
+        flags,
+        spacing_m=spacing,
+        camera_height_m=camera_height,
+        max_from_ground_m=max_from_ground,
+        max_keyframes=max_keyframes,
+    )
     dataset = Dataset.open(data)
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
@@ -120,6 +148,8 @@ def map_build(
                 "ckpt_sha256": checkpoint_fingerprint(path),
             },
             height_offset_m=height_offset,
+            keyframes=keyframes,
+            grid=grid,
         )
     with output_file(out) as tmp_path:
         db.save(tmp_path)
@@ -135,6 +165,7 @@ def recall(
     method: str = typer.Option(None, help=f"shipped model to use: {', '.join(SHIPPED_METHODS)}"),
     query_spacing: float = typer.Option(1.0, help="one query per this much walking (m)"),
     device: str = typer.Option("cpu", help="cpu or cuda"),
+    keyframes: str = typer.Option("auto", help=_KEYFRAMES_HELP),
     rerank_k: int = typer.Option(
         _RERANK_DEFAULT.top_k,
         help="re-rank this many top candidates by range NCC (0: descriptor only, as the paper)",
@@ -156,9 +187,8 @@ def recall(
     model, config, path = _load_model(ckpt, method, device)
     with progress_bar() as bar:
         progress = RichProgress(bar)
-        db = build_map_database(
-            dataset, model, progress=progress, meta={"model_name": config.name, "ckpt": str(path)}
-        )
+        meta = {"model_name": config.name, "ckpt": str(path)}
+        db = build_map_database(dataset, model, progress=progress, meta=meta, keyframes=keyframes)
         result = evaluate_recall(
             dataset,
             model,

@@ -2,10 +2,10 @@
 
 ``build_map_database`` renders a range projection of the offline LiDAR map at every map
 keyframe (``map_keyframe_poses``, about every ``spacing_m`` along the mapping traversal, at
-the query camera's height),
-describes them with ``DescriptorModel.describe_ranges`` in batches and returns a
-``MapDatabase``. ``describe_sequence_images`` describes the camera frames of a traversal
-(the queries) the same way.
+the query camera's height; or ``grid_keyframe_poses``, on the map's walkable ground, for a
+map without its trajectory), describes them with ``DescriptorModel.describe_ranges`` in
+batches and returns a ``MapDatabase``. ``describe_sequence_images`` describes the camera
+frames of a traversal (the queries) the same way.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Iterable
+from typing import Literal
 
 import numpy as np
 import torch
@@ -25,7 +26,14 @@ from ..progress import NoProgress, Progress
 from ..projection import MapProjector
 from .database import MapDatabase
 from .inputs import image_input, range_input, to_batch
-from .map_keyframes import camera_height_offset_m, map_keyframe_poses
+from .map_keyframes import (
+    GridKeyframeConfig,
+    camera_height_offset_m,
+    grid_keyframe_poses,
+    map_keyframe_poses,
+)
+
+KeyframeSource = Literal["auto", "trajectory", "grid"]
 
 logger = logging.getLogger(__name__)
 
@@ -89,33 +97,24 @@ def check_build_options(spacing_m: float, height_offset_m: float | None) -> None
         )
 
 
-def build_map_database(
-    dataset: Dataset,
-    model: DescriptorModel,
-    spacing_m: float = 1.0,
-    max_range_m: float | None = None,
-    batch_size: int = 64,
-    progress: Progress | None = None,
-    meta: dict | None = None,
-    height_offset_m: float | None = None,
-) -> MapDatabase:
-    """Describe the map of ``dataset`` at keyframes every ``spacing_m`` of the mapping traversal.
+def resolve_keyframe_source(dataset: Dataset, keyframes: KeyframeSource) -> str:
+    """``trajectory`` or ``grid`` for ``keyframes`` (``auto``: the mapping trajectory when
+    ``map/lidar_poses.tum`` exists); ``DataError`` for ``trajectory`` without one."""
+    if keyframes == "auto":
+        return "grid" if dataset.lidar_poses is None else "trajectory"
+    if keyframes == "trajectory" and dataset.lidar_poses is None:
+        raise DataError(
+            f"{dataset.root / 'map' / 'lidar_poses.tum'}: file not found (--keyframes grid "
+            "places keyframes on the map's ground instead)"
+        )
+    if keyframes not in ("trajectory", "grid"):
+        raise ConfigError(f"--keyframes must be auto, trajectory or grid, got '{keyframes}'")
+    return keyframes
 
-    Args:
-        dataset: an opened dataset (its map is read here if it was not yet).
-        model: the descriptor model (eval mode is set here); ranges are normalized by
-            ``max_range_m`` (None: the model's ``range_scale_m``, as in training).
-        meta: more entries for the database's meta (e.g. ``{"ckpt": path}``).
-        height_offset_m: keyframes this far above the mapping LiDAR (world z); None: the
-            dataset's ``map/rig.yaml`` says, else the train traversals' cameras' median
-            height above it (``camera_height_offset_m``), else 0.
-    Returns:
-        the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``, the projections
-        ``range_db [K, H, W]`` for re-ranking).
-    """
-    model.eval()
-    check_build_options(spacing_m, height_offset_m)
-    max_range_m = model.range_scale_m if max_range_m is None else max_range_m
+
+def trajectory_height_offset_m(dataset: Dataset, height_offset_m: float | None) -> float:
+    """Height (m) of trajectory keyframes above the mapping LiDAR: ``height_offset_m``, else
+    ``map/rig.yaml``'s, else the train cameras' median height above the LiDAR poses."""
     source = "the height offset"
     if height_offset_m is None:
         height_offset_m = dataset.rig.camera_height_above_lidar_m
@@ -126,7 +125,55 @@ def build_map_database(
         source = f"{dataset.root}: the train cameras' height above the LiDAR"
     if not math.isfinite(height_offset_m):
         raise DataError(f"{source} is {height_offset_m}, not a finite number of metres")
-    T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
+    return height_offset_m
+
+
+def build_map_database(
+    dataset: Dataset,
+    model: DescriptorModel,
+    spacing_m: float = 1.0,
+    max_range_m: float | None = None,
+    batch_size: int = 64,
+    progress: Progress | None = None,
+    meta: dict | None = None,
+    height_offset_m: float | None = None,
+    keyframes: KeyframeSource = "auto",
+    grid: GridKeyframeConfig | None = None,
+) -> MapDatabase:
+    """Describe the map of ``dataset`` at keyframes every ``spacing_m`` of the mapping traversal.
+
+    Args:
+        dataset: an opened dataset (its map is read here if it was not yet).
+        model: the descriptor model (eval mode is set here); ranges are normalized by
+            ``max_range_m`` (None: the model's ``range_scale_m``, as in training).
+        meta: more entries for the database's meta (e.g. ``{"ckpt": path}``).
+        height_offset_m: keyframes this far above the mapping LiDAR (world z); None: the
+            dataset's ``map/rig.yaml`` says, else the train traversals' cameras' median
+            height above it (``camera_height_offset_m``), else 0 (trajectory keyframes).
+        keyframes: ``trajectory`` (along ``map/lidar_poses.tum``), ``grid`` (on the map's
+            walkable ground, ``grid`` config; its spacing is ``spacing_m``) or ``auto`` (the
+            trajectory when the dataset has one, else the grid).
+    Returns:
+        the ``MapDatabase`` (``desc_db [K, D]``, ``T_world_key [K, 4, 4]``, the projections
+        ``range_db [K, H, W]`` for re-ranking).
+    """
+    model.eval()
+    check_build_options(spacing_m, height_offset_m)
+    max_range_m = model.range_scale_m if max_range_m is None else max_range_m
+    source = resolve_keyframe_source(dataset, keyframes)
+    if source == "grid":
+        grid = (grid or GridKeyframeConfig()).model_copy(update={"spacing_m": spacing_m})
+        logger.info("map keyframes: a grid on the map's walkable ground (%s)", dataset.map_path)
+        try:
+            T_world_key = grid_keyframe_poses(dataset.map_points(), grid)
+        except DataError as exc:
+            raise DataError(f"{dataset.map_path}: {exc}") from None
+        keyframe_info = {"keyframes": "grid", "camera_height_m": grid.camera_height_m}
+    else:
+        logger.info("map keyframes: along %s", dataset.root / "map" / "lidar_poses.tum")
+        height_offset_m = trajectory_height_offset_m(dataset, height_offset_m)
+        T_world_key = map_keyframe_poses(dataset.lidar_poses, spacing_m, height_offset_m)
+        keyframe_info = {"keyframes": "trajectory", "height_offset_m": height_offset_m}
     projector = MapProjector(dataset.map_points())
     advance = (progress or NoProgress()).task("describe map keyframes", len(T_world_key))
     desc_db, range_db = describe_ranges_at(
@@ -141,7 +188,7 @@ def build_map_database(
         "model": type(model).__name__,
         "dataset": str(dataset.root),
         "spacing_m": spacing_m,
-        "height_offset_m": height_offset_m,
+        **keyframe_info,
         "max_range_m": max_range_m,
         "descriptor_dim": int(desc_db.shape[1]),
         **(meta or {}),
