@@ -105,6 +105,8 @@ def test_map_build_from_a_map_alone(survey):
     result = runner.invoke(app, [*args, "--keyframes", "trajectory", "--out", str(out) + "2"])
     assert result.exit_code == 1 and "lidar_poses.tum: file not found" in result.output
     assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1
+    result = runner.invoke(app, [*args, "--keyframes", "route", "--out", str(out) + "3"])
+    assert result.exit_code == 1 and "--keyframes must be auto, trajectory or grid" in result.output
 
 
 def test_map_build_without_ground_is_one_clear_error(survey, tmp_path):

@@ -119,7 +119,7 @@ def map_build(
     from ..run_folder import check_output_file, output_file
 
     check_output_file(out)
-    check_build_options(spacing, height_offset)
+    check_build_options(spacing, height_offset, keyframes)
     flags = {
         "spacing_m": "--spacing",
         "camera_height_m": "--camera-height",
@@ -176,12 +176,13 @@ def recall(
 ):
     """Place-recognition recall@1 / recall@1% of camera frames against the map database."""
     from ..dataset import Dataset
-    from ..loc.map_build import build_map_database
+    from ..loc.map_build import build_map_database, check_build_options
     from ..loc.recall_eval import evaluate_recall, recall_markdown
     from ..run_folder import check_output_folder
 
     flags = {"top_k": "--rerank-k", "weight": "--rerank-weight"}
     rerank = config_from_options(RerankConfig, flags, top_k=rerank_k, weight=rerank_weight)
+    check_build_options(1.0, None, keyframes)
     check_output_folder(out, overwrite=True)  # recall.json / recall.md are replaced
     dataset = Dataset.open(data)
     model, config, path = _load_model(ckpt, method, device)

@@ -86,9 +86,13 @@ def describe_ranges_at(
         )
 
 
-def check_build_options(spacing_m: float, height_offset_m: float | None) -> None:
-    """``ConfigError`` unless the keyframe spacing is positive and the height offset (when
-    given) a finite number; raised before any work."""
+def check_build_options(
+    spacing_m: float, height_offset_m: float | None, keyframes: str = "auto"
+) -> None:
+    """``ConfigError`` unless the keyframe spacing is positive, the height offset (when
+    given) a finite number and ``keyframes`` a keyframe source; raised before any work."""
+    if keyframes not in ("auto", "trajectory", "grid"):
+        raise ConfigError(f"--keyframes must be auto, trajectory or grid, got '{keyframes}'")
     if not (math.isfinite(spacing_m) and spacing_m > 0):
         raise ConfigError(f"--spacing must be a positive number of metres, got {spacing_m}")
     if height_offset_m is not None and not math.isfinite(height_offset_m):
@@ -100,6 +104,7 @@ def check_build_options(spacing_m: float, height_offset_m: float | None) -> None
 def resolve_keyframe_source(dataset: Dataset, keyframes: KeyframeSource) -> str:
     """``trajectory`` or ``grid`` for ``keyframes`` (``auto``: the mapping trajectory when
     ``map/lidar_poses.tum`` exists); ``DataError`` for ``trajectory`` without one."""
+    check_build_options(1.0, None, keyframes)
     if keyframes == "auto":
         return "grid" if dataset.lidar_poses is None else "trajectory"
     if keyframes == "trajectory" and dataset.lidar_poses is None:
@@ -107,8 +112,6 @@ def resolve_keyframe_source(dataset: Dataset, keyframes: KeyframeSource) -> str:
             f"{dataset.root / 'map' / 'lidar_poses.tum'}: file not found (--keyframes grid "
             "places keyframes on the map's ground instead)"
         )
-    if keyframes not in ("trajectory", "grid"):
-        raise ConfigError(f"--keyframes must be auto, trajectory or grid, got '{keyframes}'")
     return keyframes
 
 
