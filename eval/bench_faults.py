@@ -95,8 +95,11 @@ def simulate_dataset(out: Path, frames: int) -> Path:
     return simulate("campus", config, 0, out, overwrite=True)
 
 
-def faulty_sequence(clean: Path, out: Path, fault: str, rng: np.random.Generator) -> Path:
-    """A copy of sequence ``clean`` with ``fault`` written into its frames."""
+def faulty_sequence(
+    clean: Path, out: Path, fault: str, rng: np.random.Generator, start_frac: float = 0.3
+) -> Path:
+    """A copy of sequence ``clean`` with ``fault`` written into its frames (a black-out or
+    frozen stretch starts ``start_frac`` of the way in)."""
     import cv2
 
     from i3dslam.dataset import Sequence, image_name
@@ -113,7 +116,7 @@ def faulty_sequence(clean: Path, out: Path, fault: str, rng: np.random.Generator
         keep[rng.choice(np.arange(1, n), int(0.2 * n), replace=False)] = False
     source = {i: i for i in range(n)}
     black = set()
-    start = int(0.3 * n)
+    start = int(start_frac * n)
     if fault.startswith("blackout"):
         seconds = float(fault.split()[1])
         black = set(np.flatnonzero((t >= t[start]) & (t < t[start] + seconds)))
