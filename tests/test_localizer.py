@@ -324,3 +324,22 @@ def test_after_a_loss_the_search_is_near_a_constant_velocity_guess(campus, oracl
     sigma_m = cfg.bridge_sigma_m + 3.0 * cfg.bridge_sigma_growth_mps
     np.testing.assert_allclose(guess.cov_world_m2, sigma_m**2 * np.eye(3))
     assert loc._bridge(2.0 + cfg.bridge_max_sec + 0.1) is None
+
+
+def test_after_a_loss_the_speed_before_it_scales_the_new_segment(campus, oracle_db):
+    """A new segment whose camera height is not known yet takes its metres per VO unit from
+    the speed of the last online poses (1 m/s) over its own (0.5 units/s): 2 m/unit; none
+    while its path is short, when the camera stood, or when the last pose is too old."""
+    db, keys = oracle_db
+    seq = campus.sequences["train_00_sunny_noon"]
+    loc = get_localizer(LocalizeConfig(), OracleModel(seq, keys), db, 256, 128)
+    for t in np.arange(0.0, 2.01, 0.5):
+        loc._recent_fixes.append((t, np.array([t, 0.0, 1.6])))
+    path = [(t, np.array([0.0, 0.0, 0.5 * (t - 12.0)])) for t in np.arange(12.0, 14.01, 0.5)]
+    assert loc._bridged_scale(path[:1]) is None  # no VO path yet
+    assert loc._bridged_scale(path) == pytest.approx(2.0)
+    cfg = loc.retriever.config
+    late = [(t + cfg.bridge_max_sec, p) for t, p in path]
+    assert loc._bridged_scale(late) is None
+    loc._recent_fixes = [(t, np.array([0.0, 0.0, 1.6])) for t in np.arange(0.0, 2.01, 0.5)]
+    assert loc._bridged_scale(path) is None  # standing: no speed to carry over

@@ -107,6 +107,9 @@ class RetrievalConfig(StrictModel):
     bridge_sigma_growth_mps: float = Field(
         1.0, ge=0, description="... growing this much per second since the last pose"
     )
+    bridge_speed_scale: bool = Field(
+        True, description="... and take the new segment's scale from the speed before the loss"
+    )
 
     @model_validator(mode="before")
     @classmethod

@@ -52,6 +52,8 @@ logger = logging.getLogger(__name__)
 
 STAGES = ("vo", "descriptor", "retrieval", "backend")
 BRIDGE_FIXES = 20  # online poses behind the constant-velocity guess after a loss
+BRIDGE_MIN_SPEED_MPS = 0.2  # below this the speed before a loss gives no scale
+BRIDGE_MIN_PATH_SEC = 0.5  # the new segment's VO path the speed scale needs
 
 
 @dataclass
@@ -133,6 +135,7 @@ class Localizer:
         self.camera_height_m = camera_height_m  # metres above the ground (None: unknown)
         self._recent_fixes: list[tuple[float, np.ndarray]] = []  # (t_sec, centre) online
         self._height_vo: dict[int, float | None] = {}  # VO segment -> latest camera height
+        self._segment_path: dict[int, list[tuple[float, np.ndarray]]] = {}  # (t, centre VO)
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
@@ -249,7 +252,11 @@ class Localizer:
 
     def _add_to_backend(self, kf: Keyframe) -> None:
         self._note_heights([kf])
+        path = self._segment_path.setdefault(kf.segment_id, [])
+        path.append((kf.t_sec, kf.T_vo_cam[:3, 3].copy()))
         scale = self._metres_per_unit(kf.segment_id)
+        if scale is None and self.retriever.config.bridge_speed_scale:
+            scale = self._bridged_scale(path)
         if kf.new_segment or kf.T_prev_cur is None:
             self.backend.add_keyframe(
                 kf.kf_id, kf.t_sec, kf.segment_id, T_vo_cam=kf.T_vo_cam, metres_per_unit=scale
@@ -276,6 +283,23 @@ class Localizer:
         if self.camera_height_m is None or height_vo is None or not height_vo > 0:
             return None
         return self.camera_height_m / height_vo
+
+    def _bridged_scale(self, path: list[tuple[float, np.ndarray]]) -> float | None:
+        """Metres per VO unit of a segment that started within ``bridge_max_sec`` of the last
+        online pose, while its camera height is unknown: the speed (m/s) of the last online
+        poses over the segment's keyframe speed (VO units/s), the path ``[(t_sec, centre)]``
+        so far (None: too short, standing, or no recent pose)."""
+        fixes = self._recent_fixes
+        if len(fixes) < 2 or path[0][0] - fixes[-1][0] > self.retriever.config.bridge_max_sec:
+            return None
+        dt_sec, dt_vo_sec = fixes[-1][0] - fixes[0][0], path[-1][0] - path[0][0]
+        if dt_sec <= 0 or dt_vo_sec < BRIDGE_MIN_PATH_SEC:
+            return None
+        speed_mps = float(np.linalg.norm(fixes[-1][1] - fixes[0][1])) / dt_sec  # as _bridge
+        speed_vo = _path_length([p for _, p in path]) / dt_vo_sec
+        if speed_mps < BRIDGE_MIN_SPEED_MPS or not speed_vo > 0:
+            return None
+        return speed_mps / speed_vo
 
     # ------------------------------------------------------------------ retrieval
 
@@ -314,6 +338,10 @@ class Localizer:
     def describe(self, image_rgb: np.ndarray) -> np.ndarray:
         """The model's descriptor ``[D]`` (float32, unit length) of one RGB frame."""
         return self.retriever.describe(image_rgb)[0]
+
+
+def _path_length(centres: list[np.ndarray]) -> float:
+    return float(np.linalg.norm(np.diff(np.stack(centres), axis=0), axis=1).sum())
 
 
 def _ms_since(t0: float) -> float:
