@@ -19,7 +19,7 @@ middle of a 60 s traversal: >= 85 % of the frames with light localized online.
         [--sequences eval_01_snow ...] [--clean-runs runs/demo] [--reuse]
 
 ``--reuse`` keeps a row's finished run (its ``metrics.json``) from an earlier call. Each
-localize run of a 600-frame 1024 x 512 traversal takes 4-6 min on 2 busy cores.
+localize run of a 600-frame 1024 x 512 traversal took 1-2 min on 2 shared cores (2026-12-16).
 """
 
 from __future__ import annotations
