@@ -253,7 +253,8 @@ class Localizer:
     def _add_to_backend(self, kf: Keyframe) -> None:
         self._note_heights([kf])
         path = self._segment_path.setdefault(kf.segment_id, [])
-        path.append((kf.t_sec, kf.T_vo_cam[:3, 3].copy()))
+        if len(path) < BRIDGE_FIXES:  # the speed scale concerns a segment's start: bounded
+            path.append((kf.t_sec, kf.T_vo_cam[:3, 3].copy()))
         scale = self._metres_per_unit(kf.segment_id)
         if scale is None and self.retriever.config.bridge_speed_scale:
             scale = self._bridged_scale(path)
