@@ -1,4 +1,8 @@
-"""LiDAR scans -> map with kiss-icp: scans of a box courtyard from the simulator's LiDAR."""
+"""LiDAR scans -> map with kiss-icp: scans of a box courtyard from the simulator's LiDAR.
+
+The commands (`map from-scans` and `gt from-lidar`) run through
+``i3dslam/cli/importers.py``.
+"""
 
 import numpy as np
 import pytest

@@ -1,4 +1,8 @@
-"""LiDAR maps in: LAS/LAZ written by laspy, PLY/PCD by open3d, E57 by pye57."""
+"""LiDAR maps in: LAS/LAZ written by laspy, PLY/PCD by open3d, E57 by pye57.
+
+The commands (`map import`) run through
+``i3dslam/cli/importers.py``.
+"""
 
 import laspy
 import numpy as np

@@ -1,4 +1,8 @@
-"""ROS bags in and out: real ROS 1 / ROS 2 bags written with rosbags' own writers."""
+"""ROS bags in and out: real ROS 1 / ROS 2 bags written with rosbags' own writers.
+
+The commands (`import rosbag` and `export rosbag`) run through
+``i3dslam/cli/importers.py``.
+"""
 
 import numpy as np
 import pytest

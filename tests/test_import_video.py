@@ -1,4 +1,8 @@
-"""360-degree video in: MP4 files written with PyAV itself."""
+"""360-degree video in: MP4 files written with PyAV itself.
+
+The commands (`import video`) run through
+``i3dslam/cli/importers.py``.
+"""
 
 import av
 import numpy as np
