@@ -133,12 +133,14 @@ def R_world_cam_from_yaw_pitch_roll(
     return R_yaw @ R_level @ R_pitch_roll
 
 
-def yaw_of_R_world_cam(R_world_cam: np.ndarray) -> float:
+def yaw_of_R_world_cam(R_world_cam: np.ndarray) -> float | np.ndarray:
     """Heading (rad) of the optical axis projected on the world's horizontal plane: the yaw
     of ``T_world_cam`` counter-clockwise from world ``+x`` about world ``+z`` (the one yaw
-    convention: priors, their factors and the heading error use it)."""
-    z_axis = R_world_cam[:3, 2]
-    return float(np.arctan2(z_axis[1], z_axis[0]))
+    convention: priors, their factors and the heading error use it). ``[3, 3]`` -> float,
+    ``[N, 3, 3]`` -> ``[N]``."""
+    z_axis = np.asarray(R_world_cam)[..., :3, 2]
+    yaw = np.arctan2(z_axis[..., 1], z_axis[..., 0])
+    return float(yaw) if yaw.ndim == 0 else yaw
 
 
 def wrap_angle_rad(angle_rad):

@@ -69,11 +69,11 @@ def heading_errors_deg(
     ground-truth pose nearest in time; NaN where none is within ``max_diff_sec``."""
     idx = nearest_in_time(traj_gt.t_sec, traj_est.t_sec, max_diff_sec)
     err = np.full(len(traj_est), np.nan)
-    for i in np.flatnonzero(idx >= 0):
-        d = yaw_of_R_world_cam(traj_est.T_world_cam[i, :3, :3]) - yaw_of_R_world_cam(
-            traj_gt.T_world_cam[idx[i], :3, :3]
-        )
-        err[i] = abs(float(np.degrees(wrap_angle_rad(d))))
+    ok = idx >= 0
+    d = yaw_of_R_world_cam(traj_est.T_world_cam[ok, :3, :3]) - yaw_of_R_world_cam(
+        traj_gt.T_world_cam[idx[ok], :3, :3]
+    )
+    err[ok] = np.abs(np.degrees(wrap_angle_rad(d)))
     return err
 
 
