@@ -95,3 +95,13 @@ def ape_rmse_m(gt: Trajectory, est: Trajectory) -> float:
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, e))
     return float(ape.get_statistic(metrics.StatisticsType.rmse))
+
+
+R_YDOWN_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # z-up -> y-down
+
+
+def odometry_of(gt: Trajectory, scale: float = 0.4) -> Trajectory:
+    """``gt`` in another frame (first pose at the origin) and scale: a monocular odometry."""
+    T = np.linalg.inv(gt.T_world_cam[0]) @ gt.T_world_cam
+    T[:, :3, 3] *= scale
+    return Trajectory(gt.t_sec, T)

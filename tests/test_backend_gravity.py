@@ -2,14 +2,13 @@
 
 import numpy as np
 import pytest
-from helpers import ape_rmse_m, drifting_vo, noisy_priors, route
+from helpers import R_YDOWN_ZUP, ape_rmse_m, drifting_vo, noisy_priors, route
 
 from i3dslam.backend import BackendConfig, fuse
 from i3dslam.backend.gravity import check_gravity, plane_normal, require_gravity
 from i3dslam.errors import ConfigError
 from i3dslam.geometry import Trajectory, make_pose
 
-R_YDOWN_ZUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # z-up -> y-down
 CAMERA_UP = (0.0, -1.0, 0.0)
 
 

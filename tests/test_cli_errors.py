@@ -9,9 +9,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from helpers import curvy_walk
-from test_backend_gravity import R_YDOWN_ZUP
-from test_localize_cli import odometry_of
+from helpers import R_YDOWN_ZUP, curvy_walk, odometry_of
 from typer.testing import CliRunner
 
 from i3dslam.backend import PriorSet, write_priors

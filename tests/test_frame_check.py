@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
-from test_vo import H, W, box_world, render, small_config, walk
+from box_world import H, W, box_world, render, walk
 
+from i3dslam.vo.config import VOConfig
 from i3dslam.vo.frame_check import FrameCheck
 from i3dslam.vo.results import TrackingStatus
 from i3dslam.vo.visual_odometry import get_visual_odometry
@@ -63,7 +64,7 @@ def frozen_walk():
 
 def test_a_frame_repeated_30_times_gets_no_pose_and_keeps_the_map(frozen_walk):
     images, _ = frozen_walk
-    vo = get_visual_odometry(small_config(), W, H)
+    vo = get_visual_odometry(VOConfig(), W, H)
     results = [vo.track(img, 0.1 * k) for k, img in enumerate(images)]
     frozen = [r for r in results[11:41]]
     assert all(r.status is TrackingStatus.SKIPPED and r.T_vo_cam is None for r in frozen)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from helpers import curvy_walk
+from helpers import curvy_walk, odometry_of
 from typer.testing import CliRunner
 
 from i3dslam.backend import PriorSet, write_priors
@@ -37,13 +37,6 @@ def tiny_model_files(tiny_campus, tmp_path_factory):
     ckpt = save_checkpoint(root / "tiny.pt", model, config)
     db = build_map_database(Dataset.open(tiny_campus), model.eval(), spacing_m=2.0)
     return ckpt, db.save(root / "db.npz")
-
-
-def odometry_of(gt: Trajectory, scale: float = 0.4) -> Trajectory:
-    """``gt`` in another frame (first pose at the origin) and scale: a monocular odometry."""
-    T = np.linalg.inv(gt.T_world_cam[0]) @ gt.T_world_cam
-    T[:, :3, 3] *= scale
-    return Trajectory(gt.t_sec, T)
 
 
 def test_localize_cli_end_to_end(tiny_campus, tiny_model_files, tmp_path):
