@@ -94,6 +94,9 @@ class MapProjector:
     per cell column within ``max_range_m`` of the camera, then crops exactly.
     """
 
+    # (candidates [n, 3], T_world_cam [4, 4] float64, max_range_m, height, width) -> image
+    project_candidates = staticmethod(_project_candidates)
+
     def __init__(self, map_points: np.ndarray, cell_size_m: float = 8.0) -> None:
         points = np.asarray(map_points).reshape(-1, 3)
         if cell_size_m <= 0.0:
@@ -143,8 +146,8 @@ class MapProjector:
         width: int = 64,
     ) -> np.ndarray:
         """Same as ``range_projection(map_points, T_world_cam, ...)``: ``[height, width]``."""
-        T = np.asarray(T_world_cam, dtype=np.float64)
-        return _project_candidates(
+        T = np.ascontiguousarray(T_world_cam, dtype=np.float64)
+        return self.project_candidates(
             self.candidates(T[:3, 3], max_range_m), T, max_range_m, height, width
         )
 

@@ -48,20 +48,16 @@ def _nearest_returns(points, T, max_range_m, height, width, out):  # pragma: no 
             out[k] = r
 
 
-class CompiledMapProjector(MapProjector):
-    """``MapProjector`` whose ``project`` runs compiled (same arguments, same result)."""
+def _project_compiled(points, T_world_cam, max_range_m, height, width) -> np.ndarray:
+    """``projection._project_candidates`` through the compiled loop: ``[height, width]``."""
+    image = np.full(height * width, np.inf)
+    points = np.ascontiguousarray(points)
+    _nearest_returns(points, T_world_cam, float(max_range_m), int(height), int(width), image)
+    image[np.isinf(image)] = 0.0
+    return image.astype(np.float32).reshape(height, width)
 
-    def project(
-        self,
-        T_world_cam: np.ndarray,
-        max_range_m: float = 30.0,
-        height: int = 64,
-        width: int = 64,
-    ) -> np.ndarray:
-        """Range image ``[height, width]`` float32 (m, 0 = no point), as the base class."""
-        T = np.ascontiguousarray(T_world_cam, dtype=np.float64)
-        image = np.full(height * width, np.inf)
-        points = np.ascontiguousarray(self.candidates(T[:3, 3], max_range_m))
-        _nearest_returns(points, T, float(max_range_m), int(height), int(width), image)
-        image[np.isinf(image)] = 0.0
-        return image.astype(np.float32).reshape(height, width)
+
+class CompiledMapProjector(MapProjector):
+    """``MapProjector`` whose per-point work runs compiled (same arguments, same result)."""
+
+    project_candidates = staticmethod(_project_compiled)
