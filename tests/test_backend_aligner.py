@@ -123,3 +123,42 @@ def test_consensus_follows_the_drift_but_not_a_jump():
     np.testing.assert_array_equal(member, ~other)
     offsets_m = local_offsets(np.array([0, 59]), np.flatnonzero(member), residual_m[member], 10)
     assert abs(offsets_m[0, 0] - (-7.5)) < 1.5 and abs(offsets_m[1, 0] - 17.0) < 1.5
+
+
+def test_a_refused_shift_is_held_back_when_the_gate_opens():
+    """Priors refused 50 m away: a later one demanding the same shift (give or take drift)
+    is a relocalization's to decide; one near the estimate or elsewhere is not, and only a
+    prior accepted near the estimate ends the refused run."""
+    aligner, gt, _ = _aligner(40)
+    segment = aligner.segments[0]
+    centers_now_m = lambda kf_ids: gt.positions_xyz[kf_ids]  # noqa: E731
+    shift_m = np.array([50.0, 0.0, 0.0])
+    for k in range(5):
+        aligner.refuse(segment, (k, gt.positions_xyz[k] + shift_m, 1.0))
+    held = (20, gt.positions_xyz[20] + [44.0, 8.0, 0.0], 1.0)  # the same shift, drifted
+    assert aligner.demands_refused_shift(segment, held, centers_now_m)
+    for p_world in (gt.positions_xyz[20] + [4.0, 0, 0], gt.positions_xyz[20] - shift_m):
+        assert not aligner.demands_refused_shift(segment, (20, p_world, 1.0), centers_now_m)
+    for k in range(5, 20):  # the run keeps the latest relocalize_drift_window (10)
+        aligner.refuse(segment, (k, gt.positions_xyz[k] + shift_m, 1.0))
+    assert [p[0] for p in segment.refused_run] == list(range(10, 20))
+    aligner.accept(segment, held, centers_now_m)  # accepted far away: the run stays
+    assert len(segment.refused_run) == 10
+    aligner.accept(segment, (21, gt.positions_xyz[21], 1.0), centers_now_m)
+    assert segment.refused_run == []
+    assert not aligner.demands_refused_shift(segment, held, centers_now_m)  # too few now
+
+
+def test_consensus_does_not_join_two_stretches_a_rigid_fit_crosses():
+    """A wrong rigid alignment whose residual passes zero in two stretches 40 m apart (its
+    drift-like slope would carry a straight line from one to the other across 30 priors):
+    the consensus keeps one of them."""
+    n = 120
+    position = np.arange(n)
+    residual_m = np.zeros((n, 3))
+    residual_m[:, 0] = 0.5 * (position - 20.0) - 40.0 * (position >= 60)
+    limit_m = np.full(n, 4.0)
+    core = np.linalg.norm(residual_m, axis=1) < limit_m
+    assert core[:60].any() and core[60:].any()
+    member = grow_consensus(position, residual_m, limit_m, core, window=10)
+    assert member[:60].all() and not member[60:].any()

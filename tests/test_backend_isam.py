@@ -83,14 +83,14 @@ def test_wrong_alignment_is_left_when_rejected_priors_agree(relocalize):
     assert backend.alignment_scale_of(299) == pytest.approx(1.0 / VO_SCALE, rel=0.1)
 
 
-def _ape_with_burst(where: str | None, gt, vo) -> tuple[float, int]:
+def _ape_with_burst(where: str | None, gt, vo, every: int = 3, **config) -> tuple[float, int]:
     """Fused APE (m) and relocalizations with 30 % of the priors shifted 50 m in one block."""
-    priors = noisy_priors(gt)
+    priors = noisy_priors(gt, every=every)
     m = len(priors.t_sec)
     if where is not None:
         first = 0 if where == "start" else int(0.35 * m)
         priors.position_world_m[first : first + int(0.3 * m), :2] += [50.0, 0.0]
-    result = fuse(vo, priors, BackendConfig())
+    result = fuse(vo, priors, BackendConfig(**config))
     return ape_rmse_m(gt, result.trajectory), result.stats.n_relocalizations
 
 
@@ -105,6 +105,16 @@ def test_a_consistent_burst_at_the_start_or_in_the_middle_does_no_harm():
     assert clean_m < 1.0
     assert start_m <= 2.0 * clean_m and n_start == 1  # the first alignment is undone
     assert middle_m <= 2.0 * clean_m and n_middle == 0
+
+
+def test_the_gate_opened_by_growing_uncertainty_does_not_let_a_refused_shift_in():
+    """A first alignment made by a burst: the right priors are refused, and after ~60
+    keyframes this VO's predicted scale uncertainty (0.03 per keyframe) would let them in
+    one by one, bending the chain (32 m APE before); they must win a relocalization."""
+    gt = route(300)
+    vo = drifting_vo(gt, yaw_drift_rad=0.0005)
+    start_m, n_start = _ape_with_burst("start", gt, vo, every=1, scale_drift_sigma=0.03)
+    assert start_m < 1.0 and n_start == 1  # clean: 0.28 m
 
 
 def test_loss_of_tracking_starts_a_new_segment():

@@ -292,6 +292,42 @@ class SegmentAligner:
 
     # ------------------------------------------------------------------ relocalization
 
+    def demands_refused_shift(
+        self, segment: SegmentRecord, prior: Prior, centers_now_m: Callable[[list[int]], np.ndarray]
+    ) -> bool:
+        """Whether ``prior``, though within the gate, moves its keyframe at least
+        ``relocalize_min_offset_m`` the way the segment's refused run does: at least
+        ``min_inliers_for_alignment`` priors refused since the last one accepted near the
+        estimate, whose median residual lies within half of this prior's residual of it
+        (the same shift, give or take the VO's drift since). Such a shift was refused while
+        the estimate was sure of itself; the gate opens only because the VO's predicted
+        uncertainty grows without accepted priors. It is then a relocalization's to decide,
+        against the segment's history, not the gate's."""
+        cfg = self.config
+        run = segment.refused_run
+        if len(run) < cfg.min_inliers_for_alignment:
+            return False
+        residual_m = prior[1] - centers_now_m([prior[0]])[0]
+        shift_m = float(np.linalg.norm(residual_m))
+        if shift_m < cfg.relocalize_min_offset_m:
+            return False
+        run_residual_m = np.stack([p[1] for p in run]) - centers_now_m([p[0] for p in run])
+        return float(np.linalg.norm(np.median(run_residual_m, axis=0) - residual_m)) < shift_m / 2
+
+    def refuse(self, segment: SegmentRecord, prior: Prior) -> None:
+        """Note a prior the gate (or ``demands_refused_shift``) kept out of the graph."""
+        segment.refused_run.append(prior)
+        del segment.refused_run[: -self.config.relocalize_drift_window]
+
+    def accept(
+        self, segment: SegmentRecord, prior: Prior, centers_now_m: Callable[[list[int]], np.ndarray]
+    ) -> None:
+        """Note a prior taken into the graph: one near the estimate (closer than
+        ``relocalize_min_offset_m``) confirms it and ends the refused run."""
+        residual_m = prior[1] - centers_now_m([prior[0]])[0]
+        if np.linalg.norm(residual_m) < self.config.relocalize_min_offset_m:
+            segment.refused_run.clear()
+
     def try_relocalize(
         self, segment_id: int, centers_now_m: Callable[[list[int]], np.ndarray]
     ) -> Sim3Alignment | None:

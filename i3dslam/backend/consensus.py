@@ -28,30 +28,47 @@ def grow_consensus(
     (e.g. keyframe ids), ``residual_m`` ``[N, 3]`` to the alignment, ``limit_m`` ``[N]``
     their tolerance, ``core`` ``[N]`` bool those within it.
 
-    Walking forwards from the first core prior and backwards from the last, a prior joins
-    when its residual lies within its tolerance of the residual predicted by a straight line
-    through the ``window`` members met last (their mean while fewer than 3): the drift is
-    followed without lagging behind it. Returns ``[N]`` bool (``core`` included)."""
-    member = core.copy()
+    The consensus grows from one place, the longest run of consecutive core priors: walking
+    forwards from its end and backwards from its start, a prior joins when its residual lies
+    within its tolerance of the residual predicted by a straight line through the ``window``
+    members met last (their mean while fewer than 3): the drift is followed without lagging
+    behind it. Core priors elsewhere must join the same way -- a rigid alignment that crosses
+    two incompatible stretches of priors (its residual passing zero in each) does not make
+    them one consensus. Returns ``[N]`` bool."""
+    member = np.zeros(len(core), dtype=bool)
     if not core.any():
         return member
-    first, last = np.flatnonzero(core)[[0, -1]]
-    for order in (range(first, len(core)), range(last, -1, -1)):
-        recent: deque[int] = deque(maxlen=window)
+    start, stop = _longest_run(core)
+    member[start:stop] = True
+    for order, seed in (
+        (range(stop, len(core)), range(start, stop)),
+        (range(start - 1, -1, -1), range(stop - 1, start - 1, -1)),
+    ):
+        recent: deque[int] = deque(seed, maxlen=window)
         for i in order:
-            if not member[i] and recent:
-                predicted_m = _line_through(position[recent], residual_m[recent], position[i])
-                member[i] = np.linalg.norm(residual_m[i] - predicted_m) < limit_m[i]
+            predicted_m = _line_through(position[recent], residual_m[recent], position[i])
+            member[i] = np.linalg.norm(residual_m[i] - predicted_m) < limit_m[i]
             if member[i]:
                 recent.append(i)
     return member
 
 
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """``(start, stop)`` of the longest run of True in ``mask`` ``[N]`` (the first of ties)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    starts, stops = edges[::2], edges[1::2]
+    i = int(np.argmax(stops - starts))
+    return int(starts[i]), int(stops[i])
+
+
 def _line_through(x: np.ndarray, y: np.ndarray, at: float) -> np.ndarray:
-    """Least-squares line through ``y`` ``[M, 3]`` over ``x`` ``[M]``, evaluated at ``at``."""
+    """Least-squares line through ``y`` ``[M, 3]`` over ``x`` ``[M]``, evaluated at ``at``,
+    but no further from ``x`` than its own span: a slope is not extrapolated across a long
+    gap (a drift of 0.4 m per prior over 125 priors would reach a 50 m jump)."""
     x = np.asarray(x, dtype=np.float64)
     if len(x) < 3 or np.ptp(x) == 0:
         return y.mean(axis=0)
+    at = float(np.clip(at, x.min() - np.ptp(x), x.max() + np.ptp(x)))
     xc = x - x.mean()
     slope = xc @ (y - y.mean(axis=0)) / (xc @ xc)
     return y.mean(axis=0) + slope * (at - x.mean())

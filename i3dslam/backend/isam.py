@@ -135,10 +135,15 @@ class FusionBackend:
                 segment = self._aligner.segments[kf.segment_id]
                 segment.history.append(prior)
                 if self._passes_gate(kf_id, p_world, sigma_m):
-                    self._add_prior(segment, prior)
-                else:
-                    self.stats.n_priors_gated_out += 1
-                    challenged.add(kf.segment_id)
+                    held = self._aligner.demands_refused_shift(segment, prior, self._centers_now_m)
+                    if not held:
+                        self._aligner.accept(segment, prior, self._centers_now_m)
+                        self._add_prior(segment, prior)
+                        continue
+                    self.stats.n_priors_held += 1
+                self.stats.n_priors_gated_out += 1
+                self._aligner.refuse(segment, prior)
+                challenged.add(kf.segment_id)
             self._pending_priors = []
             if self._smoother.has_new_factors:
                 self._smoother.solve()
@@ -174,6 +179,7 @@ class FusionBackend:
             self._smoother.add_position_prior(*prior)
         segment = self._aligner.segments[segment_id]
         segment.alignment_scale, segment.n_agreeing = alignment.scale, len(priors)
+        segment.refused_run.clear()
         self._smoother.solve()
 
     def _insert_aligned(self, segment: SegmentRecord, alignment, start: int) -> None:

@@ -52,6 +52,8 @@ class SegmentRecord:
     dirty: bool = field(default=False, init=False)  # priors buffered since the last attempt
     history: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
     n_agreeing: int = field(default=0, init=False)  # of the history: taken into the graph
+    # the priors refused since the segment's last accepted one (at most the drift window)
+    refused_run: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
 
 
 @dataclass
@@ -62,5 +64,6 @@ class BackendStats:
     n_priors_unused: int = 0
     n_recoveries: int = 0
     n_relocalizations: int = 0
+    n_priors_held: int = 0  # passed the gate, but demand a shift refused before
     n_yaw_priors_accepted: int = 0
     n_yaw_priors_gated_out: int = 0
