@@ -81,6 +81,7 @@ def test_a_rejected_majority_re_aligns_the_whole_segment():
     err_m = np.array([np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in poses])
     assert err_m[24:].max() < 3.0 and err_m.max() < 8.0  # the burst's part: VO extrapolated
     assert len(priors) == 28 and all(k >= 24 for k, _, _ in priors)  # the burst is left out
+    assert aligner.unsupported == set(range(24))  # before the first prior that backs it
 
 
 @pytest.mark.parametrize("first", [0, 14])

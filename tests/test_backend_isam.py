@@ -77,34 +77,44 @@ def test_wrong_alignment_is_left_when_rejected_priors_agree(relocalize):
     assert backend.stats.n_relocalizations == 1 and err_m < 3.0
     assert backend.same_alignment(0, 299)  # the whole VO segment is re-aligned, not cut
     poses = backend.estimate()
-    err_m = [np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in range(n_wrong, 300)]
-    assert max(err_m) < 5.0  # the part of the wrong lock too
+    first = min(poses)  # before the first right prior only the VO would place a keyframe
+    assert n_wrong <= first <= n_wrong + 6 and sorted(poses) == list(range(first, 300))
+    assert backend.pose(0) is None and backend.predicted_position(first - 1) is None
+    err_m = [np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in range(first, 300)]
+    assert max(err_m) < 5.0
     assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.1)
     assert backend.alignment_scale_of(299) == pytest.approx(1.0 / VO_SCALE, rel=0.1)
 
 
-def _ape_with_burst(where: str | None, gt, vo, every: int = 3, **config) -> tuple[float, int]:
-    """Fused APE (m) and relocalizations with 30 % of the priors shifted 50 m in one block."""
+def _ape_with_burst(
+    where: str | None, gt, vo, every: int = 3, **config
+) -> tuple[float, int, float]:
+    """Fused APE (m), relocalizations and the localized share of the keyframes with 30 % of
+    the priors shifted 50 m in one block."""
     priors = noisy_priors(gt, every=every)
     m = len(priors.t_sec)
     if where is not None:
         first = 0 if where == "start" else int(0.35 * m)
         priors.position_world_m[first : first + int(0.3 * m), :2] += [50.0, 0.0]
     result = fuse(vo, priors, BackendConfig(**config))
-    return ape_rmse_m(gt, result.trajectory), result.stats.n_relocalizations
+    share = len(result.trajectory) / len(gt)
+    return ape_rmse_m(gt, result.trajectory), result.stats.n_relocalizations, share
 
 
 def test_a_consistent_burst_at_the_start_or_in_the_middle_does_no_harm():
     """Odometry continuous: a burst of priors that agree with each other 50 m away loses
-    against the 70 % that agree with the odometry, also when it made the first alignment."""
+    against the 70 % that agree with the odometry, also when it made the first alignment;
+    then the keyframes before the first right prior are not localized (only the VO,
+    extrapolated backwards, would place them)."""
     gt = route(300)
     vo = drifting_vo(gt, yaw_drift_rad=0.0005)  # extrapolating over the burst stays good
-    clean_m, _ = _ape_with_burst(None, gt, vo)
-    start_m, n_start = _ape_with_burst("start", gt, vo)
-    middle_m, n_middle = _ape_with_burst("middle", gt, vo)
+    clean_m, _, _ = _ape_with_burst(None, gt, vo)
+    start_m, n_start, start_share = _ape_with_burst("start", gt, vo)
+    middle_m, n_middle, middle_share = _ape_with_burst("middle", gt, vo)
     assert clean_m < 1.0
     assert start_m <= 2.0 * clean_m and n_start == 1  # the first alignment is undone
-    assert middle_m <= 2.0 * clean_m and n_middle == 0
+    assert 0.65 < start_share < 0.75
+    assert middle_m <= 2.0 * clean_m and n_middle == 0 and middle_share == 1.0
 
 
 def test_the_gate_opened_by_growing_uncertainty_does_not_let_a_refused_shift_in():
@@ -113,7 +123,7 @@ def test_the_gate_opened_by_growing_uncertainty_does_not_let_a_refused_shift_in(
     one by one, bending the chain (32 m APE before); they must win a relocalization."""
     gt = route(300)
     vo = drifting_vo(gt, yaw_drift_rad=0.0005)
-    start_m, n_start = _ape_with_burst("start", gt, vo, every=1, scale_drift_sigma=0.03)
+    start_m, n_start, _ = _ape_with_burst("start", gt, vo, every=1, scale_drift_sigma=0.03)
     assert start_m < 1.0 and n_start == 1  # clean: 0.28 m
 
 

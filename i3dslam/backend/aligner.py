@@ -27,9 +27,14 @@ then holds the graph.
   outnumbers it.
   Both consensuses follow the VO's drift: the current one is the smoother's estimate, the
   challenger's grows from its RANSAC core along the segment (``consensus.py``).
+  The gate's radius grows with the VO's predicted uncertainty while no prior is accepted,
+  so a long burst would pass it one prior at a time; ``demands_refused_shift`` keeps such
+  priors for this test instead.
 * **Re-alignment** (``realignment``): the winner re-places every keyframe of the segment
   (not a cut: the segment stays one) and the priors of its consensus become the segment's
-  prior factors. A new segment starts only where the VO lost tracking.
+  prior factors. A new segment starts only where the VO lost tracking. Keyframes before
+  the consensus's first prior become ``unsupported`` (not localized): only the VO,
+  extrapolated backwards, would place them.
 """
 
 from __future__ import annotations
@@ -87,6 +92,8 @@ class SegmentAligner:
         self._last_kf_of_vo_segment: dict[int, KeyframeRecord] = {}  # the VO chain
         self.yaw_priors: dict[int, tuple[float, float]] = {}  # kf_id -> yaw, sigma (rad)
         self.height_scales: dict[int, float] = {}  # kf_id -> metres per VO unit (height)
+        # re-placed keyframes before the first prior that backs their segment's alignment
+        self.unsupported: set[int] = set()
 
     # ------------------------------------------------------------------ keyframes
 
@@ -375,11 +382,17 @@ class SegmentAligner:
     ) -> tuple[dict[int, np.ndarray], list[Prior]]:
         """The segment re-placed by ``alignment``: ``T_world_cam`` ``[4, 4]`` of each of its
         keyframes in the graph (the rigid alignment plus the local drift correction of
-        ``consensus.local_offsets``), and the priors of its history that agree with it."""
+        ``consensus.local_offsets``), and the priors of its history that agree with it.
+
+        Keyframes before the first of those priors are ``unsupported`` from now on: no prior
+        places them, only the VO extrapolated backwards (as before a first alignment, they
+        are not localized); a later re-alignment whose consensus reaches them takes them back.
+        """
         segment = self.segments[segment_id]
         kf_ids = [k for k in segment.kf_ids if self.keyframes[k].in_graph]
         agrees, residual_m = self._consensus(alignment, segment.history)
         member_kf_ids = np.array([p[0] for p in segment.history])[agrees]
+        self._withdraw_before(segment, set(member_kf_ids.tolist()))
         order = np.argsort(member_kf_ids, kind="stable")
         offsets_m = local_offsets(
             np.array(kf_ids),
@@ -392,6 +405,20 @@ class SegmentAligner:
             poses[kf_id] = aligned_pose(alignment, self.keyframes[kf_id].T_vo_cam)
             poses[kf_id][:3, 3] += offset_m
         return poses, [p for p, ok in zip(segment.history, agrees) if ok]
+
+    def _withdraw_before(self, segment: SegmentRecord, supported_kf_ids: set[int]) -> None:
+        """Mark the segment's keyframes before the first of ``supported_kf_ids`` unsupported."""
+        self.unsupported.difference_update(segment.kf_ids)
+        first = next(i for i, k in enumerate(segment.kf_ids) if k in supported_kf_ids)
+        before = [k for k in segment.kf_ids[:first] if self.keyframes[k].in_graph]
+        self.unsupported.update(before)
+        if before:
+            logger.warning(
+                "VO segment %d: its first %d keyframes lie before any prior that backs the "
+                "new alignment and are no longer localized",
+                segment.vo_segment_id,
+                len(before),
+            )
 
     def _consensus(
         self, alignment: Sim3Alignment, priors: list[Prior]

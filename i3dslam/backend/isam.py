@@ -16,10 +16,13 @@ The back end's own policy sits here: a segment enters the graph from its first i
 prior on (earlier keyframes, and all keyframes of unaligned segments, are not localized);
 each prior on an aligned segment is gated by its Mahalanobis distance to the current
 estimate (``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma
-and ``gate_inflation_m``); accepted or rejected, each joins its segment's history, the
-evidence a relocalization weighs. A prior's yaw (4-DoF priors) enters only with its accepted
-position, through a gate of its own (``yaw_gate_chi2``); a keyframe's camera-height scale
-becomes a log-scale prior.
+and ``gate_inflation_m``); a prior within the gate that demands the shift the segment has
+been refusing (``SegmentAligner.demands_refused_shift``: the gate opened only because no
+prior was accepted for a while) is refused too; accepted or refused, each joins its
+segment's history, the evidence a relocalization weighs. After a re-alignment, keyframes
+before the first prior that backs it are no longer localized. A prior's yaw (4-DoF
+priors) enters only with its accepted position, through a gate of its own
+(``yaw_gate_chi2``); a keyframe's camera-height scale becomes a log-scale prior.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
 not used.
@@ -129,7 +132,11 @@ class FusionBackend:
             for prior in self._pending_priors:
                 kf_id, p_world, sigma_m = prior
                 kf = self._aligner.keyframes[kf_id]
-                if not kf.in_graph or self._smoother.is_frozen(kf_id):
+                if (
+                    not kf.in_graph
+                    or self._smoother.is_frozen(kf_id)
+                    or kf_id in self._aligner.unsupported
+                ):
                     self.stats.n_priors_unused += 1  # before the segment's start, or marginalized
                     continue
                 segment = self._aligner.segments[kf.segment_id]
@@ -254,8 +261,9 @@ class FusionBackend:
     # ------------------------------------------------------------------ output
 
     def is_localized(self, kf_id: int) -> bool:
-        """True once the keyframe is in the graph and the graph has been solved with it."""
-        return self._smoother.is_solved(kf_id)
+        """True once the keyframe is in the graph and the graph has been solved with it, and
+        unless a re-alignment left it before its segment's first supporting prior."""
+        return self._smoother.is_solved(kf_id) and kf_id not in self._aligner.unsupported
 
     def pose(self, kf_id: int) -> np.ndarray | None:
         """Current ``T_world_cam`` ``[4, 4]`` (metric, map frame) or None if not localized."""
@@ -286,7 +294,7 @@ class FusionBackend:
                 return None
         keyframes, smoother = self._aligner.keyframes, self._smoother
         kf = keyframes[kf_id]
-        if not kf.in_graph:
+        if not kf.in_graph or kf_id in self._aligner.unsupported:
             return None
         segment = self._aligner.segments[kf.segment_id]
         extra_m2, solved = 0.0, kf
@@ -306,7 +314,12 @@ class FusionBackend:
 
     def estimate_with_scale(self) -> dict[int, tuple[np.ndarray, float]]:
         """``kf_id -> (T_world_cam [4, 4], metres per VO unit)`` of every localized keyframe."""
-        return {k: (F.pose_from_sim3(S), S.scale()) for k, S in self._smoother.values().items()}
+        unsupported = self._aligner.unsupported
+        return {
+            k: (F.pose_from_sim3(S), S.scale())
+            for k, S in self._smoother.values().items()
+            if k not in unsupported
+        }
 
     def trajectory(self) -> tuple[Trajectory, np.ndarray]:
         """Localized keyframes as a map-frame ``Trajectory`` (time order) and the bool mask
