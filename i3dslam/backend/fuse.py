@@ -48,7 +48,8 @@ class FuseResult:
             "n_priors": self.n_priors,
             "n_priors_matched": self.n_priors_matched,
             "n_inliers": self.n_inliers,
-            "n_priors_gated_out": self.stats.n_priors_gated_out,
+            "n_priors_gated_out": self.stats.n_priors_gated_out,  # n_priors_held included
+            "n_priors_held": self.stats.n_priors_held,
             "n_priors_ransac_out": self.stats.n_priors_ransac_out,
             "n_recoveries": self.stats.n_recoveries,
             "n_relocalizations": self.stats.n_relocalizations,
