@@ -16,6 +16,7 @@ Prints a markdown table, writes ``bench_faults.{md,json}``.
 
     .venv/bin/python eval/bench_faults.py --out runs/bench_faults --frames 400 \
         [--dataset DIR --sequence NAME]   # default: simulates the tiny campus (256 x 128)
+        [--world-seed 1]                  # ... of another world
 
 Do no harm on a long traversal of a world no model knows (largescale, 1.5 km, 256 x 128;
 simulating took 22 min, its VO 23, each fuse row 3-7 min on 2 busy cores):
@@ -75,8 +76,9 @@ def cli(*args: str) -> tuple[int, str]:
     return proc.returncode, (lines[-1].strip() if lines else "")
 
 
-def simulate_dataset(out: Path, frames: int) -> Path:
-    """The tiny campus preset with one longer eval traversal (``frames`` at 5 Hz)."""
+def simulate_dataset(out: Path, frames: int, world_seed: int = 0) -> Path:
+    """The tiny campus preset (world ``world_seed``) with one longer eval traversal
+    (``frames`` at 5 Hz)."""
     from i3dslam.config import SimConfig, TraversalPlan, load_preset
     from i3dslam.sim.simulate import simulate
 
@@ -92,7 +94,7 @@ def simulate_dataset(out: Path, frames: int) -> Path:
     config = config.model_copy(
         update={"worlds": {"campus": campus}, "max_frames_per_traversal": frames}
     )
-    return simulate("campus", config, 0, out, overwrite=True)
+    return simulate("campus", config, world_seed, out, overwrite=True)
 
 
 def faulty_sequence(
@@ -359,7 +361,8 @@ def main() -> None:
     parser.add_argument("--dataset", type=Path, help="dataset folder (default: simulate tiny)")
     parser.add_argument("--sequence", help="traversal name (default: the first eval one)")
     parser.add_argument("--frames", type=int, default=150, help="frames of the simulated one")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the injected faults")
+    parser.add_argument("--world-seed", type=int, default=0, help="world of the simulated one")
     parser.add_argument(
         "--faults", help="comma-separated rows to run (default: all; clean always runs)"
     )
@@ -370,7 +373,7 @@ def main() -> None:
     from i3dslam.dataset import Dataset
     from i3dslam.geometry import read_tum
 
-    data = args.dataset or simulate_dataset(args.out / "dataset", args.frames)
+    data = args.dataset or simulate_dataset(args.out / "dataset", args.frames, args.world_seed)
     name = args.sequence or Dataset.open(data).splits.eval[0]
     seq_dir = Path(data) / "sequences" / name
     work = args.out / "rows"
