@@ -34,10 +34,41 @@ def test_shipped_checkpoints_give_the_same_descriptors(ref, name):
         got = {"images": model.describe_images(x), "ranges": model.describe_ranges(y)}
     for kind, desc in got.items():
         assert np.abs(desc.numpy() - ref[f"{name}/{kind}"]).max() <= 1e-4, kind
-    # batch 1 takes the same path as a batch
-    with torch.inference_mode():
-        one = model.describe_images(x[2:3])
-    assert np.abs(one.numpy() - ref[f"{name}/images"][2:3]).max() <= 1e-4
+
+
+@pytest.mark.parametrize("trace", [True, False])
+@pytest.mark.parametrize("name", reference.SHIPPED)
+def test_batch1_paths_give_the_same_descriptors(ref, name, trace):
+    """Batch 1 (native convolutions; frozen trace or eager) as in the batch, under
+    inference_mode and no_grad alike, and the range prediction of the same pass."""
+    model, _, _ = load_checkpoint(reference.CHECKPOINTS / f"{name}.pt")
+    model.trace_batch1 = trace
+    x, y = reference.inputs(model.height, model.width, 4, seed=0)
+    for mode in (torch.inference_mode, torch.no_grad):
+        with mode():
+            for i in (2, 3):
+                d_x, range_pred = model.describe_images_and_ranges(x[i : i + 1])
+                assert np.abs(d_x.numpy() - ref[f"{name}/images"][i]).max() <= 1e-4
+                d_y = model.describe_ranges(y[i : i + 1])
+                assert np.abs(d_y.numpy() - ref[f"{name}/ranges"][i]).max() <= 1e-4
+                if range_pred is not None:
+                    want = model.transfer.image_to_range(x[i : i + 1])
+                    assert torch.allclose(range_pred, want, atol=1e-5)
+
+
+def test_trace_follows_weight_updates():
+    model, _, _ = load_checkpoint(reference.CHECKPOINTS / "i3dloc_general.pt")
+    x = reference.inputs(model.height, model.width, 1, seed=3)[0]
+    with torch.no_grad():
+        before = model.describe_images(x)
+        torch.manual_seed(0)
+        weight = model.head.convs[1].weight
+        weight.add_(0.5 * torch.randn_like(weight))  # in place, as an optimizer step
+        after = model.describe_images(x)
+        model.trace_batch1 = False
+        eager = model.describe_images(x)
+    assert (after - before).abs().max() > 1e-3
+    assert torch.allclose(after, eager, atol=1e-5)
 
 
 def test_training_step_gives_the_same_losses_and_gradients(ref):

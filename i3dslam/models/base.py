@@ -2,10 +2,30 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import torch
 from torch import nn
 
 from .errors import ModelError
+from .traced import can_trace, traced_call
+
+
+@contextmanager
+def native_convolutions(when: bool = True):
+    """torch's own (im2col) CPU convolutions instead of oneDNN's while ``when`` and no
+    gradients are needed: at batch 1 torch hands convolutions of over 20 480 input values
+    to oneDNN, which re-packs the weights at every call (~10 % of a batch-1 descriptor).
+    Both compute the same convolution (to float rounding)."""
+    if not when or torch.is_grad_enabled():
+        yield
+        return
+    enabled = torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = False
+    try:
+        yield
+    finally:
+        torch.backends.mkldnn.enabled = enabled
 
 
 class DescriptorModel(nn.Module):
@@ -18,6 +38,7 @@ class DescriptorModel(nn.Module):
     """
 
     has_transfer: bool = False
+    trace_batch1: bool = True  # batch-1 inference through a frozen trace (traced.py)
     range_scale_m: float = 30.0  # set from ModelConfig.range_scale_m by get_model
 
     def __init__(self, height: int, width: int, descriptor_dim: int):
@@ -43,7 +64,7 @@ class DescriptorModel(nn.Module):
             ``[B x D]`` L2-normalized descriptors.
         """
         self.check_input(x, 3, "images")
-        return self._describe_images(x)
+        return self._batch1_call("images", self._describe_images, x)
 
     def describe_images_and_ranges(
         self, x: torch.Tensor
@@ -67,10 +88,28 @@ class DescriptorModel(nn.Module):
             ``[B x D]`` L2-normalized descriptors.
         """
         self.check_input(y, 1, "ranges")
-        return self._describe_ranges(y)
+        return self._batch1_call("ranges", self._describe_ranges, y)
+
+    def _batch1_call(self, name: str, fn, x: torch.Tensor):
+        """``fn(x)``; at batch 1 with torch's own convolutions, and on the CPU in eval mode
+        without gradients through its frozen trace (``traced.py``)."""
+        with native_convolutions(x.shape[0] == 1):
+            if can_trace(self, x):
+                return traced_call(self, name, fn, x)
+            return fn(x)
 
     def check_input(self, t: torch.Tensor, channels: int, what: str) -> None:
         """Raise ``ModelError`` unless ``t`` is ``[B x channels x H x W]`` of our dtype/device."""
+        param = self._probe_parameter()
+        if (
+            isinstance(t, torch.Tensor)
+            and t.ndim == 4
+            and t.shape[0] >= 1
+            and tuple(t.shape[1:]) == (channels, self.height, self.width)
+            and t.dtype == param.dtype
+            and t.device == param.device
+        ):
+            return  # the common case, without building the messages (batch-1 latency)
         want = f"[B x {channels} x {self.height} x {self.width}] {self.dtype} on {self.device}"
         if not isinstance(t, torch.Tensor):
             raise ModelError(f"{what}: expected a tensor {want}, got {type(t).__name__}")
@@ -90,6 +129,14 @@ class DescriptorModel(nn.Module):
             raise ModelError(f"{what}: expected dtype {self.dtype}, got {got}")
         if t.device != self.device:
             raise ModelError(f"{what}: expected device {self.device}, got {got}")
+
+    def _probe_parameter(self) -> torch.Tensor:
+        """The first parameter (its dtype and device are the model's), found once: walking
+        the module tree for it costs more than a batch-1 spherical layer."""
+        probe = self.__dict__.get("_probe")  # a list: a Parameter attribute would register
+        if not probe:
+            probe = self.__dict__["_probe"] = [next(self.parameters())]
+        return probe[0]
 
     def _describe_images(self, x: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError

@@ -35,6 +35,9 @@ class I3dLoc(DescriptorModel):
         """Descriptors ``[B x D]`` and range predictions y_hat ``[B x 1 x H x W]`` (in the
         normalized units of the map's projections) of images ``[B x 3 x H x W]``."""
         self.check_input(x, 3, "images")
+        return self._batch1_call("images_and_ranges", self._describe_images_and_ranges, x)
+
+    def _describe_images_and_ranges(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         range_pred = self.transfer.image_to_range(x)
         return self.head(range_pred), range_pred
 

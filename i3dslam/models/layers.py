@@ -58,7 +58,7 @@ class LocalContrastNorm(nn.Module):
         return B_rows @ g @ B_cols.T
 
     def _blur_matrices(self, H: int, W: int, dtype: torch.dtype, device: torch.device):
-        key = (H, W, dtype, device)
+        key = (H, W, dtype, device, torch.is_inference_mode_enabled())  # see NetVLAD
         if self._blur_cache is None or self._blur_cache[0] != key:
             taps = self.taps.reshape(-1).double().cpu()
             offsets = torch.arange(-self.radius, self.radius + 1)

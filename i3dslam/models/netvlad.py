@@ -28,6 +28,7 @@ class NetVLAD(nn.Module):
         self.init_clusters(F.normalize(torch.randn(clusters, dim), dim=-1), centroid_norm=0.1)
         self.project = nn.Linear(clusters * dim, out_dim) if out_dim is not None else None
         self.out_dim = out_dim if out_dim is not None else clusters * dim
+        self._weights_cache: tuple | None = None  # key, [H W] position weights
 
     @torch.no_grad()
     def init_clusters(
@@ -64,16 +65,24 @@ class NetVLAD(nn.Module):
         """
         if features.ndim != 3 or features.shape[-1] != self.dim:
             raise ValueError(f"expected features [B x N x {self.dim}], got {list(features.shape)}")
-        features = F.normalize(features, dim=-1)
-        assign = torch.softmax(self.assign(features), dim=-1)  # [B, N, K]
         if weights is not None:
             if weights.shape != features.shape[1:2]:
                 raise ValueError(
                     f"expected weights [{features.shape[1]}], got {list(weights.shape)}"
                 )
-            assign = assign * (weights / weights.mean())[None, :, None]
-        vlad = torch.einsum("bnk,bnc->bkc", assign, features)
-        vlad = vlad - assign.sum(dim=1)[..., None] * self.centroids[None]
+            weights = weights / weights.mean()
+        return self._aggregate(features.transpose(1, 2), weights)
+
+    def _aggregate(self, features: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+        """``aggregate`` of channels-first ``features [B x C x N]`` after the checks, with
+        ``weights`` ``[N]`` already of mean 1 (a feature map's layout: no transposed copy)."""
+        features = F.normalize(features, dim=1)
+        logits = torch.matmul(self.assign.weight, features) + self.assign.bias[:, None]
+        assign = torch.softmax(logits, dim=1)  # [B, K, N]
+        if weights is not None:
+            assign = assign * weights
+        vlad = torch.bmm(assign, features.transpose(1, 2))  # [B, K, C]
+        vlad = vlad - assign.sum(dim=2)[..., None] * self.centroids[None]
         vlad = F.normalize(vlad, dim=-1).flatten(1)  # intra-normalization
         vlad = F.normalize(vlad, dim=-1)
         if self.project is not None:
@@ -90,5 +99,21 @@ class NetVLAD(nn.Module):
             ``[B x D]`` L2-normalized descriptor.
         """
         B, C, H, W = x.shape
-        weights = None if row_weights is None else row_weights.repeat_interleave(W)
-        return self.aggregate(x.flatten(2).transpose(1, 2), weights)
+        if C != self.dim:
+            raise ValueError(f"expected features [B x {self.dim} x H x W], got {list(x.shape)}")
+        if row_weights is not None and row_weights.shape != (H,):
+            raise ValueError(f"expected row weights [{H}], got {list(row_weights.shape)}")
+        return self._aggregate(x.flatten(2), self._position_weights(row_weights, W))
+
+    def _position_weights(self, row_weights: torch.Tensor | None, W: int) -> torch.Tensor | None:
+        """``[H W]`` per-position weights of mean 1, cached while ``row_weights`` is unchanged."""
+        if row_weights is None:
+            return None
+        # inference tensors cannot enter autograd: a cache made under inference_mode is not
+        # reused in training
+        inference = torch.is_inference_mode_enabled()
+        key = (row_weights.data_ptr(), row_weights._version, row_weights.dtype, W, inference)
+        if self._weights_cache is None or self._weights_cache[0] != key:
+            weights = row_weights.repeat_interleave(W)
+            self._weights_cache = (key, weights / weights.mean())
+        return self._weights_cache[1]

@@ -67,7 +67,12 @@ class SphericalConv(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``[B x C_in x nlat_in x nlon_in]`` -> ``[B x C_out x nlat_out x nlon_out]``."""
-        return F.leaky_relu(self.norm(self.filter_operator(x)), 0.1)
+        h = self.filter_operator(x)
+        # instance norm as a group norm of one channel per group: the same statistics and
+        # affine, one fused kernel instead of InstanceNorm2d's reshape-repeat-batch-norm
+        norm = self.norm
+        h = F.group_norm(h, h.shape[1], norm.weight, norm.bias, norm.eps)
+        return F.leaky_relu(h, 0.1)
 
     def filter_transforms(self, x: torch.Tensor) -> torch.Tensor:
         """The linear part by SHT -> zonal filter -> inverse SHT (differentiable)."""
@@ -98,7 +103,7 @@ class SphericalConv(nn.Module):
         """``P_in`` ``[M, L, nlat_in]``, the filter ``W`` ``[M L, C_out, C_in]`` (repeated per
         m) and ``P_out`` ``[M, nlat_out, L]``, cached until ``weight`` changes."""
         w = self.weight
-        key = (w._version, w.data_ptr(), dtype, device)
+        key = (w._version, w.data_ptr(), dtype, device, torch.is_inference_mode_enabled())
         if self._operator_cache is None or self._operator_cache[0] != key:
             with torch.no_grad():
                 P_in = self.sht.weights.to(dtype=dtype, device=device).contiguous()
