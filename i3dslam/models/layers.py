@@ -27,6 +27,9 @@ class EquirectConv2d(nn.Module):
         """``[B x C_in x H x W]`` -> ``[B x C_out x H / stride x W / stride]``."""
         if self.pad:
             x = F.pad(x, (self.pad, self.pad, 0, 0), mode="circular")
+        if torch.is_grad_enabled() and x.shape[0] > 1:
+            # oneDNN's backward is 1.2-2x faster on channels-last inputs (eval/bench_train.py)
+            x = x.contiguous(memory_format=torch.channels_last)
         return self.conv(x)
 
 
