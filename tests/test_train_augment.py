@@ -93,6 +93,29 @@ def test_relighting_is_a_smooth_field_that_only_darkens():
     assert rng.uniform() == np.random.default_rng(7).uniform()  # off: nothing drawn
 
 
+def test_relighting_pools_are_round_gaussians_wrapping_at_the_seam():
+    """The separable computation gives the field of its docstring, pixel by pixel."""
+    x, _ = _batch(B=4, H=32, W=64)
+    cfg = AugmentConfig(relight_probability=1.0, max_pools=3)
+    out = relight(x, cfg, np.random.default_rng(8))
+    rng = np.random.default_rng(8)  # the same draws, in relight's order
+    B, K, H, W = 4, 3, 32, 64
+    rng.uniform(size=B)
+    ambient = rng.uniform(0.05, 0.6, B)
+    active = np.arange(K)[None, :] < rng.integers(1, K + 1, B)[:, None]
+    amp = np.where(active, rng.uniform(0.5, 1.5, (B, K)), 0.0)
+    sigma = rng.uniform(H / 20, H / 4, (B, K))
+    rows, cols = rng.uniform(0, H, (B, K)), rng.uniform(0, W, (B, K))
+    v, u = np.meshgrid(np.arange(H), np.arange(W), indexing="ij")
+    for b in range(B):
+        field = np.full((H, W), ambient[b])
+        for k in range(K):
+            du = np.abs(u - cols[b, k])
+            d2 = (v - rows[b, k]) ** 2 + np.minimum(du, W - du) ** 2
+            field += amp[b, k] * np.exp(-d2 / (2 * sigma[b, k] ** 2))
+        assert np.allclose(out[b], x[b] * np.clip(field, 0, 1), atol=1e-6)
+
+
 def test_fog_hides_far_structure_first_and_the_sky_entirely():
     x, ranges = _batch(B=16)
     cfg = AugmentConfig(fog_probability=1.0, fog_visibility_m=(40.0, 40.0))

@@ -107,11 +107,15 @@ def relight(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generator) -> np.n
     amp = np.where(active, rng.uniform(0.5, 1.5, (B, K)), 0.0)
     sigma = rng.uniform(H / 20, H / 4, (B, K))
     rows, cols = rng.uniform(0, H, (B, K)), rng.uniform(0, W, (B, K))
-    dv = np.arange(H)[None, None, :, None] - rows[:, :, None, None]  # [B, K, H, 1]
-    du = np.arange(W)[None, None, None, :] - cols[:, :, None, None]  # [B, K, 1, W]
+    dv = np.arange(H)[None, None, :] - rows[:, :, None]  # [B, K, H]
+    du = np.arange(W)[None, None, :] - cols[:, :, None]  # [B, K, W]
     du = (du + W / 2) % W - W / 2  # the seam: column 0 neighbours column W - 1
-    pools = amp[:, :, None, None] * np.exp(-(dv**2 + du**2) / (2 * sigma[:, :, None, None] ** 2))
-    field = np.clip(ambient[:, None, None] + pools.sum(axis=1), 0.0, 1.0)  # [B, H, W]
+    # a round Gaussian is separable: exp(-(dv^2 + du^2) / 2s^2) = exp(-dv^2 / 2s^2) exp(-du^2
+    # / 2s^2), so B K (H + W) exponentials and one sum of outer products, not B K H W of each
+    two_s2 = 2 * sigma[:, :, None] ** 2
+    g_rows, g_cols = amp[:, :, None] * np.exp(-(dv**2) / two_s2), np.exp(-(du**2) / two_s2)
+    pools = np.einsum("bkh,bkw->bhw", g_rows, g_cols)
+    field = np.clip(ambient[:, None, None] + pools, 0.0, 1.0)  # [B, H, W]
     field = np.where(on[:, None, None], field, 1.0)
     return (x * field[:, None]).astype(np.float32)
 
@@ -153,10 +157,14 @@ def photometric_jitter(x: np.ndarray, cfg: AugmentConfig, rng: np.random.Generat
     gain = np.where(on[:, None], rng.uniform(1 - cfg.channel_gain, 1 + cfg.channel_gain, (B, 3)), 1)
     c = np.where(on, rng.uniform(*cfg.contrast, B), 1.0)
     sigma = np.where(on, rng.uniform(0, cfg.noise_sigma, B), 0.0)
-    mean = x.mean(axis=(1, 2, 3), keepdims=True)
-    x = np.clip(mean + c[:, None, None, None] * (x - mean), 0, 1) ** gamma[:, None, None, None]
-    x = x * (b[:, None] * gain)[:, :, None, None]
-    x = x + sigma[:, None, None, None] * rng.standard_normal(x.shape)
+    # float32 throughout (the images' type): the power and the noise sum at half the cost
+    f32 = np.float32
+    mean = x.mean(axis=(1, 2, 3), keepdims=True, dtype=f32)
+    x = np.clip(mean + c.astype(f32)[:, None, None, None] * (x - mean), 0, 1)
+    x = x ** gamma.astype(f32)[:, None, None, None]
+    x = x * (b[:, None] * gain).astype(f32)[:, :, None, None]
+    noise = rng.standard_normal(x.shape).astype(f32)  # the same draws as in float64
+    x = x + sigma.astype(f32)[:, None, None, None] * noise
     return np.clip(x, 0.0, 1.0).astype(np.float32)
 
 
