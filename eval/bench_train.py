@@ -41,6 +41,14 @@ def timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def timed_cpu(fn) -> tuple[float, float]:
+    """Wall and this thread's CPU seconds of ``fn()`` (with 1 torch thread the CPU time
+    leaves out the time other jobs held the core on a shared machine)."""
+    t0, c0 = time.perf_counter(), time.thread_time()
+    fn()
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
 def stage_rates(trainer: Trainer, steps: int, profile: bool, repeats: int = 1) -> dict:
     """Samples/s of each stage over ``steps`` batches (after one warm-up batch); the best of
     ``repeats`` timings (the timeit convention: on a shared CPU the least disturbed one)."""
@@ -76,7 +84,10 @@ def stage_rates(trainer: Trainer, steps: int, profile: bool, repeats: int = 1) -
                 sort_by="self_cpu_time_total", row_limit=15
             )
         else:
-            seconds = min(timed(lambda: epoch(lambda n=1: None)) for _ in range(repeats))
+            runs = [timed_cpu(lambda: epoch(lambda n=1: None)) for _ in range(repeats)]
+            seconds = min(wall for wall, _ in runs)
+            cpu = min(c for _, c in runs)
+            out[f"{name}_samples_per_cpu_s"] = steps * stage.batch_size / cpu
         out[f"{name}_samples_per_s"] = steps * stage.batch_size / seconds
         out[f"{name}_ms_per_step"] = 1e3 * seconds / steps
         trainer.config = cfg
@@ -84,7 +95,8 @@ def stage_rates(trainer: Trainer, steps: int, profile: bool, repeats: int = 1) -
 
 
 def loading_rate(trainer: Trainer, steps: int) -> float:
-    """Milliseconds per stage-2 batch spent only drawing tuples, gathering and augmenting."""
+    """Milliseconds per stage-2 batch spent only drawing tuples, gathering and augmenting
+    (thread CPU time: the loading runs in this thread)."""
     B = trainer.config.descriptor_stage.batch_size
 
     def load():
@@ -95,7 +107,7 @@ def loading_rate(trainer: Trainer, steps: int) -> float:
             r = np.concatenate([p[1].reshape(-1) for p in parts])
             trainer.image_batch(s, r), trainer.range_batch(s, r)
 
-    return 1e3 * timed(load) / steps
+    return 1e3 * timed_cpu(load)[1] / steps
 
 
 def recall_main(args) -> None:
@@ -167,11 +179,15 @@ def main() -> None:
         f"\nTraining throughput, preset {args.config}, {len(samples)} samples, "
         f"{result['threads']} threads, load {result['load_avg_1min']:.1f}\n"
     )
+    print("samples/s of wall time [of the thread's CPU time]\n")
     print("| stage 1 samples/s | stage 2 tuples/s | stage-2 loading ms/step | mining s | run min |")
     print("|---:|---:|---:|---:|---:|")
+    nan = float("nan")
     print(
-        f"| {result.get('transfer_samples_per_s', float('nan')):.1f} "
+        f"| {result.get('transfer_samples_per_s', nan):.1f} "
+        f"[{result.get('transfer_samples_per_cpu_s', nan):.1f}] "
         f"| {result['descriptor_samples_per_s']:.1f} "
+        f"[{result.get('descriptor_samples_per_cpu_s', nan):.1f}] "
         f"| {result['loading_ms_per_descriptor_step']:.1f} | {result['mining_s']:.1f} "
         f"| {result['estimated_run_min']:.1f} |"
     )
