@@ -27,6 +27,9 @@ class EquirectConv2d(nn.Module):
         """``[B x C_in x H x W]`` -> ``[B x C_out x H / stride x W / stride]``."""
         if self.pad:
             x = F.pad(x, (self.pad, self.pad, 0, 0), mode="circular")
+        if torch.is_grad_enabled() and x.shape[0] > 1:
+            # oneDNN's backward is 1.2-2x faster on channels-last inputs (eval/bench_train.py)
+            x = x.contiguous(memory_format=torch.channels_last)
         return self.conv(x)
 
 
@@ -58,7 +61,7 @@ class LocalContrastNorm(nn.Module):
         return B_rows @ g @ B_cols.T
 
     def _blur_matrices(self, H: int, W: int, dtype: torch.dtype, device: torch.device):
-        key = (H, W, dtype, device)
+        key = (H, W, dtype, device, torch.is_inference_mode_enabled())  # see NetVLAD
         if self._blur_cache is None or self._blur_cache[0] != key:
             taps = self.taps.reshape(-1).double().cpu()
             offsets = torch.arange(-self.radius, self.radius + 1)
