@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import time
 from pathlib import Path
@@ -105,6 +106,7 @@ def main() -> None:
     parser.add_argument("--work", type=Path, required=True, help="scratch folder (scans, map)")
     parser.add_argument("--out", type=Path, required=True, help="folder of the result JSON")
     args = parser.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     config = load_config(args.preset, SimConfig)
     args.work.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()

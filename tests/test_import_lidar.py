@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 from i3dslam.cli import app
 from i3dslam.geometry import Trajectory, make_pose, read_tum
 from i3dslam.io.ground_planes import GroundConfig, hold_to_ground, split_ground
+from i3dslam.io.kiss_register import RelockConfig
 from i3dslam.io.lidar_odometry import LidarOdometryConfig, lidar_odometry, map_from_scans
 from i3dslam.io.scans import ScanWriter
 from i3dslam.map_io import read_map_pcd
@@ -103,6 +104,28 @@ def test_ground_rings_pull_whole_scan_steps_short():
     travelled = [np.linalg.norm(t.T_world_cam[-1, :3, 3]) for t in (whole, split)]
     truth = np.linalg.norm(traj.T_world_cam[-1, :3, 3] - traj.T_world_cam[0, :3, 3])
     assert travelled[0] < 0.95 * truth and abs(travelled[1] - truth) < 0.02 * truth, travelled
+
+
+def turning_drive(yaw_steps_deg):
+    """LiDAR poses 0.5 m apart whose heading turns by ``yaw_steps_deg`` ``[n]`` per step."""
+    yaw = np.radians(np.cumsum(yaw_steps_deg))
+    xy = np.cumsum(0.5 * np.stack([np.cos(yaw), np.sin(yaw)], axis=1), axis=0) - [8, 4]
+    T = [make_pose(Rotation.from_euler("z", y).as_matrix(), [*p, 1.2]) for y, p in zip(yaw, xy)]
+    return Trajectory(np.arange(len(yaw)) * 0.1, np.stack(T))
+
+
+def test_relock_keeps_track_through_a_sharp_turn():
+    """Straight, then 40 and 45 degrees between two scans: kiss-icp's constant-velocity guess
+    is 40 degrees off, its ICP settles beside the truth and the track runs away; registered
+    again from yaw-offset guesses where few points fit the map, the step is right."""
+    traj = turning_drive([0, 0, 0, 0, 5, 40, 45, 10, 0])
+    gt_rel = np.linalg.inv(traj.T_world_cam[0]) @ traj.T_world_cam
+    errors_m = []
+    for relock in (None, RelockConfig()):
+        config = LidarOdometryConfig(max_range_m=60.0, icp_voxel_m=0.5, relock=relock)
+        est, _ = lidar_odometry(scans_of(traj), config)
+        errors_m.append(np.linalg.norm(est.T_world_cam[:, :3, 3] - gt_rel[:, :3, 3], axis=1))
+    assert errors_m[0][-1] > 1.0 and errors_m[1].max() < 0.1, errors_m
 
 
 def test_split_ground_and_hold_to_ground():

@@ -4,7 +4,8 @@
 
     scans (a scans/ folder or a bag's PointCloud2 topic)
       --ground split off (open3d RANSAC plane, ``ground_planes``)
-      --KissICP.register_frame on the rest--> kiss-icp steps
+      --kiss-icp step on the rest (re-locked from turned guesses at sharp turns,
+        ``kiss_register``)--> kiss-icp steps
       --gtsam graph: steps + ground planes--> T_world_lidar per scan (world = first scan's frame)
       --all points transformed, voxelized in chunks--> map/map.pcd + map/lidar_poses.tum
 
@@ -26,6 +27,7 @@ from ..dataset import DatasetWriter
 from ..geometry import Trajectory, transform_points
 from ..progress import NoProgress, Progress
 from .ground_planes import GroundConfig, hold_to_ground, split_ground
+from .kiss_register import RelockConfig, RelockingStep
 from .pointcloud import voxelize_chunks
 
 log = logging.getLogger(__name__)
@@ -39,6 +41,7 @@ class LidarOdometryConfig(StrictModel):
     icp_voxel_m: float | None = Field(None, gt=0, description="kiss-icp voxel; None: max/100")
     map_voxel_m: float = Field(0.1, gt=0, description="voxel size of map/map.pcd")
     ground: GroundConfig | None = GroundConfig()
+    relock: RelockConfig | None = RelockConfig()  # None: kiss-icp's register_frame as it is
 
 
 def kiss_icp(config: LidarOdometryConfig):
@@ -59,6 +62,7 @@ def lidar_odometry(
     """Register ``(t_sec, points [N, >=3])`` scans in order -> ``T_world_lidar`` per scan and
     the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
     odometry = kiss_icp(config)
+    relock = None if config.relock is None else RelockingStep(config.relock)
     t_sec, poses, clouds, planes = [], [], [], []
     for t, points in scans:
         xyz = np.ascontiguousarray(points[:, :3], dtype=np.float64)
@@ -67,7 +71,11 @@ def lidar_odometry(
         ground, plane = (np.zeros(len(xyz), bool), None)
         if config.ground is not None:
             ground, plane = split_ground(xyz, config.ground)
-        odometry.register_frame(np.ascontiguousarray(xyz[~ground]), np.zeros(0))
+        structure = np.ascontiguousarray(xyz[~ground])
+        if relock is None:
+            odometry.register_frame(structure, np.zeros(0))
+        else:
+            relock.step(odometry, structure)
         planes.append(plane)
         t_sec.append(t)
         poses.append(odometry.last_pose.copy())
@@ -78,6 +86,8 @@ def lidar_odometry(
     if config.ground is not None:
         traj = hold_to_ground(traj, planes, config.ground)
         log.info("ground plane in %d of %d scans", sum(p is not None for p in planes), len(traj))
+    if relock is not None and relock.relocked:
+        log.info("kiss-icp re-locked at scans %s", relock.relocked)
     return traj, clouds
 
 
