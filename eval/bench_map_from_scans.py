@@ -11,7 +11,8 @@ map frame of ``map from-scans``) and once after an SE(3) fit of the trajectory:
   (open3d), target <= 5 cm.
 
 ``--spacing M`` scans every M metres instead of the preset's ``lidar.scan_spacing_m`` (a real
-rig scans at 10 Hz: 0.1 m at walking speed), for the reference map too.
+rig scans at 10 Hz: 0.1 m at walking speed), for the reference map too. ``--reuse`` takes
+the scans, the reference map and the true poses a previous run left in ``--work``.
 
     .venv/bin/python eval/bench_map_from_scans.py --preset configs/sim/small.yaml \\
         --work data/from_scans_small --out runs/from_scans_small
@@ -29,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from i3dslam.config import SimConfig, load_config
-from i3dslam.geometry import Trajectory, read_tum, transform_points
+from i3dslam.geometry import Trajectory, read_tum, transform_points, write_tum
 from i3dslam.io.lidar_odometry import LidarOdometryConfig, map_from_scans
 from i3dslam.io.scans import ScanFolder, ScanWriter, folder_scans
 from i3dslam.map_io import read_map_pcd
@@ -60,6 +61,8 @@ def write_mapping_scans(config: SimConfig, world_name: str, seed: int, spacing_m
         xyz = lidar.scan(scene, T_world_lidar, rng)
         writer.write(t_sec, np.concatenate([xyz, np.full((len(xyz), 1), np.nan, np.float32)], 1))
     writer.finish()
+    np.save(out / "reference_map.npy", map_points)
+    write_tum(out / "truth.tum", traj)
     return map_points, traj
 
 
@@ -103,6 +106,9 @@ def main() -> None:
     parser.add_argument("--spacing", type=float, default=None, help="scan spacing (m)")
     parser.add_argument("--no-ground", action="store_true", help="kiss-icp on whole scans")
     parser.add_argument("--icp-voxel", type=float, default=None, help="kiss-icp voxel (m)")
+    parser.add_argument("--no-relock", action="store_true", help="kiss-icp's own steps only")
+    parser.add_argument("--no-loops", action="store_true", help="no loop closure")
+    parser.add_argument("--reuse", action="store_true", help="scans of a previous run")
     parser.add_argument("--work", type=Path, required=True, help="scratch folder (scans, map)")
     parser.add_argument("--out", type=Path, required=True, help="folder of the result JSON")
     args = parser.parse_args()
@@ -110,7 +116,15 @@ def main() -> None:
     config = load_config(args.preset, SimConfig)
     args.work.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    map_points, truth = write_mapping_scans(config, args.world, args.seed, args.spacing, args.work)
+    if args.reuse:
+        map_points, truth = (
+            np.load(args.work / "reference_map.npy"),
+            read_tum(args.work / "truth.tum"),
+        )
+    else:
+        map_points, truth = write_mapping_scans(
+            config, args.world, args.seed, args.spacing, args.work
+        )
     scan_sec = time.perf_counter() - start
     folder = ScanFolder.open(args.work / "scans")
     odometry = LidarOdometryConfig(
@@ -118,8 +132,10 @@ def main() -> None:
         max_range_m=config.lidar.max_range_m,
         icp_voxel_m=args.icp_voxel,
         **({"ground": None} if args.no_ground else {}),
+        **({"relock": None} if args.no_relock else {}),
+        **({"loops": None} if args.no_loops else {}),
     )
-    load, start = os.getloadavg()[0], time.perf_counter()
+    load, start, cpu_start = os.getloadavg()[0], time.perf_counter(), time.process_time()
     map_from_scans(folder_scans(folder), len(folder), args.work / "ds", odometry)
     result = {
         "preset": str(args.preset),
@@ -129,13 +145,17 @@ def main() -> None:
         "route_m": truth.path_length_m(),
         "ground_planes": not args.no_ground,
         "icp_voxel_m": args.icp_voxel,
+        "relock": not args.no_relock,
+        "loops": not args.no_loops,
         "scan_sec": scan_sec,
         "from_scans_sec": time.perf_counter() - start,
+        "from_scans_cpu_sec": time.process_time() - cpu_start,
         "load_avg_1min": load,
         **score(truth, args.work / "ds", map_points),
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    name = f"from_scans_{args.world}_{args.preset.stem}_{args.spacing}_{args.icp_voxel}.json"
+    flags = "".join(f"_no-{k}" for k in ("ground", "relock", "loops") if getattr(args, f"no_{k}"))
+    name = f"from_scans_{args.world}_{args.preset.stem}_{args.spacing}_{args.icp_voxel}{flags}.json"
     (args.out / name).write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 

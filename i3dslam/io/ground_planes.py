@@ -10,6 +10,7 @@ constrained come back from the ground planes in a gtsam graph::
     x_k --BetweenFactorPose3 (kiss-icp step: tight yaw and x, y; loose z, roll, pitch)--> x_k+1
     x_k --OrientedPlane3Factor(ground_k)--> g_k <--OrientedPlane3Factor(ground_k+1)-- x_k+1
 
+Loop closures (``loop_closure``) join the same graph as ``BetweenFactorPose3(x_i, x_j)``.
 One plane landmark ``g_k`` per pair of consecutive scans: the ground is taken as locally
 flat (one step), not as one plane for the whole route. Planes are ``[4]`` ``(n, d)`` with
 ``n . p + d = 0`` for ``p`` in the scan's LiDAR frame and ``n`` pointing up (``+z``).
@@ -17,11 +18,14 @@ flat (one step), not as one plane for the whole route. Planes are ``[4]`` ``(n, 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydantic import Field
 
 from ..config import StrictModel
 from ..geometry import Trajectory, invert_pose
+from .loop_closure import Loop, LoopConfig
 
 
 class GroundConfig(StrictModel):
@@ -65,17 +69,22 @@ def split_ground(xyz: np.ndarray, config: GroundConfig) -> tuple[np.ndarray, np.
 
 
 def hold_to_ground(
-    odometry: Trajectory, planes: list[np.ndarray | None], config: GroundConfig
+    odometry: Trajectory,
+    planes: list[np.ndarray | None],
+    config: GroundConfig,
+    loops: Sequence[Loop] = (),
+    loop_sigmas: Sequence[float] = LoopConfig().sigmas,
 ) -> Trajectory:
     """``T_world_lidar`` ``[S, 4, 4]`` of ``odometry`` (kiss-icp, first pose identity) after
     a gtsam Levenberg-Marquardt solve with the ground planes ``planes`` ``[S]`` (``None``:
-    no ground in that scan). Without two consecutive planes the odometry comes back as it is.
-    """
+    no ground in that scan) and the loop closures ``loops`` (noise ``loop_sigmas``: roll,
+    pitch, yaw, x, y, z). Without two consecutive planes or a loop the odometry comes back
+    as it is."""
     import gtsam
 
     T = odometry.T_world_cam
     pairs = [k for k in range(len(T) - 1) if planes[k] is not None and planes[k + 1] is not None]
-    if not pairs:
+    if not pairs and not loops:
         return odometry
     X, G = (lambda k: gtsam.symbol("x", k)), (lambda k: gtsam.symbol("g", k))
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
@@ -95,6 +104,11 @@ def hold_to_ground(
         values.insert(G(k), gtsam.OrientedPlane3(planes[k]).transform(gtsam.Pose3(T[k]).inverse()))
         graph.add(gtsam.OrientedPlane3Factor(planes[k], plane_noise, X(k), G(k)))
         graph.add(gtsam.OrientedPlane3Factor(planes[k + 1], plane_noise, X(k + 1), G(k)))
+    loop_noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(loop_sigmas))
+    for loop in loops:
+        graph.add(
+            gtsam.BetweenFactorPose3(X(loop.i), X(loop.j), gtsam.Pose3(loop.T_i_j), loop_noise)
+        )
     result = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
     return Trajectory(
         odometry.t_sec.copy(), np.stack([result.atPose3(X(k)).matrix() for k in range(len(T))])

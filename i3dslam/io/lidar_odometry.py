@@ -28,6 +28,7 @@ from ..geometry import Trajectory, transform_points
 from ..progress import NoProgress, Progress
 from .ground_planes import GroundConfig, hold_to_ground, split_ground
 from .kiss_register import RelockConfig, RelockingStep
+from .loop_closure import LoopConfig, find_loops
 from .pointcloud import voxelize_chunks
 
 log = logging.getLogger(__name__)
@@ -42,6 +43,7 @@ class LidarOdometryConfig(StrictModel):
     map_voxel_m: float = Field(0.1, gt=0, description="voxel size of map/map.pcd")
     ground: GroundConfig | None = GroundConfig()
     relock: RelockConfig | None = RelockConfig()  # None: kiss-icp's register_frame as it is
+    loops: LoopConfig | None = LoopConfig()  # None: no loop closure
 
 
 def kiss_icp(config: LidarOdometryConfig):
@@ -63,7 +65,7 @@ def lidar_odometry(
     the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
     odometry = kiss_icp(config)
     relock = None if config.relock is None else RelockingStep(config.relock)
-    t_sec, poses, clouds, planes = [], [], [], []
+    t_sec, poses, clouds, planes, grounds = [], [], [], [], []
     for t, points in scans:
         xyz = np.ascontiguousarray(points[:, :3], dtype=np.float64)
         rng = np.linalg.norm(xyz, axis=1)
@@ -77,17 +79,25 @@ def lidar_odometry(
         else:
             relock.step(odometry, structure)
         planes.append(plane)
+        grounds.append(ground)
         t_sec.append(t)
         poses.append(odometry.last_pose.copy())
         clouds.append(xyz)
         if advance is not None:
             advance(1)
-    traj = Trajectory(np.asarray(t_sec), np.asarray(poses))
-    if config.ground is not None:
-        traj = hold_to_ground(traj, planes, config.ground)
-        log.info("ground plane in %d of %d scans", sum(p is not None for p in planes), len(traj))
     if relock is not None and relock.relocked:
         log.info("kiss-icp re-locked at scans %s", relock.relocked)
+    traj = Trajectory(np.asarray(t_sec), np.asarray(poses))
+    ground_config = config.ground or GroundConfig()  # its step noise, where no planes
+    if config.ground is not None:
+        traj = hold_to_ground(traj, planes, ground_config)
+        log.info("ground plane in %d of %d scans", sum(p is not None for p in planes), len(traj))
+    if config.loops is not None:  # found on the held trajectory, solved in one graph with it
+        loops = find_loops(traj.T_world_cam, clouds, grounds, config.loops)
+        if loops:
+            odometry_traj = Trajectory(traj.t_sec, np.asarray(poses))
+            traj = hold_to_ground(odometry_traj, planes, ground_config, loops, config.loops.sigmas)
+            log.info("%d loop closures", len(loops))
     return traj, clouds
 
 
