@@ -8,7 +8,8 @@ points then lie near the local map) and the next constant-velocity guess carries
 on: the track spins away. So each step scores the registered scan against the local map
 (share of its points within ``inlier_m`` of a map point); where that share falls below
 ``relock_ratio`` of the recent scans' median, the same kiss-icp registration runs again
-from the prediction turned by each of ``relock_yaw_deg`` and the best-scoring pose is kept::
+from the prediction turned by ``relock_yaw_deg`` (+-10 ... +-120 deg, nearest first, until one
+fits as well as ``settle_ratio`` of the usual share) and the best-scoring pose is kept::
 
     guess = last_pose @ last_delta             (kiss-icp's constant velocity)
     pose  = align_points_to_map(scan, guess)    (kiss-icp's registration)
@@ -37,7 +38,11 @@ class RelockConfig(StrictModel):
     inlier_m: float = Field(0.3, gt=0, description="a scan point this near the map fits")
     relock_ratio: float = Field(0.6, gt=0, le=1, description="of the recent median share")
     history: int = Field(20, ge=1, description="recent steps whose median share is the norm")
-    relock_yaw_deg: tuple[float, ...] = (-30.0, -20.0, -10.0, 10.0, 20.0, 30.0)
+    relock_yaw_deg: tuple[float, ...] = Field(
+        tuple(float(sign * d) for d in range(10, 121, 10) for sign in (1, -1)),
+        description="turns of the guess tried in this order, until one fits as well as usual",
+    )
+    settle_ratio: float = Field(0.9, gt=0, le=1, description="of the median share: stop")
 
 
 def _rot_z(yaw_deg: float) -> np.ndarray:
@@ -87,8 +92,9 @@ class RelockingStep:
             tree = cKDTree(odometry.local_map.point_cloud())
             share = self._share(tree, source, pose)
             recent = self.shares[-self.config.history :]
-            if recent and share < self.config.relock_ratio * float(np.median(recent)):
-                guess, pose, share = self._relock(tree, source, align, guess, pose, share)
+            usual = float(np.median(recent)) if recent else 0.0
+            if recent and share < self.config.relock_ratio * usual:
+                guess, pose, share = self._relock(tree, source, align, guess, pose, share, usual)
             self.shares.append(share)
         # update: threshold, local map, motion model
         odometry.adaptive_threshold.update_model_deviation(np.linalg.inv(guess) @ pose)
@@ -98,7 +104,7 @@ class RelockingStep:
         self.n_steps += 1
         return pose
 
-    def _relock(self, tree, source, align, guess, pose, share):
+    def _relock(self, tree, source, align, guess, pose, share, usual):
         best = (guess, pose, share)
         for yaw_deg in self.config.relock_yaw_deg:
             turned = guess @ _rot_z(yaw_deg)
@@ -106,6 +112,8 @@ class RelockingStep:
             candidate_share = self._share(tree, source, candidate)
             if candidate_share > best[2]:
                 best = (turned, candidate, candidate_share)
+            if best[2] >= self.config.settle_ratio * usual:
+                break
         self.relocked.append(self.n_steps)
         log.info(
             "kiss-icp step %d re-locked: %.0f %% of the scan near the map from the constant-"
