@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 from test_import_lidar import drive, scans_of
 
 from i3dslam.geometry import Trajectory, invert_pose, make_pose
-from i3dslam.io.ground_planes import GroundConfig, hold_to_ground, split_ground
+from i3dslam.io.ground_planes import GroundConfig, hold_to_ground
 from i3dslam.io.loop_closure import Loop, LoopConfig, find_loops, register_pair, revisit_pairs
 
 
@@ -33,26 +33,23 @@ def test_revisit_pairs_only_after_the_route_came_back():
 
 def test_register_pair_recovers_the_relative_pose():
     traj = drive(n=5)
-    (_, first), *_, (_, last) = list(scans_of(traj))
-    xyz = [s[:, :3].astype(np.float64) for s in (first, last)]
-    structure = [p[~split_ground(p, GroundConfig())[0]] for p in xyz]
-    truth = invert_pose(traj.T_world_cam[0]) @ traj.T_world_cam[-1]  # 2 m, 6 degrees
-    guess = truth @ make_pose(
-        Rotation.from_euler("z", 3, degrees=True).as_matrix(), [0.4, -0.3, 0.1]
-    )
-    T, fitness = register_pair(structure[1], structure[0], guess, LoopConfig())
-    # walls and pillars hold yaw and x, y; z, roll and pitch are the ground planes' to hold
-    assert fitness > 0.8 and np.linalg.norm(T[:2, 3] - truth[:2, 3]) < 0.03
-    yaw_error_deg = Rotation.from_matrix(T[:3, :3] @ truth[:3, :3].T).as_euler("xyz", True)[2]
-    assert abs(yaw_error_deg) < 0.2 and abs(T[2, 3]) < 0.2
-    # a loop found on the same scans keeps that pose; a bad guess far off is rejected
-    loops = find_loops(
-        np.stack([np.eye(4), guess]),
-        xyz,
-        [np.abs(p[:, 2] + 1.2) < 0.15 for p in xyz],
-        LoopConfig(min_gap_m=1.0),
-    )
-    assert len(loops) == 1 and np.allclose(loops[0].T_i_j, T, atol=0.02)
+    xyz = [s[:, :3].astype(np.float64) for _, s in scans_of(traj)]
+    truth = invert_pose(traj.T_world_cam[0]) @ traj.T_world_cam  # the last: 2 m, 6 degrees on
+    turn = Rotation.from_euler("z", 3, degrees=True).as_matrix()
+    guess = truth[-1] @ make_pose(turn, [0.4, -0.3, 0.1])
+    T, fitness = register_pair(xyz[-1], xyz[0], guess, LoopConfig())
+    assert fitness > 0.8 and np.linalg.norm(T[:3, 3] - truth[-1, :3, 3]) < 0.03
+    assert np.degrees(Rotation.from_matrix(T[:3, :3] @ truth[-1, :3, :3].T).magnitude()) < 0.2
+    # found as a loop against the submap of the nearest earlier scan and its neighbours (at
+    # their true poses), from the same guess: the relative pose comes back
+    poses = truth.copy()
+    poses[-1] = guess
+    loops = find_loops(poses, xyz, LoopConfig(min_gap_m=1.5, submap_scans=1))
+    assert len(loops) == 1 and loops[0].j == 4 and loops[0].i < 2
+    T_i_4 = invert_pose(truth[loops[0].i]) @ truth[-1]
+    assert np.linalg.norm(loops[0].T_i_j[:3, 3] - T_i_4[:3, 3]) < 0.02
+    rejected = find_loops(poses, xyz, LoopConfig(min_gap_m=1.5, max_correction_m=0.1))
+    assert rejected == []
 
 
 def test_loop_factor_takes_out_the_drift_of_a_round():

@@ -65,7 +65,7 @@ def lidar_odometry(
     the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
     odometry = kiss_icp(config)
     relock = None if config.relock is None else RelockingStep(config.relock)
-    t_sec, poses, clouds, planes, grounds = [], [], [], [], []
+    t_sec, poses, clouds, planes = [], [], [], []
     for t, points in scans:
         xyz = np.ascontiguousarray(points[:, :3], dtype=np.float64)
         rng = np.linalg.norm(xyz, axis=1)
@@ -79,7 +79,6 @@ def lidar_odometry(
         else:
             relock.step(odometry, structure)
         planes.append(plane)
-        grounds.append(ground)
         t_sec.append(t)
         poses.append(odometry.last_pose.copy())
         clouds.append(xyz)
@@ -93,7 +92,7 @@ def lidar_odometry(
         traj = hold_to_ground(traj, planes, ground_config)
         log.info("ground plane in %d of %d scans", sum(p is not None for p in planes), len(traj))
     if config.loops is not None:  # found on the held trajectory, solved in one graph with it
-        loops = find_loops(traj.T_world_cam, clouds, grounds, config.loops)
+        loops = find_loops(traj.T_world_cam, clouds, config.loops)
         if loops:
             odometry_traj = Trajectory(traj.t_sec, np.asarray(poses))
             traj = hold_to_ground(odometry_traj, planes, ground_config, loops, config.loops.sigmas)
