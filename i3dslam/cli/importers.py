@@ -131,6 +131,9 @@ def map_from_scans(
     ground: bool = typer.Option(
         True, "--ground/--no-ground", help="keep each scan's ground plane out of kiss-icp"
     ),
+    loops: bool = typer.Option(
+        True, "--loops/--no-loops", help="loop closures where the route revisits a place"
+    ),
     out: Path = typer.Option(..., help="dataset folder to write map/ into"),
 ):
     """LiDAR odometry (kiss-icp) over scans -> DATASET/map/map.pcd + map/lidar_poses.tum."""
@@ -151,7 +154,10 @@ def map_from_scans(
         folder = ScanFolder.open(scans)
         n, stream = len(folder), folder_scans(folder)
     config = LidarOdometryConfig(
-        map_voxel_m=voxel, max_range_m=max_range, **({} if ground else {"ground": None})
+        map_voxel_m=voxel,
+        max_range_m=max_range,
+        **({} if ground else {"ground": None}),
+        **({} if loops else {"loops": None}),
     )
     with progress_bar() as bar:
         path = run_map(stream, n, out, config, RichProgress(bar))
