@@ -6,7 +6,9 @@
       --ground split off (open3d RANSAC plane, ``ground_planes``)
       --kiss-icp step on the rest (re-locked from turned guesses at sharp turns,
         ``kiss_register``)--> kiss-icp steps
-      --gtsam graph: steps + ground planes--> T_world_lidar per scan (world = first scan's frame)
+      --gtsam graph: steps + ground planes--> held trajectory
+      --revisits registered against the earlier place (``loop_closure``)--> loop factors
+      --the same graph with the loops--> T_world_lidar per scan (world = first scan's frame)
       --all points transformed, voxelized in chunks--> map/map.pcd + map/lidar_poses.tum
 
 Scans are taken as instantaneous (no per-point times are stored, so no deskewing). Why the
