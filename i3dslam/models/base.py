@@ -38,7 +38,9 @@ class DescriptorModel(nn.Module):
     """
 
     has_transfer: bool = False
-    trace_batch1: bool = True  # batch-1 inference through a frozen trace (traced.py)
+    # batch-1 inference through a frozen trace (traced.py): only for models whose describe
+    # functions are torch operators alone (a trace replays those, not Python logic)
+    trace_batch1: bool = False
     range_scale_m: float = 30.0  # set from ModelConfig.range_scale_m by get_model
 
     def __init__(self, height: int, width: int, descriptor_dim: int):

@@ -40,6 +40,8 @@ class CNNNetVLAD(nn.Module):
 class NetVLADBaseline(DescriptorModel):
     """One CNN + NetVLAD branch on images, another on range projections (no weight sharing)."""
 
+    trace_batch1 = True  # pure torch: batch 1 through a frozen trace (traced.py)
+
     def __init__(self, height: int, width: int, image_branch: CNNNetVLAD, range_branch: CNNNetVLAD):
         if image_branch.out_dim != range_branch.out_dim:
             raise ValueError("image and range branches must give descriptors of one size")
@@ -73,6 +75,8 @@ class TwoBranchNet(DescriptorModel):
     The original describes image patches and point-cloud segments (PointNet); here both
     inputs are equirect maps, so both branches are CNNs with global max pooling.
     """
+
+    trace_batch1 = True  # pure torch: batch 1 through a frozen trace (traced.py)
 
     def __init__(
         self,

@@ -19,6 +19,7 @@ class I3dLoc(DescriptorModel):
     """Transfer + shared range-descriptor head; ``head`` maps ``[B x 1 x H x W] -> [B x D]``."""
 
     has_transfer = True
+    trace_batch1 = True  # pure torch: batch 1 through a frozen trace (traced.py)
 
     def __init__(self, height: int, width: int, transfer: CrossDomainTransfer, head: nn.Module):
         super().__init__(height, width, head.out_dim)
