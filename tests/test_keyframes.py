@@ -11,7 +11,7 @@ from i3dslam.errors import DataError
 from i3dslam.geometry import invert_pose, make_pose, transform_points
 from i3dslam.vo.config import KeyframeConfig, RefineConfig
 from i3dslam.vo.features import Features
-from i3dslam.vo.keyframes import KeyframeInserter, level_keyframes, lowest_layer
+from i3dslam.vo.keyframes import KeyframeInserter, ground_mode, level_keyframes
 from i3dslam.vo.local_map import LocalMap, MapKeyframe
 from i3dslam.vo.results import Keyframe, read_vo_keyframes, write_vo_results
 
@@ -96,17 +96,21 @@ def test_two_view_points_stay_out_of_the_ba_and_observation_counts_follow():
     assert (local_map.n_obs[35 : len(points)] == len(local_map.keyframes)).all()
 
 
-def test_lowest_layer_finds_the_ground_below_points_on_low_objects():
-    """Heights of 'ground' points (camera 1.6 above the ground): 60 % true ground (noise
-    2 %), 40 % on benches, hedges and wall feet 0.2-0.8 m above it. Their median sits
-    above the ground; the layer estimate lands on the ground itself."""
+def test_ground_mode_finds_the_ground_between_low_objects_and_noisy_depths():
+    """Heights of 'ground' points (camera 1.6 above the ground): 50 % true ground (noise
+    2 %, as at 1024x512), 30 % on benches, hedges and wall feet 0.2-0.8 m above it, 20 %
+    badly triangulated ones spread 30 % either way (as at 256x128, where the old
+    lowest-layer estimate followed the tail below the ground). The median misses the
+    ground; the mode lands on it, with and without the noisy tail."""
     rng = np.random.default_rng(3)
-    ground = 1.6 * (1 + 0.02 * rng.standard_normal(600))
-    objects = 1.6 - rng.uniform(0.2, 0.8, 400)
-    heights = np.r_[ground, objects]
-    assert abs(np.median(heights) - 1.6) > 0.015 * 1.6
-    assert lowest_layer(heights, 0.1) == pytest.approx(1.6, rel=0.005)
-    assert lowest_layer(ground, 0.1) == pytest.approx(1.6, rel=0.005)
+    ground = 1.6 * (1 + 0.02 * rng.standard_normal(500))
+    objects = 1.6 - rng.uniform(0.2, 0.8, 300)
+    noisy = 1.6 * np.exp(0.3 * rng.standard_normal(200))
+    heights = np.r_[ground, objects, noisy]
+    assert abs(np.median(heights) - 1.6) > 0.01 * 1.6
+    assert ground_mode(heights) == pytest.approx(1.6, rel=0.01)
+    assert ground_mode(np.r_[ground, objects]) == pytest.approx(1.6, rel=0.01)
+    assert ground_mode(3.7 * heights) == pytest.approx(3.7 * 1.6, rel=0.01)  # scale-free
 
 
 def test_level_keyframes_flags_a_flight_of_stairs_in_any_frame_and_scale():

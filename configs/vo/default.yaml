@@ -59,7 +59,8 @@ refine:                   # local bundle adjustment, on keyframes only
   # the camera is carried upright at a constant height over locally flat ground: the BA holds
   # its height above the ground points it sees (null: off, for drones, stairs, hills)
   ground_height_sigma: 0.1      # per ground point, relative to the height
-  ground_min_depression_deg: 8  # points this far below the horizon count as ground
+  ground_min_depression_deg: 15 # points this far below the horizon count as ground
+  ground_min_points: 30         # ground observations the first height measurement needs
   ground_start_keyframes: 10    # keyframes whose ground points fix the segment's height
   ground_gate_above_sigma: 1.0  # 'ground' points this many sigma above the ground are ignored
   ground_max_slope: 0.1         # keyframes climbing steeper (rise/run) ignore their ground points

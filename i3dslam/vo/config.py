@@ -131,11 +131,17 @@ class RefineConfig(StrictModel):
     ground_height_sigma: float | None = Field(
         0.1, gt=0, description="per ground point, relative to the height (null: no constraint)"
     )
+    # 15: shallower 'ground' points are far (poorly conditioned depths) and mix in wall feet,
+    # kerbs and hedges; with 8 the carrying height came out 8-12 % low, with 15 3-6 %
+    # (docs/experiments.md, 2026-12-16 second fix).
     ground_min_depression_deg: float = Field(
-        8.0, gt=0, lt=90, description="points this far below the horizon count as ground"
+        15.0, gt=0, lt=90, description="points this far below the horizon count as ground"
     )
     ground_start_keyframes: int = Field(
         10, ge=3, description="keyframes whose ground points fix the segment's height"
+    )
+    ground_min_points: int = Field(
+        30, ge=5, description="ground observations the first height measurement needs"
     )
     ground_gate_above_sigma: float = Field(
         1.0, gt=0, description="'ground' points this many sigma above the ground are ignored"

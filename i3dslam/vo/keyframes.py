@@ -22,6 +22,9 @@ _MAX_HAMMING_NEW = 64  # new points come from unguided matches; BA culls the res
 _RATIO_NEW = 0.9
 _MIN_FOUND_RATIO = 0.25
 _UP_CAM = np.array([0.0, -1.0, 0.0])  # an upright camera's up axis (COLMAP frame: y down)
+# Kernel width of the ground-height mode, on log height (~4 %): at 1024x512 the floor
+# points spread ~2 %, at 256x128 ~10 % (docs/experiments.md, 2026-12-16 second fix).
+MODE_BANDWIDTH_LOG = 0.04
 
 
 class KeyframeInserter:
@@ -43,6 +46,7 @@ class KeyframeInserter:
         self.min_obs = refine.min_point_observations
         self.ground_sigma = refine.ground_height_sigma
         self.ground_sin = np.sin(np.radians(refine.ground_min_depression_deg))
+        self.ground_min_points = refine.ground_min_points
         self.ground_start = refine.ground_start_keyframes
         self.ground_gate_above = refine.ground_gate_above_sigma
         self.ground_max_slope = refine.ground_max_slope
@@ -165,8 +169,9 @@ class KeyframeInserter:
         """The camera-height constraint of this BA (None while the segment's height is not
         known yet, or when disabled) and which cameras ``[C]`` stand on level ground (None
         with the constraint): observations ``[O]`` looking at least the configured angle
-        below the horizon, the cameras' mean up axis as the VO frame's up. The height is that
-        of the lowest dense layer of those points: the ground under the low objects."""
+        below the horizon, the cameras' mean up axis as the VO frame's up. The height is the
+        densest level of those points (``ground_mode``): the ground between the low objects
+        above it and the badly triangulated points on both sides."""
         if self.ground_sigma is None or len(cameras) < 3:
             return None, None
         R = np.stack([kf.T_cam_vo[:3, :3] for kf in cameras])  # R_cam_vo
@@ -182,9 +187,9 @@ class KeyframeInserter:
             c = np.stack([-Rk.T @ kf.T_cam_vo[:3, 3] for Rk, kf in zip(R, cameras)])
             h = (c[cams[is_ground]] - local_map.positions_vo[pids[is_ground]]) @ up_vo
             h = h[h > 0]
-            if len(h) < 50:
+            if len(h) < self.ground_min_points:
                 return None, None
-            local_map.ground_height = lowest_layer(h, self.ground_gate_above * self.ground_sigma)
+            local_map.ground_height = ground_mode(h)
             log.debug("segment camera height: %.3f VO units", local_map.ground_height)
         h = local_map.ground_height
         constraint = GroundConstraint(
@@ -220,14 +225,15 @@ def level_keyframes(
     return np.abs(rise[hi] - rise[lo]) <= max_slope * (run[hi] - run[lo])
 
 
-def lowest_layer(heights: np.ndarray, rel_width: float, rounds: int = 8) -> float:
-    """The height of the lowest dense layer of 'ground' points ``heights`` ``[N]`` (> 0),
-    the mode of ground points below points on low objects: from the upper quartile, the
-    median of those within ``rel_width`` of the current value, repeated (a mean shift)."""
-    layer = float(np.quantile(heights, 0.75))
-    for _ in range(rounds):
-        near = np.abs(heights - layer) < rel_width * layer
-        if near.sum() < 10:
-            break
-        layer = float(np.median(heights[near]))
-    return layer
+def ground_mode(heights: np.ndarray, bandwidth_log: float = MODE_BANDWIDTH_LOG) -> float:
+    """The densest height of 'ground' points ``heights`` ``[N]`` (> 0): the mode of a
+    Gaussian kernel density of ``log(heights)`` (``bandwidth_log`` ~ a relative width),
+    searched between the 2nd and 98th percentiles. The ground is the one level many points
+    share; points on low objects spread above it, badly triangulated ones on both sides."""
+    x = np.log(np.asarray(heights, dtype=np.float64))
+    lo, hi = np.quantile(x, [0.02, 0.98])
+    grid = np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / (0.1 * bandwidth_log))) + 1))
+    density = np.zeros(len(grid))
+    for chunk in np.array_split(x, max(1, len(x) // 2048)):  # bounded [grid, chunk] blocks
+        density += np.exp(-0.5 * ((grid[:, None] - chunk[None, :]) / bandwidth_log) ** 2).sum(1)
+    return float(np.exp(grid[np.argmax(density)]))
