@@ -87,7 +87,7 @@ def test_tiny_day_sequence_is_tracked_with_bounded_error(day, day_run, tiny_conf
     kf = payload["keyframes"][-1]
     assert np.asarray(kf["cov_prev_cur"]).shape == (6, 6) and kf["n_tracked"] > 0
     # On the level campus: the camera height in VO units times the VO-to-world scale is the
-    # carrying height (measured: 1.93 m for 1.6 at 256 x 128; 1.50 m on a 1024 x 512 campus).
+    # carrying height (measured: 1.90 m for 1.6 at 256 x 128; 1.50 m on a 1024 x 512 campus).
     heights = [k.camera_height_vo for k in read_vo_keyframes(day_run)]
     known = np.array([h for h in heights if h is not None])
     assert len(known) >= 0.5 * len(heights)
