@@ -8,6 +8,7 @@ import torch
 from i3dslam.errors import ConfigError
 from i3dslam.models import get_model, save_checkpoint
 from i3dslam.train import load_train_config
+from i3dslam.train.finetune import best_on_validation, from_scratch_config
 from i3dslam.train.trainer import Trainer, fit_model_config
 from i3dslam.train.worlds import synthetic_world
 
@@ -45,3 +46,30 @@ def test_init_from_another_architecture_is_one_clear_error(tmp_path):
     ckpt = save_checkpoint(tmp_path / "src.pt", get_model(other), other)
     with pytest.raises(ConfigError, match=r"src.pt: --init checkpoint does not fit .*spherical"):
         Trainer(config, synthetic_world(24, 4, seed=3), torch.device("cpu"), init_ckpt=ckpt)
+
+
+def _scored_checkpoint(path, score):
+    config = fit_model_config(load_train_config("tiny").model, 4)
+    extra = {} if score is None else {"val": {"score": score, "campus": score}}
+    return save_checkpoint(path, get_model(config), config, extra)
+
+
+def test_the_general_checkpoint_is_the_best_on_validation(tmp_path):
+    low = _scored_checkpoint(tmp_path / "low.pt", 0.25)
+    none = _scored_checkpoint(tmp_path / "none.pt", None)
+    high = _scored_checkpoint(tmp_path / "high.pt", 0.31)
+    assert best_on_validation([low, none, high]) == (high, 0.31)
+    assert best_on_validation([none, low]) == (low, 0.25)  # unscored ranks last
+    assert best_on_validation([none]) == (none, None)
+    with pytest.raises(ConfigError, match="no candidate"):
+        best_on_validation([])
+
+
+def test_from_scratch_takes_the_finetune_run_at_the_general_learning_rates():
+    finetune, general = load_train_config("finetune"), load_train_config("i3dloc_general")
+    scratch = from_scratch_config(finetune, general)
+    for stage in ("transfer_stage", "descriptor_stage"):
+        assert getattr(scratch, stage).lr == getattr(general, stage).lr
+        assert getattr(scratch, stage).epochs == getattr(finetune, stage).epochs
+        assert getattr(scratch, stage).lr > getattr(finetune, stage).lr
+    assert scratch.model == finetune.model and scratch.tuples == finetune.tuples

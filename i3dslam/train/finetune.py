@@ -3,6 +3,10 @@
 The run's model config must be the checkpoint's, up to the size of the condition
 classifier (a user's site has its own conditions: that small head starts afresh when the
 number differs). Anything else that differs is a ``ConfigError`` naming the first key.
+
+``best_on_validation`` picks the general checkpoint to fine-tune from (its stored validation
+score), ``from_scratch_config`` the same run from random weights (the baseline of
+``eval/bench_finetune.py``).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 from ..models import DescriptorModel, ModelConfig, load_checkpoint
+from .config import TrainConfig
 
 logger = logging.getLogger(__name__)
 
@@ -50,3 +55,32 @@ def init_from_checkpoint(model: DescriptorModel, config: ModelConfig, ckpt: Path
         )
     model.load_state_dict(state, strict=True)
     logger.info("initialized from %s", ckpt)
+
+
+def validation_score(ckpt: Path) -> float | None:
+    """The validation score (``val.score``: mean recall@1 over world types) that training
+    with ``--val-data`` stored in ``ckpt``; None when it has none."""
+    score = load_checkpoint(ckpt)[2].get("val", {}).get("score")
+    return None if score is None else float(score)
+
+
+def best_on_validation(candidates: list[Path]) -> tuple[Path, float | None]:
+    """The candidate checkpoint of the best stored validation score and that score (ties:
+    the first; checkpoints without a score rank last). Raises ``ConfigError`` on none."""
+    if not candidates:
+        raise ConfigError("no candidate checkpoints to choose from")
+    scores = [validation_score(Path(c)) for c in candidates]
+    for c, s in zip(candidates, scores):
+        logger.info("%s: validation score %s", c, s)
+    best = max(range(len(candidates)), key=lambda i: (scores[i] is not None, scores[i] or 0, -i))
+    return Path(candidates[best]), scores[best]
+
+
+def from_scratch_config(finetune: TrainConfig, general: TrainConfig) -> TrainConfig:
+    """``finetune``'s run (epochs, tuples, data: about its time) for random weights, at the
+    learning rates of ``general`` (the preset that trains the model from scratch)."""
+    stages = {
+        s: getattr(finetune, s).model_copy(update={"lr": getattr(general, s).lr})
+        for s in ("transfer_stage", "descriptor_stage")
+    }
+    return finetune.model_copy(update=stages)
