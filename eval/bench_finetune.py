@@ -153,11 +153,16 @@ def cached(path: Path, make, *args) -> dict:
 def bench_site(
     site: Path, general: Path, out: Path, models: list[str], localize_models: list[str]
 ) -> dict:
-    """Stages 2-5 of one site; results of the general and fine-tuned models under
-    ``out/general_<sha256 prefix>/`` (another general checkpoint: other files), of the
-    model trained from scratch under ``out/scratch/`` (each with its own sample cache)."""
-    dirs = {"general": out / f"general_{sha256_prefix(general, 8)}", "scratch": out / "scratch"}
-    dirs["finetune"] = dirs["general"]
+    """Stages 2-5 of one site. Results of the general model under ``out/general_<sha256
+    prefix>/``, of the fine-tuned one in its ``finetune_<config hash>/``, of the model trained
+    from scratch under ``out/scratch_<config hash>/`` (another checkpoint or config: other
+    folders; each training run with its own sample cache)."""
+    ft = hashlib.sha256(load_train_config("finetune").model_dump_json().encode()).hexdigest()[:8]
+    dirs = {
+        "general": out / f"general_{sha256_prefix(general, 8)}",
+        "scratch": out / f"scratch_{ft}",
+    }
+    dirs["finetune"] = dirs["general"] / f"finetune_{ft}"
     for d in dirs.values():
         d.mkdir(parents=True, exist_ok=True)
     dataset = Dataset.open(site)

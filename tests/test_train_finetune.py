@@ -71,5 +71,4 @@ def test_from_scratch_takes_the_finetune_run_at_the_general_learning_rates():
     for stage in ("transfer_stage", "descriptor_stage"):
         assert getattr(scratch, stage).lr == getattr(general, stage).lr
         assert getattr(scratch, stage).epochs == getattr(finetune, stage).epochs
-        assert getattr(scratch, stage).lr > getattr(finetune, stage).lr
     assert scratch.model == finetune.model and scratch.tuples == finetune.tuples

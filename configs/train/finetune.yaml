@@ -24,8 +24,8 @@ data:
   d_pos_m: 5.0  # positives: other traversals within this
   d_neg_m: 20.0  # negatives: beyond this
 tuples: {n_rot: 1, n_pos: 1, n_neg: 2, mining: hard, hard_pool: 10, negatives: in_batch}  # as general
-transfer_stage: {epochs: 1, samples_per_epoch: 600, batch_size: 16, lr: 0.0005}  # short stage 1
-descriptor_stage: {epochs: 4, batch_size: 16, lr: 0.0002}  # a few epochs at 0.4x the lr
+transfer_stage: {epochs: 1, samples_per_epoch: 400, batch_size: 16, lr: 0.0005}  # short stage 1
+descriptor_stage: {epochs: 6, batch_size: 32, lr: 0.001}  # every sample 6x, general6's lr
 augment: {enabled: true, relight_probability: 0.8}  # as i3dloc_general
 seed: 0  # tuples and augmentation
 threads: 1  # torch CPU threads per process

@@ -271,7 +271,9 @@ def build_training_samples(
     if not seqs:
         raise DataError(f"{dataset.root}: no train traversals in splits.yaml")
     conditions = sorted({s.meta.condition for s in seqs})
-    projector = MapProjector(dataset.map_points())
+    from ..sim.compiled_projection import CompiledMapProjector  # (sim imports this module)
+
+    projector = CompiledMapProjector(dataset.map_points())  # ~2.7x faster, the same ranges
     n = sum(
         len(spaced_frame_indices(s.poses_gt.positions_xyz, config.sample_spacing_m)) for s in seqs
     )
