@@ -24,8 +24,10 @@ Prints a markdown table and writes ``bench_finetune.json``.
     .venv/bin/i3dslam sim --world campus --preset configs/sim/site.yaml --seed 3001 \\
         --out data/finetune/campus_3001          # and multistory 3201
     .venv/bin/python eval/bench_finetune.py --data data/finetune/campus_3001 \\
-        data/finetune/multistory_3201 --ckpt i3dslam/checkpoints/i3dloc_general.pt \\
-        --ckpt runs/general.pt --localize general --out runs/bench_finetune
+        --ckpt i3dslam/checkpoints/i3dloc_general.pt --ckpt runs/general.pt \\
+        --localize general --out runs/bench_finetune
+    .venv/bin/python eval/bench_finetune.py --data data/finetune/multistory_3201 \\
+        --config finetune_indoor ...            # a building: no two places 20 m apart
 """
 
 from __future__ import annotations
@@ -111,9 +113,9 @@ def run_train(site: Path, out_ckpt: Path, config: str | Path, init: Path | None)
     }
 
 
-def scratch_config(path: Path) -> Path:
-    """The finetune preset from random weights (``from_scratch_config``) -> ``path``."""
-    config = from_scratch_config(load_train_config("finetune"), load_train_config("i3dloc_general"))
+def scratch_config(preset: str, path: Path) -> Path:
+    """The fine-tuning preset from random weights (``from_scratch_config``) -> ``path``."""
+    config = from_scratch_config(load_train_config(preset), load_train_config("i3dloc_general"))
     return save_config(config, path)
 
 
@@ -151,13 +153,18 @@ def cached(path: Path, make, *args) -> dict:
 
 
 def bench_site(
-    site: Path, general: Path, out: Path, models: list[str], localize_models: list[str]
+    site: Path,
+    general: Path,
+    out: Path,
+    models: list[str],
+    localize_models: list[str],
+    preset: str = "finetune",
 ) -> dict:
     """Stages 2-5 of one site. Results of the general model under ``out/general_<sha256
     prefix>/``, of the fine-tuned one in its ``finetune_<config hash>/``, of the model trained
     from scratch under ``out/scratch_<config hash>/`` (another checkpoint or config: other
     folders; each training run with its own sample cache)."""
-    ft = hashlib.sha256(load_train_config("finetune").model_dump_json().encode()).hexdigest()[:8]
+    ft = hashlib.sha256(load_train_config(preset).model_dump_json().encode()).hexdigest()[:8]
     dirs = {
         "general": out / f"general_{sha256_prefix(general, 8)}",
         "scratch": out / f"scratch_{ft}",
@@ -167,9 +174,9 @@ def bench_site(
         d.mkdir(parents=True, exist_ok=True)
     dataset = Dataset.open(site)
     ckpts = {"general": general, **{n: dirs[n] / f"{n}.pt" for n in ("finetune", "scratch")}}
-    cfg = scratch_config(dirs["scratch"] / "scratch_config.yaml")
+    cfg = scratch_config(preset, dirs["scratch"] / "scratch_config.yaml")
     result: dict = {"site": str(site), "train": {}, "recall": {}, "localize": {}}
-    configs = {"finetune": ("finetune", general), "scratch": (cfg, None)}
+    configs = {"finetune": (preset, general), "scratch": (cfg, None)}
     for name in [m for m in models if m in configs]:
         result["train"][name] = cached(
             dirs[name] / f"train_{name}.json",
@@ -214,6 +221,9 @@ def main() -> None:
     parser.add_argument(
         "--ckpt", type=Path, action="append", help="general checkpoint candidates (repeatable)"
     )
+    parser.add_argument(
+        "--config", default="finetune", help="fine-tuning preset (finetune_indoor: a building)"
+    )
     parser.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     parser.add_argument("--localize", nargs="*", default=[], choices=MODELS, help="models")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_finetune"))
@@ -234,7 +244,7 @@ def main() -> None:
     print(f"general checkpoint: {general} (sha256 {sha256_prefix(general)}, val {score})")
     for site in args.data:
         result["sites"][site.name] = bench_site(
-            site, general, args.out / site.name, args.models, args.localize
+            site, general, args.out / site.name, args.models, args.localize, args.config
         )
     print_table(result)
     (args.out / "bench_finetune.json").write_text(json.dumps(result, indent=1, default=str))

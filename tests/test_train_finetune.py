@@ -5,10 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from i3dslam.errors import ConfigError
+from i3dslam.config import SimConfig, load_preset
+from i3dslam.errors import ConfigError, DataError
 from i3dslam.models import get_model, save_checkpoint
 from i3dslam.train import load_train_config
 from i3dslam.train.finetune import best_on_validation, from_scratch_config
+from i3dslam.train.sampler import TupleSampler
 from i3dslam.train.trainer import Trainer, fit_model_config
 from i3dslam.train.worlds import synthetic_world
 
@@ -72,3 +74,20 @@ def test_from_scratch_takes_the_finetune_run_at_the_general_learning_rates():
         assert getattr(scratch, stage).lr == getattr(general, stage).lr
         assert getattr(scratch, stage).epochs == getattr(finetune, stage).epochs
     assert scratch.model == finetune.model and scratch.tuples == finetune.tuples
+
+
+def test_the_indoor_preset_has_tuples_in_a_building_where_the_outdoor_one_has_none():
+    """A 16 m route (a multistory site's extent): no sample is 20 m from another."""
+    building = synthetic_world(48, 3, size=8, n_rotations=4, seed=1)
+    outdoor, indoor = load_train_config("finetune"), load_train_config("finetune_indoor")
+    assert outdoor.model == indoor.model  # both fine-tune the general checkpoint
+    with pytest.raises(DataError, match="no training tuples"):
+        TupleSampler(building, outdoor.data.d_pos_m, outdoor.data.d_neg_m)
+    sampler = TupleSampler(building, indoor.data.d_pos_m, indoor.data.d_neg_m)
+    assert 0 < len(sampler.anchors) <= len(building)
+
+
+def test_site_preset_evaluates_under_conditions_unseen_in_its_training():
+    for world, preset in load_preset("sim", "site", SimConfig).worlds.items():
+        assert preset.traversals.train and preset.traversals.eval, world
+        assert not set(preset.traversals.train) & set(preset.traversals.eval), world
