@@ -67,7 +67,9 @@ def sha256_prefix(path: Path, n: int = 12) -> str:
 
 def site_recall(dataset: Dataset, ckpt: Path, query_spacing_m: float = 1.0) -> dict:
     """Recall of ``ckpt`` on the eval traversals of ``dataset``: ``{"reranked" |
-    "descriptor": {"overall" | <traversal>: {"recall@1_<r>m", "queries"}}, "map": K}``."""
+    "descriptor": {"overall" | <traversal>: {"recall@1_<r>m", "queries"}}, "map": K,
+    "chance": {"recall@1_<r>m"}}``, chance being a random keyframe's (in a building 16 m
+    across most keyframes lie within 10 m of any query)."""
     model, _, _ = load_checkpoint(ckpt)
     db = build_map_database(dataset, model)
     queries = []
@@ -81,7 +83,9 @@ def site_recall(dataset: Dataset, ckpt: Path, query_spacing_m: float = 1.0) -> d
         None if queries[0][2] is None else np.concatenate([q[2] for q in queries]),
         np.concatenate([q[3] for q in queries]),
     )
-    out: dict = {"map": len(db)}
+    near_m = np.linalg.norm(pooled[3][:, None] - db.T_world_key[None, :, :3, 3], axis=2)
+    chance = {f"recall@1_{r:g}m": float(np.mean(near_m <= r)) for r in RADII_M}
+    out: dict = {"map": len(db), "chance": chance}  # a random keyframe's recall@1
     for how, k in RERANK_K.items():
         retriever = Retriever(db, model, RetrievalConfig(rerank=RerankConfig(top_k=k)))
         out[how] = {
@@ -207,6 +211,10 @@ def print_table(result: dict) -> None:
             ]
             cells.append(f"{100 * rec['descriptor']['overall']['recall@1_10m']:.1f} %")
             print(f"| {site} | {name} | {wall} | " + " | ".join(cells) + " |")
+        chance = next(iter(r["recall"].values())).get("chance")
+        if chance:
+            cells = [f"{100 * chance[f'recall@1_{x:g}m']:.1f} %" for x in RADII_M]
+            print(f"| {site} | chance | | " + " | ".join(cells) + " | |")
     for site, r in result["sites"].items():
         for name, s in r["localize"].items():
             print(
