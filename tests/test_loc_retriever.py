@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_localizer import OracleModel, campus, oracle_db  # noqa: F401 (fixtures)
+from oracle import OracleModel
 
 from i3dslam.backend import BackendConfig, PositionPrediction
 from i3dslam.config import load_config
@@ -43,7 +43,7 @@ def _range_db(n: int = 20, seed: int = 0) -> tuple[MapDatabase, np.ndarray]:
 
 
 @pytest.mark.parametrize("fallback", [True, False])
-def test_unconfident_local_query_falls_back_to_the_whole_map(campus, oracle_db, fallback):  # noqa: F811
+def test_unconfident_local_query_falls_back_to_the_whole_map(campus, oracle_db, fallback):
     """A wrong estimate 30 m off: nothing in its radius matches, the global answer is right."""
     db, keys = oracle_db
     seq = campus.sequences["train_00_sunny_noon"]

@@ -5,12 +5,12 @@ and that frames are never given a pose they did not earn."""
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 
 import numpy as np
 import pytest
 import torch
+from oracle import OracleModel, input_key, place_code
 
 from i3dslam.backend import read_priors
 from i3dslam.config import load_config
@@ -24,7 +24,6 @@ from i3dslam.loc.inputs import image_input, range_input
 from i3dslam.loc.localize_run import localize
 from i3dslam.loc.localizer import STAGES, get_localizer
 from i3dslam.loc.map_keyframes import map_keyframe_poses
-from i3dslam.models.base import DescriptorModel
 from i3dslam.pipelines.localize_eval import evaluate_and_plot
 from i3dslam.projection import MapProjector
 
@@ -37,47 +36,6 @@ SMALL_ROUTE = {
         "max_alignment_rel_std": 10.0,
     }
 }
-
-
-def place_code(position_xyz: np.ndarray, keys_xyz: np.ndarray, width_m: float = 2.0):
-    """Unit descriptor ``[K]`` of a position: Gaussian affinity to each map keyframe, so the
-    inner product of two codes peaks when the positions coincide."""
-    code = np.exp(-np.sum((keys_xyz - position_xyz) ** 2, axis=1) / (2.0 * width_m**2))
-    return (code / np.linalg.norm(code)).astype(np.float32)
-
-
-class OracleModel(DescriptorModel):
-    """Knows each frame's true position (by the hash of its network input): a perfect place
-    recognizer, to test everything downstream of the descriptor."""
-
-    def __init__(self, sequence, keys_xyz: np.ndarray):
-        super().__init__(64, 64, len(keys_xyz))
-        self.dummy = torch.nn.Parameter(torch.zeros(1))
-        self.keys_xyz = keys_xyz
-        self.position_of = {
-            _key(image_input(sequence.load_image(i))): sequence.poses_gt.positions_xyz[i]
-            for i in range(len(sequence))
-        }
-
-    def _describe_images(self, x: torch.Tensor) -> torch.Tensor:
-        codes = [place_code(self.position_of[_key(xi.numpy())], self.keys_xyz) for xi in x]
-        return torch.from_numpy(np.stack(codes))
-
-
-def _key(array: np.ndarray) -> str:
-    return hashlib.sha1(np.ascontiguousarray(array, dtype=np.float32).tobytes()).hexdigest()
-
-
-@pytest.fixture(scope="module")
-def campus(tiny_campus):
-    return Dataset.open(tiny_campus, load_map=False)
-
-
-@pytest.fixture(scope="module")
-def oracle_db(campus):
-    T_world_key = map_keyframe_poses(campus.lidar_poses, 1.0)
-    keys = T_world_key[:, :3, 3]
-    return MapDatabase(np.stack([place_code(k, keys) for k in keys]), T_world_key), keys
 
 
 @pytest.fixture(scope="module")
@@ -246,14 +204,14 @@ class RangeOracleModel(OracleModel):
     def __init__(self, sequence, keys_xyz: np.ndarray, projector):
         super().__init__(sequence, keys_xyz)
         self.range_of = {
-            _key(image_input(sequence.load_image(i))): range_input(
+            input_key(image_input(sequence.load_image(i))): range_input(
                 projector.project(sequence.poses_gt.T_world_cam[i], 30.0, 64, 64), 30.0
             )
             for i in range(len(sequence))
         }
 
     def describe_images_and_ranges(self, x: torch.Tensor):
-        ranges = [self.range_of[_key(xi.numpy())] for xi in x]
+        ranges = [self.range_of[input_key(xi.numpy())] for xi in x]
         return self.describe_images(x), torch.from_numpy(np.stack(ranges))
 
 
