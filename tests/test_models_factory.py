@@ -1,4 +1,5 @@
-"""get_model and the DescriptorModel contract: shapes, unit descriptors, input checks."""
+"""get_model and the DescriptorModel contract: shapes, unit descriptors, input checks, for
+i3dLoc and the baselines of ``i3dslam/models/baselines.py`` (i3d-Net, NetVLAD, two-branch)."""
 
 import pytest
 import torch

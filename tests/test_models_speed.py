@@ -2,7 +2,8 @@
 
 ``data/speed_reference.npz`` holds descriptors of the shipped checkpoints and one training
 step's losses and gradients from the code before the speed work
-(``data/make_speed_reference.py``): the same checkpoint files must give the same numbers.
+(``data/make_speed_reference.py``): the same checkpoint files must give the same numbers, at
+batch 1 through the frozen trace of ``i3dslam/models/traced.py`` and without it.
 """
 
 import importlib.util

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import Trajectory, wrap_angle_rad, yaw_of_R_world_cam
-from ..timesync import MAX_DIFF_SEC, nearest_in_time
+from ..timesync import MAX_DIFF_SEC
+from .trajectory_metrics import per_pose_errors
 
 
 def fix_times(
@@ -67,14 +68,14 @@ def heading_errors_deg(
 ) -> np.ndarray:
     """Absolute heading error ``[N]`` (deg) of each pose of ``traj_est`` against the
     ground-truth pose nearest in time; NaN where none is within ``max_diff_sec``."""
-    idx = nearest_in_time(traj_gt.t_sec, traj_est.t_sec, max_diff_sec)
-    err = np.full(len(traj_est), np.nan)
-    ok = idx >= 0
-    d = yaw_of_R_world_cam(traj_est.T_world_cam[ok, :3, :3]) - yaw_of_R_world_cam(
-        traj_gt.T_world_cam[idx[ok], :3, :3]
-    )
-    err[ok] = np.abs(np.degrees(wrap_angle_rad(d)))
-    return err
+
+    def error(ok: np.ndarray, i: np.ndarray) -> np.ndarray:
+        d = yaw_of_R_world_cam(traj_est.T_world_cam[ok, :3, :3]) - yaw_of_R_world_cam(
+            traj_gt.T_world_cam[i, :3, :3]
+        )
+        return np.abs(np.degrees(wrap_angle_rad(d)))
+
+    return per_pose_errors(traj_gt, traj_est, error, max_diff_sec)
 
 
 def heading_summary(errors_deg: np.ndarray) -> dict:

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import DataError
 from ..geometry import Trajectory, read_tum
 from ..timesync import MAX_DIFF_SEC, nearest_in_time
-from .trajectory_metrics import ape, associate, require_shared_times, rpe
+from .trajectory_metrics import ape, associate, per_pose_errors, require_shared_times, rpe
 from .vo_eval import evaluate_vo
 
 __all__ = ["MAX_DIFF_SEC", "evaluate_run", "nearest_in_time", "position_errors_m", "sim3_aligned"]
@@ -108,11 +108,12 @@ def position_errors_m(
 ) -> np.ndarray:
     """Position error ``[N]`` (m, no alignment) of each pose of ``traj_est`` against the
     ground-truth pose nearest in time; NaN where none is within ``max_diff_sec``."""
-    idx = nearest_in_time(traj_gt.t_sec, traj_est.t_sec, max_diff_sec)
-    err = np.full(len(traj_est), np.nan)
-    ok = idx >= 0
-    err[ok] = np.linalg.norm(traj_est.positions_xyz[ok] - traj_gt.positions_xyz[idx[ok]], axis=1)
-    return err
+    return per_pose_errors(
+        traj_gt,
+        traj_est,
+        lambda ok, i: np.linalg.norm(traj_est.positions_xyz[ok] - traj_gt.positions_xyz[i], axis=1),
+        max_diff_sec,
+    )
 
 
 def sim3_aligned(traj_gt: Trajectory, traj_est: Trajectory) -> Trajectory | None:

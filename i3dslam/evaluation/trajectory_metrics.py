@@ -13,6 +13,7 @@ Conventions (as ``evo_ape`` / ``evo_rpe``):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Literal
 
@@ -68,6 +69,22 @@ def associate(traj_ref: Trajectory, traj_est: Trajectory, max_diff_sec: float = 
     if ref.num_poses < 3:
         raise DataError(f"only {ref.num_poses} poses match the ground truth in time")
     return ref, est
+
+
+def per_pose_errors(
+    traj_gt: Trajectory,
+    traj_est: Trajectory,
+    error: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    max_diff_sec: float = MAX_DIFF_SEC,
+) -> np.ndarray:
+    """``[N]`` errors of the poses of ``traj_est`` against the ground-truth pose nearest in
+    time: ``error(est_mask, gt_index)`` for the poses that have one within ``max_diff_sec``
+    (``est_mask`` ``[N]`` bool, ``gt_index`` ``[n]``), NaN for the others."""
+    idx = nearest_in_time(traj_gt.t_sec, traj_est.t_sec, max_diff_sec)
+    err = np.full(len(traj_est), np.nan)
+    ok = idx >= 0
+    err[ok] = error(ok, idx[ok])
+    return err
 
 
 def require_shared_times(
