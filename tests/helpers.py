@@ -6,7 +6,8 @@ import numpy as np
 from evo.core import metrics, sync
 from scipy.spatial.transform import Rotation
 
-from i3dslam.backend import PriorSet
+from i3dslam.backend import BackendConfig, BackendStats, PriorSet
+from i3dslam.backend.aligner import SegmentAligner
 from i3dslam.geometry import R_world_cam_from_yaw_pitch_roll, Trajectory, invert_pose, make_pose
 
 
@@ -105,3 +106,14 @@ def odometry_of(gt: Trajectory, scale: float = 0.4) -> Trajectory:
     T = np.linalg.inv(gt.T_world_cam[0]) @ gt.T_world_cam
     T[:, :3, 3] *= scale
     return Trajectory(gt.t_sec, T)
+
+
+def aligner_on_route(n: int, **config) -> tuple[SegmentAligner, Trajectory, Trajectory]:
+    """A ``SegmentAligner`` holding ``n`` keyframes of one VO segment of a drifting VO of
+    ``route(n)``, with that ground truth and VO."""
+    gt = route(n)
+    vo = drifting_vo(gt)
+    aligner = SegmentAligner(BackendConfig(**config), False, BackendStats())
+    for i in range(n):
+        aligner.add_keyframe(i, float(i), 0, vo.T_world_cam[i], None, lambda T: np.eye(6))
+    return aligner, gt, vo

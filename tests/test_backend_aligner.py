@@ -1,24 +1,12 @@
-"""``SegmentAligner``: when a segment aligns to the map and when it re-aligns (no graph)."""
+"""``SegmentAligner``: when a segment aligns to the map (no graph)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import VO_SCALE, drifting_vo, noisy_priors, route
+from helpers import VO_SCALE, aligner_on_route, noisy_priors
 
-from i3dslam.backend import BackendConfig, BackendStats
 from i3dslam.backend.aligner import SegmentAligner
-from i3dslam.backend.consensus import grow_consensus, local_offsets
-
-
-def _aligner(n: int, **config) -> tuple[SegmentAligner, object, object]:
-    """An aligner holding ``n`` keyframes of one VO segment of a drifting VO of ``route``."""
-    gt = route(n)
-    vo = drifting_vo(gt)
-    aligner = SegmentAligner(BackendConfig(**config), False, BackendStats())
-    for i in range(n):
-        aligner.add_keyframe(i, float(i), 0, vo.T_world_cam[i], None, lambda T: np.eye(6))
-    return aligner, gt, vo
 
 
 def _buffer(aligner: SegmentAligner, priors, stop: int) -> None:
@@ -28,7 +16,7 @@ def _buffer(aligner: SegmentAligner, priors, stop: int) -> None:
 
 
 def test_segment_aligns_once_priors_pin_the_scale():
-    aligner, gt, _ = _aligner(60)
+    aligner, gt, _ = aligner_on_route(60)
     priors = noisy_priors(gt, outlier_share=0.2)
     _buffer(aligner, priors, 6)  # 2 priors: too few to try
     assert aligner.alignments_due() == []
@@ -45,121 +33,17 @@ def test_segment_aligns_once_priors_pin_the_scale():
 
 
 def test_buffer_keeps_the_latest_alignment_window():
-    aligner, gt, _ = _aligner(60, alignment_window=5)
+    aligner, gt, _ = aligner_on_route(60, alignment_window=5)
     _buffer(aligner, noisy_priors(gt, every=1), 20)
     assert len(aligner.segments[0].buffered) == 5
     assert [p[0] for p in aligner.segments[0].buffered] == [15, 16, 17, 18, 19]
     assert aligner.stats.n_priors_unused == 15
 
 
-def _aligned_with_history(burst_share: float = 0.0, first: int = 0):
-    """80 keyframes, aligned (as far as the aligner knows), whose history holds a prior on
-    every 2nd keyframe at the true position, ``burst_share`` of them from the ``first``-th
-    on shifted 50 m together (a consistent burst)."""
-    aligner, gt, vo = _aligner(80)
-    segment = aligner.segments[0]
-    segment.aligned = True
-    for kf in aligner.keyframes.values():
-        kf.in_graph = True
-    priors = noisy_priors(gt, every=2)
-    n_burst = int(burst_share * len(priors.t_sec))
-    priors.position_world_m[first : first + n_burst, :2] += [50.0, 0.0]
-    segment.history = [
-        (int(t), p, float(s))
-        for t, p, s in zip(priors.t_sec, priors.position_world_m, priors.sigma_m)
-    ]
-    return aligner, gt, vo
-
-
-def test_a_rejected_majority_re_aligns_the_whole_segment():
-    aligner, gt, _ = _aligned_with_history(burst_share=0.3)  # estimate follows the burst
-    alignment = aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids] + [50.0, 0, 0])
-    assert alignment is not None and aligner.stats.n_relocalizations == 1
-    assert alignment.scale == pytest.approx(1.0 / VO_SCALE, rel=0.1)
-    poses, priors = aligner.realignment(0, alignment)
-    assert sorted(poses) == list(range(80)) and len(aligner.segments) == 1  # no cut
-    err_m = np.array([np.linalg.norm(poses[k][:3, 3] - gt.positions_xyz[k]) for k in poses])
-    assert err_m[24:].max() < 3.0 and err_m.max() < 8.0  # the burst's part: VO extrapolated
-    assert len(priors) == 28 and all(k >= 24 for k, _, _ in priors)  # the burst is left out
-    assert aligner.unsupported == set(range(24))  # before the first prior that backs it
-
-
-@pytest.mark.parametrize("first", [0, 14])
-def test_a_consistent_burst_loses_against_the_history(first):
-    """30 % of the priors, at the start or in the middle, agree on a pose 50 m away: the
-    70 % that agree with the estimate outvote them."""
-    aligner, gt, _ = _aligned_with_history(burst_share=0.3, first=first)
-    assert aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids]) is None
-    assert aligner.stats.n_relocalizations == 0
-
-
-def test_a_rejected_consensus_near_the_estimate_does_not_re_align():
-    aligner, gt, _ = _aligned_with_history()
-    assert aligner.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids] + [6.0, 0, 0]) is None
-
-
 def test_keyframe_input_errors_and_time_lookup():
-    aligner, _, _ = _aligner(3)
+    aligner, _, _ = aligner_on_route(3)
     with pytest.raises(ValueError, match="twice"):
         aligner.add_keyframe(0, 0.0, 0, np.eye(4), None, lambda T: np.eye(6))
     with pytest.raises(ValueError, match="T_vo_cam or T_prev_cur"):
         aligner.add_keyframe(5, 5.0, 0, None, None, lambda T: np.eye(6))
     assert aligner.latest_at(-1.0) is None and aligner.latest_at(1.5) == 1
-
-
-def test_consensus_follows_the_drift_but_not_a_jump():
-    """Residuals that drift 0.5 m per prior (beyond the 4 m tolerance after 8) stay in the
-    consensus; priors 40 m off (another alignment) and random ones do not."""
-    rng = np.random.default_rng(0)
-    n = 60
-    residual_m = np.zeros((n, 3))
-    residual_m[:, 0] = 0.5 * (np.arange(n) - 20) + rng.normal(0.0, 0.3, n)
-    other = np.zeros(n, dtype=bool)
-    other[[5, 30, 31, 32, 50]] = True
-    residual_m[other] += [0.0, 40.0, 0.0]
-    limit_m = np.full(n, 4.0)
-    core = np.linalg.norm(residual_m, axis=1) < limit_m
-    assert 0 < core.sum() < 20
-    member = grow_consensus(np.arange(n), residual_m, limit_m, core, window=10)
-    np.testing.assert_array_equal(member, ~other)
-    offsets_m = local_offsets(np.array([0, 59]), np.flatnonzero(member), residual_m[member], 10)
-    assert abs(offsets_m[0, 0] - (-7.5)) < 1.5 and abs(offsets_m[1, 0] - 17.0) < 1.5
-
-
-def test_a_refused_shift_is_held_back_when_the_gate_opens():
-    """Priors refused 50 m away: a later one demanding the same shift (give or take drift)
-    is a relocalization's to decide; one near the estimate or elsewhere is not, and only a
-    prior accepted near the estimate ends the refused run."""
-    aligner, gt, _ = _aligner(40)
-    segment = aligner.segments[0]
-    centers_now_m = lambda kf_ids: gt.positions_xyz[kf_ids]  # noqa: E731
-    shift_m = np.array([50.0, 0.0, 0.0])
-    for k in range(5):
-        aligner.refuse(segment, (k, gt.positions_xyz[k] + shift_m, 1.0))
-    held = (20, gt.positions_xyz[20] + [44.0, 8.0, 0.0], 1.0)  # the same shift, drifted
-    assert aligner.demands_refused_shift(segment, held, centers_now_m)
-    for p_world in (gt.positions_xyz[20] + [4.0, 0, 0], gt.positions_xyz[20] - shift_m):
-        assert not aligner.demands_refused_shift(segment, (20, p_world, 1.0), centers_now_m)
-    for k in range(5, 20):  # the run keeps the latest relocalize_drift_window (10)
-        aligner.refuse(segment, (k, gt.positions_xyz[k] + shift_m, 1.0))
-    assert [p[0] for p in segment.refused_run] == list(range(10, 20))
-    aligner.accept(segment, held, centers_now_m)  # accepted far away: the run stays
-    assert len(segment.refused_run) == 10
-    aligner.accept(segment, (21, gt.positions_xyz[21], 1.0), centers_now_m)
-    assert segment.refused_run == []
-    assert not aligner.demands_refused_shift(segment, held, centers_now_m)  # too few now
-
-
-def test_consensus_does_not_join_two_stretches_a_rigid_fit_crosses():
-    """A wrong rigid alignment whose residual passes zero in two stretches 40 m apart (its
-    drift-like slope would carry a straight line from one to the other across 30 priors):
-    the consensus keeps one of them."""
-    n = 120
-    position = np.arange(n)
-    residual_m = np.zeros((n, 3))
-    residual_m[:, 0] = 0.5 * (position - 20.0) - 40.0 * (position >= 60)
-    limit_m = np.full(n, 4.0)
-    core = np.linalg.norm(residual_m, axis=1) < limit_m
-    assert core[:60].any() and core[60:].any()
-    member = grow_consensus(position, residual_m, limit_m, core, window=10)
-    assert member[:60].all() and not member[60:].any()

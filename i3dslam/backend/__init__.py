@@ -1,6 +1,7 @@
 """Factor-graph back end: fuses monocular VO keyframes with map-frame position priors.
 
-See ``isam`` for the design (``aligner``: segment alignment and relocalization, numpy;
+See ``isam`` for the design (``aligner``: segment alignment, ``relocalization``: when a
+segment leaves a wrong alignment, both numpy;
 ``smoother``: the iSAM2 Sim(3) graph). Entry points: ``get_backend(config)`` for the online
 ``FusionBackend`` and ``fuse(odometry, priors, config)`` for standalone fusion.
 """

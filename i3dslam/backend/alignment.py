@@ -48,6 +48,14 @@ class Sim3Alignment:
         return self.scale * p_vo @ self.R_world_vo.T + self.t_world_vo
 
 
+def aligned_pose(alignment: Sim3Alignment, T_vo_cam: np.ndarray) -> np.ndarray:
+    """``T_world_cam`` ``[4, 4]`` (metric) of a VO pose ``[4, 4]`` placed by ``alignment``."""
+    T_world_cam = np.eye(4)
+    T_world_cam[:3, :3] = alignment.R_world_vo @ T_vo_cam[:3, :3]
+    T_world_cam[:3, 3] = alignment.apply(T_vo_cam[:3, 3][None])[0]
+    return T_world_cam
+
+
 def umeyama(
     p_vo: np.ndarray,
     p_world: np.ndarray,

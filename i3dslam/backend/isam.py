@@ -6,7 +6,7 @@
   segment is aligned to the map (RANSAC-Umeyama over its buffered priors, gravity-aware with
   ``up_axis_cam``) and when a wrong alignment is left (relocalization: the whole VO segment
   is re-aligned, ``Sim3Smoother.reseat``, when the priors it rejects outnumber those that
-  agree with it).
+  agree with it: ``Relocalizer``, ``relocalization.py``).
 * ``Sim3Smoother`` (``smoother.py``, gtsam): the Sim(3) graph of ``S_world_cam`` per keyframe
   -- VO steps with a log-scale random walk (``scale_drift_sigma``; ``metric_scale_sigma`` for
   metric odometry), a weak anchor per aligned segment, robust position priors, tilt factors
@@ -17,7 +17,7 @@ prior on (earlier keyframes, and all keyframes of unaligned segments, are not lo
 each prior on an aligned segment is gated by its Mahalanobis distance to the current
 estimate (``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma
 and ``gate_inflation_m``); a prior within the gate that demands the shift the segment has
-been refusing (``SegmentAligner.demands_refused_shift``: the gate opened only because no
+been refusing (``Relocalizer.demands_refused_shift``: the gate opened only because no
 prior was accepted for a while) is refused too; accepted or refused, each joins its
 segment's history, the evidence a relocalization weighs. After a re-alignment, keyframes
 before the first prior that backs it are no longer localized. A prior's yaw (4-DoF
@@ -34,8 +34,10 @@ import numpy as np
 
 from ..geometry import Trajectory, wrap_angle_rad, yaw_of_R_world_cam
 from . import factors as F
-from .aligner import AlignmentDecision, SegmentAligner, aligned_pose
+from .aligner import AlignmentDecision, SegmentAligner
+from .alignment import aligned_pose
 from .config import BackendConfig
+from .relocalization import Relocalizer
 from .smoother import Sim3Smoother
 from .state import BackendStats, KeyframeRecord, PositionPrediction, SegmentRecord
 
@@ -47,6 +49,7 @@ class FusionBackend:
         self.config, self.metric_scale = config, metric_scale
         self.stats = BackendStats()
         self._aligner = SegmentAligner(config, metric_scale, self.stats)
+        self._relocalizer = Relocalizer(self._aligner)
         self._smoother = Sim3Smoother(config, metric_scale, self.stats)
         self._pending_priors: list[tuple[int, np.ndarray, float]] = []
         self._scaled_segments: set[int] = set()  # back-end segments with a height scale prior
@@ -142,21 +145,23 @@ class FusionBackend:
                 segment = self._aligner.segments[kf.segment_id]
                 segment.history.append(prior)
                 if self._passes_gate(kf_id, p_world, sigma_m):
-                    held = self._aligner.demands_refused_shift(segment, prior, self._centers_now_m)
+                    held = self._relocalizer.demands_refused_shift(
+                        segment, prior, self._centers_now_m
+                    )
                     if not held:
-                        self._aligner.accept(segment, prior, self._centers_now_m)
+                        self._relocalizer.accept(segment, prior, self._centers_now_m)
                         self._add_prior(segment, prior)
                         continue
                     self.stats.n_priors_held += 1
                 self.stats.n_priors_gated_out += 1
-                self._aligner.refuse(segment, prior)
+                self._relocalizer.refuse(segment, prior)
                 challenged.add(kf.segment_id)
             self._pending_priors = []
             if self._smoother.has_new_factors:
                 self._smoother.solve()
             if self.config.relocalize:
                 for segment_id in challenged:
-                    alignment = self._aligner.try_relocalize(segment_id, self._centers_now_m)
+                    alignment = self._relocalizer.try_relocalize(segment_id, self._centers_now_m)
                     if alignment is not None:
                         self._realign(segment_id, alignment)
         newest = {s.kf_ids[-1] for s in self._aligner.segments.values() if s.kf_ids}
@@ -177,7 +182,7 @@ class FusionBackend:
 
     def _realign(self, segment_id: int, alignment) -> None:
         """Re-place the whole segment by ``alignment``, with the priors that agree with it."""
-        poses, priors = self._aligner.realignment(segment_id, alignment)
+        poses, priors = self._relocalizer.realignment(segment_id, alignment)
         first = next(iter(poses))
         self._smoother.reseat(
             {k: F.sim3_from_pose(T, alignment.scale) for k, T in poses.items()}, first
