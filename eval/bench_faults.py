@@ -212,15 +212,8 @@ def score(gt, fused_path: Path, vo_dir: Path, n_frames: int, after_sec: float | 
     from i3dslam.geometry import read_tum
     from i3dslam.vo.results import read_vo_trajectory
 
-    row = {"localized": 0.0, "fused_ape_m": None, "vo_ape_first30m_m": None, "after_m": None}
-    vo, _ = read_vo_trajectory(vo_dir)
-    if len(vo) > 3:
-        ref, est = sync.associate_trajectories(gt.to_evo(), vo.to_evo(), max_diff=0.01)
-        travelled = np.concatenate(
-            [[0], np.cumsum(np.linalg.norm(np.diff(ref.positions_xyz, axis=0), axis=1))]
-        )
-        est.align(ref, correct_scale=True, n=max(3, int(np.searchsorted(travelled, 30.0))))
-        row["vo_ape_first30m_m"] = _rmse(est.positions_xyz - ref.positions_xyz)
+    row = {"localized": 0.0, "fused_ape_m": None, "after_m": None}
+    row["vo_ape_first30m_m"] = vo_ape_first_m(gt, read_vo_trajectory(vo_dir)[0])
     if not fused_path.is_file() or not fused_path.read_text().strip():
         return row
     fused = read_tum(fused_path)
@@ -231,6 +224,23 @@ def score(gt, fused_path: Path, vo_dir: Path, n_frames: int, after_sec: float | 
     if after_sec is not None and (ref.timestamps > after_sec).any():
         row["after_m"] = _rmse(err[ref.timestamps > after_sec])
     return row
+
+
+def vo_ape_first_m(gt, vo, first_m: float | None = 30.0) -> float | None:
+    """APE RMSE (m) of the VO trajectory ``vo`` after one Sim(3) fit to the ground truth
+    ``gt`` over its first ``first_m`` metres (no hindsight: what a first fix gives), or over
+    the whole route (``first_m`` None); None with fewer than 4 poses."""
+    from evo.core import sync
+
+    if len(vo) <= 3:
+        return None
+    ref, est = sync.associate_trajectories(gt.to_evo(), vo.to_evo(), max_diff=0.01)
+    n = -1
+    if first_m is not None:
+        step_m = np.linalg.norm(np.diff(ref.positions_xyz, axis=0), axis=1)
+        n = max(3, int(np.searchsorted(np.concatenate([[0], np.cumsum(step_m)]), first_m)))
+    est.align(ref, correct_scale=True, n=n)
+    return _rmse(est.positions_xyz - ref.positions_xyz)
 
 
 def _rmse(err: np.ndarray) -> float:
