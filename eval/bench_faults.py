@@ -28,8 +28,9 @@ simulating took 22 min, its VO 23, each fuse row 3-7 min on 2 busy cores):
 (``LS.yaml``: the tiny preset's camera and LiDAR, ``max_frames_per_traversal: null`` and
 ``worlds: {largescale: {route_length_m: 1500, traversals: {train: [], eval: [overcast]}}}``.)
 ``--faults`` picks rows (clean always runs); ``--reuse-vo`` keeps the finished VO runs of an
-earlier call. On the tiny preset 150 frames (30 s at 5 Hz) take about 7 minutes on 2 busy
-cores, 400 frames (80 s, about 100 m) about 12; with 150 the VO segments around a black-out
+earlier call; ``--backend-config YAML`` is passed to ``fuse --config``. On the tiny preset
+150 frames (30 s at 5 Hz) take about 7 minutes on 2 busy cores, 400 frames (80 s, about
+100 m) about 12; with 150 the VO segments around a black-out
 are too short (9 s) for the back end to align them, so the black-out rows localize nothing.
 """
 
@@ -255,6 +256,7 @@ def run_row(
     seed: int,
     map_xyz: np.ndarray,
     reuse_vo: bool = False,
+    backend_config: Path | None = None,
 ) -> dict:
     """Track (unless a prior fault reuses ``clean_vo``; ``reuse_vo``: keep a finished VO run
     of an earlier call), write priors, fuse, score."""
@@ -294,6 +296,7 @@ def run_row(
         str(row_dir / "segments.txt"),
         "--out",
         str(fused),
+        *([] if backend_config is None else ["--config", str(backend_config)]),
     )
     row["message"] = msg if row["fuse_exit"] else ""
     stats = json.loads((vo_dir / "vo_stats.json").read_text())
@@ -379,6 +382,7 @@ def main() -> None:
     parser.add_argument(
         "--reuse-vo", action="store_true", help="keep finished VO runs of an earlier call"
     )
+    parser.add_argument("--backend-config", type=Path, help="fuse --config (back-end YAML)")
     args = parser.parse_args()
     from i3dslam.dataset import Dataset
     from i3dslam.geometry import read_tum
@@ -397,7 +401,11 @@ def main() -> None:
     rows, clean_vo = [], work / "clean" / "vo"
     for fault in ["clean"] + [f for f in chosen if f != "clean"]:
         vo = clean_vo if fault in PRIOR_FAULTS else None
-        rows.append(run_row(fault, seq_dir, work, vo, args.seed, map_xyz, args.reuse_vo))
+        rows.append(
+            run_row(
+                fault, seq_dir, work, vo, args.seed, map_xyz, args.reuse_vo, args.backend_config
+            )
+        )
         print(f"{fault}: {rows[-1]}", file=sys.stderr, flush=True)
     clean_fused = work / "clean" / "fused.tum"
     for r in rows:  # the clean run's error over the same stretch, for comparison

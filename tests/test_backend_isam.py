@@ -181,3 +181,31 @@ def test_input_errors():
         backend.add_prior(5, np.zeros(3), 1.0)
     with pytest.raises(ValueError, match="positive"):
         backend.add_prior(0, np.zeros(3), 0.0)
+
+
+def test_predictions_widen_with_the_distance_since_the_last_confirming_prior():
+    """Priors stop for 60 keyframes while the VO's heading drifts (0.46 deg per keyframe):
+    with ``drift_growth_per_m`` the prediction's variance grows by its square times the
+    distance travelled since, so the priors after the gap pass the gate and pull the
+    estimate back; without it they are all refused and the estimate follows the VO."""
+    gt = route(200)
+    vo = drifting_vo(gt, yaw_drift_rad=0.008)
+    priors = noisy_priors(gt, every=2)
+    keep = (priors.t_sec < 60) | (priors.t_sec >= 120)
+    priors.t_sec, priors.position_world_m, priors.sigma_m = (
+        a[keep] for a in (priors.t_sec, priors.position_world_m, priors.sigma_m)
+    )
+    growth = 0.5
+    backends = [get_backend(BackendConfig(drift_growth_per_m=g)) for g in (0.0, growth)]
+    for backend in backends:
+        _feed(backend, vo, priors, 0, 119)
+    travelled_m = np.linalg.norm(backends[1].pose(118)[:3, 3] - backends[1].pose(58)[:3, 3])
+    extra_m2 = np.diff([b.predicted_position(118).cov_world_m2[0, 0] for b in backends])[0]
+    assert travelled_m > 40.0
+    assert extra_m2 == pytest.approx((growth * travelled_m) ** 2, rel=1e-3)
+    err_m = []
+    for backend in backends:
+        _feed(backend, vo, priors, 119, 200)
+        err_m.append(np.linalg.norm(backend.pose(199)[:3, 3] - gt.positions_xyz[199]))
+    assert backends[0].stats.n_priors_gated_out >= 30 and err_m[0] > 20.0
+    assert backends[1].stats.n_priors_gated_out == 0 and err_m[1] < 3.0

@@ -23,6 +23,12 @@ class BackendConfig(StrictModel):
     gate_inflation_m: float = Field(
         2.0, ge=0, description="extra std added to the gate (absorbs VO drift under-estimation)"
     )
+    drift_growth_per_m: float = Field(
+        0.0,
+        ge=0,
+        description="extra std (m) of a predicted position per metre travelled since its "
+        "segment's last accepted prior: VO drift its covariances miss (widens gate and search)",
+    )
     min_priors_for_alignment: int = Field(6, ge=3, description="priors before RANSAC alignment")
     min_inliers_for_alignment: int = Field(5, ge=3)
     ransac_inlier_threshold_m: float = Field(3.0, gt=0, description="plus 1 sigma of the prior")

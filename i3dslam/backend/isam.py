@@ -190,6 +190,7 @@ class FusionBackend:
         for prior in priors:
             self._smoother.add_position_prior(*prior)
         segment = self._aligner.segments[segment_id]
+        segment.last_accepted_kf = max(p[0] for p in priors) if priors else None
         segment.alignment_scale, segment.n_agreeing = alignment.scale, len(priors)
         segment.refused_run.clear()
         self._smoother.solve()
@@ -215,7 +216,12 @@ class FusionBackend:
         self._add_scale_prior(kf.kf_id)
 
     def _add_prior(self, segment: SegmentRecord, prior) -> None:
-        """An accepted prior into the graph: its position, then its yaw if it has one."""
+        """An accepted prior into the graph: its position, then its yaw if it has one. One
+        near the estimate (closer than ``relocalize_min_offset_m``) confirms it: the drift
+        growth of the predictions restarts there."""
+        residual_m = prior[1] - self._centers_now_m([prior[0]])[0]
+        if np.linalg.norm(residual_m) < self.config.relocalize_min_offset_m:
+            segment.last_accepted_kf = prior[0]
         self._smoother.add_position_prior(*prior)
         segment.n_agreeing += 1
         self._add_yaw_prior(prior[0])
@@ -311,7 +317,12 @@ class FusionBackend:
         if smoother.is_frozen(solved.kf_id):
             solved = keyframes[next(k for k in segment.kf_ids if not smoother.is_frozen(k))]
         cov_m2 = smoother.position_cov_m2(solved.kf_id)
-        return PositionPrediction(F.center_of(smoother.guess(kf_id)), cov_m2 + extra_m2 * np.eye(3))
+        center_m = F.center_of(smoother.guess(kf_id))
+        last = segment.last_accepted_kf
+        if self.config.drift_growth_per_m > 0 and last is not None and last in keyframes:
+            travelled_m = float(np.linalg.norm(center_m - F.center_of(smoother.guess(last))))
+            extra_m2 += (self.config.drift_growth_per_m * travelled_m) ** 2
+        return PositionPrediction(center_m, cov_m2 + extra_m2 * np.eye(3))
 
     def estimate(self) -> dict[int, np.ndarray]:
         """``kf_id -> T_world_cam`` ``[4, 4]`` of every localized keyframe (costs O(N))."""

@@ -52,6 +52,7 @@ class SegmentRecord:
     dirty: bool = field(default=False, init=False)  # priors buffered since the last attempt
     history: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
     n_agreeing: int = field(default=0, init=False)  # of the history: taken into the graph
+    last_accepted_kf: int | None = field(default=None, init=False)  # its latest graph prior
     # the priors refused since the segment's last accepted one (at most the drift window)
     refused_run: list[tuple[int, np.ndarray, float]] = field(default_factory=list, init=False)
 
