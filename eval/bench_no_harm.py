@@ -3,17 +3,19 @@
 For each dataset, the real commands run in their own processes, as a user runs them:
 ``i3dslam map build`` (the database of ``--ckpt``), ``i3dslam localize`` of one eval
 traversal with the same checkpoint, ``i3dslam eval``. Per dataset one row: route length,
-frames, fused APE (no alignment: RMSE and mean), online APE (each frame's causal pose),
-localized fraction, relocalizations and priors held or gated out by the back end, and the
-VO-only baselines: one Sim(3) fitted to the truth over the VO's first 30 m (no hindsight,
-the do-no-harm bar: fused must not be worse) and one fitted to the whole truth (hindsight).
+frames, fused APE (no alignment: RMSE and mean) over the frames it localizes, online APE
+(each frame's causal pose), the localized fractions of both, relocalizations and priors
+held or gated out by the back end, and the VO-only baselines: one Sim(3) fitted to the truth
+over the VO's first 30 m (no hindsight, the do-no-harm bar: fused must not be worse) and one
+fitted to the whole truth (hindsight).
 Targets (issues #15, #13): fused APE <= VO first-30 m; on a >= 1.5 km largescale test world
 fused APE mean <= 3 m and <= 1/10 of VO first-30 m. Prints a markdown table, writes
 ``bench_no_harm.{md,json}`` under ``--out``.
 
     .venv/bin/python eval/bench_no_harm.py --out runs/no_harm \\
         --dataset data/burst_ls --dataset data/ls_test3101_fog \\
-        [--ckpt i3dslam/checkpoints/i3dloc_general.pt] [--max-frames N] [--reuse]
+        [--ckpt i3dslam/checkpoints/i3dloc_general.pt] [--config LOCALIZE.yaml] \\
+        [--max-frames N] [--reuse]
 
 ``--simulate SEED:CONDITION`` first simulates the last ``--dataset`` (unless it exists): a
 largescale world with one 1.5 km eval traversal, the tiny preset's 256 x 128 camera at
@@ -62,8 +64,16 @@ def simulate_largescale(out: Path, seed: int, condition: str, route_m: float = 1
     return simulate("largescale", config, seed, out, overwrite=True)
 
 
-def run_dataset(data: Path, work: Path, ckpt: Path, max_frames: int | None, reuse: bool) -> dict:
-    """Map build, localize, eval of ``data``'s first eval traversal -> one row."""
+def run_dataset(
+    data: Path,
+    work: Path,
+    ckpt: Path,
+    max_frames: int | None,
+    reuse: bool,
+    config: Path | None = None,
+) -> dict:
+    """Map build, localize (``config``: its YAML), eval of ``data``'s first eval traversal
+    -> one row."""
     from i3dslam.dataset import Dataset
 
     name = Dataset.open(data).splits.eval[0]
@@ -78,6 +88,7 @@ def run_dataset(data: Path, work: Path, ckpt: Path, max_frames: int | None, reus
         args = ["localize", str(seq_dir), "--db", str(db), "--ckpt", str(ckpt)]
         args += ["--out", str(run), "--overwrite"]
         args += [] if max_frames is None else ["--max-frames", str(max_frames)]
+        args += [] if config is None else ["--config", str(config)]
         steps.append(("localize", args))
     steps.append(("eval", ["eval", str(run), "--gt", str(seq_dir / "poses_gt.tum")]))
     for step, args in steps:
@@ -104,7 +115,8 @@ def score_run(run: Path) -> dict:
     return {
         "route_m": float(gt.path_length_m()),
         "frames": metrics["n_frames"],
-        "localized": metrics["localized_fraction"],
+        "localized": result["fused"]["localized_fraction"],
+        "localized_online": metrics["localized_fraction"],
         "fused_ape_m": fused.get("rmse_m"),
         "fused_mean_m": fused.get("mean_m"),
         "online_ape_m": online.get("rmse_m"),
@@ -131,15 +143,16 @@ def verdict(row: dict) -> str:
 
 def table(rows: list[dict]) -> str:
     lines = [
-        "| dataset | route (m) | frames | localized | fused APE RMSE / mean (m) | online APE "
-        "(m) | reloc. / held / gated out | VO first-30 m Sim(3) (m) | VO whole Sim(3) (m) | "
-        "verdict | note |",
+        "| dataset | route (m) | frames | localized fused / online | fused APE RMSE / mean (m) "
+        "| online APE (m) | reloc. / held / gated out | VO first-30 m Sim(3) (m) "
+        "| VO whole Sim(3) (m) | verdict | note |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {Path(r['dataset']).name}/{r['sequence']} | {_fmt(r.get('route_m'), '{:.0f}')} "
-            f"| {_fmt(r.get('frames'), '{}')} | {_fmt(r.get('localized'), '{:.0%}')} | "
+            f"| {_fmt(r.get('frames'), '{}')} | {_fmt(r.get('localized'), '{:.0%}')} / "
+            f"{_fmt(r.get('localized_online'), '{:.0%}')} | "
             f"{_fmt(r.get('fused_ape_m'))} / {_fmt(r.get('fused_mean_m'))} | "
             f"{_fmt(r.get('online_ape_m'))} | {_fmt(r.get('relocalizations'), '{}')} / "
             f"{_fmt(r.get('held'), '{}')} / {_fmt(r.get('gated_out'), '{}')} | "
@@ -156,6 +169,7 @@ def main() -> None:
     parser.add_argument("--ckpt", type=Path, default=GENERAL_CKPT, help="descriptor model")
     parser.add_argument("--simulate", help="SEED:CONDITION: simulate the (last) --dataset first")
     parser.add_argument("--max-frames", type=int, help="localize only the first N frames")
+    parser.add_argument("--config", type=Path, help="localize config YAML")
     parser.add_argument("--reuse", action="store_true", help="keep finished steps")
     args = parser.parse_args()
     if args.simulate:
@@ -164,7 +178,8 @@ def main() -> None:
     rows = []
     for data in args.dataset:
         work = args.out / data.name
-        rows.append(run_dataset(data, work, args.ckpt, args.max_frames, args.reuse))
+        row = run_dataset(data, work, args.ckpt, args.max_frames, args.reuse, args.config)
+        rows.append(row)
         print(f"{data}: {rows[-1]}", file=sys.stderr, flush=True)
     text = f"Real retrievals of {args.ckpt}\n\n{table(rows)}\n"
     (args.out / "bench_no_harm.md").write_text(text)
