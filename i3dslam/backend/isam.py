@@ -12,16 +12,17 @@
   metric odometry), a weak anchor per aligned segment, robust position priors, tilt factors
   -- its iSAM2 updates, recovery and fixed lag.
 
-The back end's own policy sits here: a segment enters the graph from its first inlier
-prior on (earlier keyframes, and all keyframes of unaligned segments, are not localized);
-each prior on an aligned segment is gated by its Mahalanobis distance to the current
-estimate (``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma
-and ``gate_inflation_m``); a prior within the gate that demands the shift the segment has
-been refusing (``Relocalizer.demands_refused_shift``: the gate opened only because no
-prior was accepted for a while) is refused too; accepted or refused, each joins its
-segment's history, the evidence a relocalization weighs. After a re-alignment, keyframes
-before the first prior that backs it are no longer localized. A prior's yaw (4-DoF
-priors) enters only with its accepted position, through a gate of its own
+The back end's own policy sits here: a segment enters the graph from its first inlier prior
+on (earlier keyframes, and all keyframes of unaligned segments, are not localized); each
+prior on an aligned segment is gated by its Mahalanobis distance to the current estimate
+(``gate_chi2``, the marginal covariance of that one variable plus the prior's sigma and
+``gate_inflation_m``, and ``drift_growth_per_m`` times the distance since the segment's last
+prior near the estimate: VO drift its covariances miss); a prior within the gate that
+demands the shift the segment has been refusing (``Relocalizer.demands_refused_shift``: the
+gate opened only because no prior was accepted for a while) is refused too; accepted or
+refused, each joins its segment's history, the evidence a relocalization weighs. After a re-
+alignment, keyframes before the first prior that backs it are no longer localized. A prior's
+yaw (4-DoF priors) enters only with its accepted position, through a gate of its own
 (``yaw_gate_chi2``); a keyframe's camera-height scale becomes a log-scale prior.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
