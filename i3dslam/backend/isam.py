@@ -20,9 +20,9 @@ prior on an aligned segment is gated by its Mahalanobis distance to the current 
 prior near the estimate: VO drift its covariances miss); a prior within the gate that
 demands the shift the segment has been refusing (``Relocalizer.demands_refused_shift``: the
 gate opened only because no prior was accepted for a while) is refused too; accepted or
-refused, each joins its segment's history, the evidence a relocalization weighs. After a re-
-alignment, keyframes before the first prior that backs it are no longer localized. A prior's
-yaw (4-DoF priors) enters only with its accepted position, through a gate of its own
+refused, each joins its segment's history, the evidence a relocalization weighs. After a
+re-alignment, keyframes before the first prior that backs it are no longer localized. A
+prior's yaw (4-DoF priors) enters only with its accepted position, through a gate of its own
 (``yaw_gate_chi2``); a keyframe's camera-height scale becomes a log-scale prior.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
