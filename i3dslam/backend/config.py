@@ -24,7 +24,7 @@ class BackendConfig(StrictModel):
         2.0, ge=0, description="extra std added to the gate (absorbs VO drift under-estimation)"
     )
     drift_growth_per_m: float = Field(
-        0.0,
+        0.5,  # measured on a 1.5 km largescale route: docs/experiments.md 2026-12-17
         ge=0,
         description="extra std (m) of a predicted position per metre travelled since its "
         "segment's last accepted prior: VO drift its covariances miss (widens gate and search)",
