@@ -447,9 +447,9 @@ def train(
             "loss_config": config.loss.model_dump(mode="json"),
             "condition_names": list(samples.condition_names),
             "train_config_json": config.model_dump_json(),
-            "dataset": ", ".join(str(s) for s in sources),
+            "dataset": ", ".join(_portable_path(s) for s in sources),
             "worlds": json.dumps(world_meta),
-            "init_ckpt": "" if init_ckpt is None else str(init_ckpt),
+            "init_ckpt": "" if init_ckpt is None else _portable_path(init_ckpt),
             "world_size": ranks.world_size,
             "train_sequences": list(samples.sequence_names),
             "n_samples": len(samples),
@@ -465,3 +465,13 @@ def train(
         logger.info("checkpoint written to %s (%.0f s of training)", out_ckpt, run.train_seconds)
     teardown(ranks)
     return out_ckpt
+
+
+def _portable_path(path: str | Path) -> str:
+    """``path`` as the checkpoint records it: relative to the working folder when inside it,
+    else its last two parts (a shipped checkpoint carries no machine's absolute paths)."""
+    path = Path(path).resolve()
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(Path(*path.parts[-2:]))
