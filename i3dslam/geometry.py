@@ -21,6 +21,7 @@ Pixel ``(row i, col j)`` covers ``[j, j+1) x [i, i+1)``; its centre is ``(j + 0.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import DataError
+
+log = logging.getLogger(__name__)
 
 # --------------------------------------------------------------------------- equirect
 
@@ -211,13 +214,17 @@ def write_tum(path: str | Path, traj: Trajectory) -> Path:
 def read_numeric_rows(
     path: Path, n_fields: int, kind: str, what: str = "poses"
 ) -> tuple[np.ndarray, list[int]]:
-    """Parse a whitespace-separated numeric file (``#`` comments, blank lines allowed) into
-    ``[N, n_fields]`` float64 plus each row's line number; errors name the file and line."""
+    """Parse a whitespace- or comma-separated numeric file into ``[N, n_fields]`` float64 plus
+    each row's line number; errors name the file and line.
+
+    Accepted as other tools write them: ``#`` comments, blank lines, CRLF line ends, a UTF-8
+    byte-order mark, and one column-name line before the first row (a CSV header).
+    """
     if not path.is_file():
         raise DataError(f"{path}: {kind} file not found")
     rows, line_numbers = [], []
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise DataError(f"{path}: not a text {kind} file") from None
     for line_no, line in enumerate(text.splitlines(), start=1):
@@ -225,6 +232,9 @@ def read_numeric_rows(
         if not stripped or stripped.startswith("#"):
             continue
         fields = stripped.replace(",", " ").split()
+        if not rows and not any(_is_number(f) for f in fields):
+            log.info("%s:%d: column names, not numbers: skipped", path, line_no)
+            continue
         if len(fields) != n_fields:
             raise DataError(
                 f"{path}:{line_no}: expected {n_fields} numbers in a {kind} line, "
@@ -243,6 +253,14 @@ def read_numeric_rows(
     return np.asarray(rows, dtype=np.float64), line_numbers
 
 
+def _is_number(field: str) -> bool:
+    try:
+        float(field)
+    except ValueError:
+        return False
+    return True
+
+
 def _check_increasing(path: Path, t_sec: np.ndarray, line_numbers: list[int]) -> None:
     bad = np.flatnonzero(np.diff(t_sec) <= 0.0)
     if len(bad):
@@ -252,8 +270,38 @@ def _check_increasing(path: Path, t_sec: np.ndarray, line_numbers: list[int]) ->
         )
 
 
+# Unix time in nanoseconds (EuRoC, ORB-SLAM3's EuRoC output) is >= 1e17 from 1973 on; as
+# seconds that would be 3 billion years
+NANOSECOND_TIMES_FROM = 1e17
+
+
+def _tum_seconds(path: Path, rows: np.ndarray, line_numbers: list[int]) -> np.ndarray:
+    """TUM rows with times in seconds: nanosecond times converted, rows repeating the previous
+    line exactly (time and pose) dropped; a repeated time with another pose -> ``DataError``."""
+    if rows[0, 0] >= NANOSECOND_TIMES_FROM:
+        log.warning("%s: timestamps are Unix nanoseconds: converted to seconds", path)
+        rows = rows.copy()
+        rows[:, 0] *= 1e-9
+    repeat = np.flatnonzero(np.diff(rows[:, 0]) == 0.0) + 1
+    if not len(repeat):
+        return rows
+    differs = np.abs(rows[repeat, 1:] - rows[repeat - 1, 1:]).max(axis=1) > 1e-9
+    if differs.any():
+        k = repeat[np.flatnonzero(differs)[0]]
+        raise DataError(
+            f"{path}:{line_numbers[k]}: timestamp {rows[k, 0]} does not increase: it "
+            f"repeats line {line_numbers[k - 1]} with another pose"
+        )
+    log.warning("%s: %d lines repeat the previous line: dropped", path, len(repeat))
+    for k in repeat[::-1]:
+        del line_numbers[k]
+    return np.delete(rows, repeat, axis=0)
+
+
 def read_tum(path: str | Path) -> Trajectory:
-    """Read a TUM trajectory, validating every line (errors name file and line number)."""
+    """Read a TUM trajectory ``t x y z qx qy qz qw``, validating every line (errors name file
+    and line number). Nanosecond times are converted to seconds and exact duplicate lines
+    dropped, both with a warning (``_tum_seconds``)."""
     path = Path(path)
     rows, line_numbers = read_numeric_rows(path, 8, "TUM trajectory")
     quat_norm = np.linalg.norm(rows[:, 4:8], axis=1)
@@ -262,6 +310,7 @@ def read_tum(path: str | Path) -> Trajectory:
         raise DataError(
             f"{path}:{line_numbers[bad[0]]}: quaternion norm {quat_norm[bad[0]]:.4f} is not 1"
         )
+    rows = _tum_seconds(path, rows, line_numbers)
     _check_increasing(path, rows[:, 0], line_numbers)
     R = Rotation.from_quat(rows[:, 4:8]).as_matrix()
     T = np.tile(np.eye(4), (len(rows), 1, 1))
