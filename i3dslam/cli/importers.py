@@ -101,7 +101,9 @@ def export_rosbag(
 @map_app.command("import")
 @handle_errors
 def map_import(
-    map_file: Path = typer.Argument(..., help="point cloud: .pcd .ply .xyz .las .laz .e57"),
+    map_file: Path = typer.Argument(
+        ..., help="point cloud: .pcd .ply .las .laz .e57 .xyz .txt .csv .asc"
+    ),
     transform: Path = typer.Option(None, help="4x4 T_world_map text file applied to every point"),
     voxel: float = typer.Option(0.1, min=1e-4, help="voxel size of the stored map (m)"),
     poses: Path = typer.Option(None, help="TUM trajectory through the map (map keyframes)"),

@@ -1,10 +1,13 @@
-"""LiDAR maps in: PCD, PLY, XYZ (open3d), LAS/LAZ (laspy), E57 (pye57) -> ``map/map.pcd``.
+"""LiDAR maps in: PCD, PLY (open3d), LAS/LAZ (laspy), E57 (pye57), XYZ text -> ``map/map.pcd``.
 
 ::
 
     MAP.{las,laz} --laspy, chunk by chunk--+
     MAP.e57       --pye57, scan by scan----+--> T_world_map --> voxel centroids --> map.pcd
-    MAP.{pcd,ply,xyz} --open3d-------------+    (--transform)   (merged per chunk)
+    MAP.{pcd,ply} --open3d-----------------+    (--transform)   (merged per chunk)
+    MAP.{xyz,txt,csv} --numpy, by lines----+
+
+The readers are in ``i3dslam.io.map_readers``.
 
 Points stream through in chunks of ``chunk_points``: only one chunk and the running voxel
 sums are in memory, so a cloud larger than RAM imports as long as its voxels fit.
@@ -24,11 +27,13 @@ from ..geometry import read_tum, transform_points
 from ..map_io import write_map_pcd
 from ..progress import NoProgress, Progress
 from ..sim.lidar import voxel_keys
+from .map_readers import DEFAULT_CHUNK_POINTS, MAP_SUFFIXES, iter_point_chunks
+
+__all__ = ["MAP_SUFFIXES", "import_map", "iter_point_chunks", "read_transform", "voxelize_chunks"]
 
 log = logging.getLogger(__name__)
 
-MAP_SUFFIXES = (".pcd", ".ply", ".xyz", ".las", ".laz", ".e57")
-DEFAULT_CHUNK_POINTS = 5_000_000
+FLOAT32_STEP_WARN_M = 1e-3  # float32 steps exceed 1 mm beyond 16 km from the origin
 KEY_BITS = 21  # bits per voxel index in a packed key (``i3dslam.sim.lidar.voxel_keys``)
 
 
@@ -47,64 +52,6 @@ def read_transform(path: Path) -> np.ndarray:
             f"{path}: not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)"
         )
     return T
-
-
-def iter_point_chunks(path: Path, chunk_points: int = DEFAULT_CHUNK_POINTS) -> Iterator[np.ndarray]:
-    """Points of a map file as float64 chunks ``[n, 3]`` (file frame)."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: map file not found")
-    suffix = path.suffix.lower()
-    if suffix not in MAP_SUFFIXES:
-        raise DataError(f"{path}: unknown map format (supported: {', '.join(MAP_SUFFIXES)})")
-    if suffix in (".las", ".laz"):
-        yield from _las_chunks(path, chunk_points)
-    elif suffix == ".e57":
-        yield from _e57_chunks(path)
-    else:
-        yield from _open3d_chunks(path, chunk_points)
-
-
-def _las_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
-    import laspy
-
-    try:
-        with laspy.open(path) as reader:
-            if reader.header.point_count == 0:
-                raise DataError(f"{path}: LAS file has no points")
-            scales, offsets = reader.header.scales, reader.header.offsets
-            for chunk in reader.chunk_iterator(chunk_points):
-                xyz = np.empty((len(chunk), 3))  # scaled from the stored integers
-                for k, name in enumerate("XYZ"):
-                    np.multiply(chunk[name], scales[k], out=xyz[:, k])
-                    xyz[:, k] += offsets[k]
-                yield xyz
-    except (laspy.LaspyException, OSError, ValueError) as exc:
-        raise DataError(f"{path}: not a readable LAS/LAZ file ({exc})") from None
-
-
-def _e57_chunks(path: Path) -> Iterator[np.ndarray]:
-    import pye57
-
-    try:
-        e57 = pye57.E57(str(path))
-        for scan in range(e57.scan_count):
-            data = e57.read_scan(scan, ignore_missing_fields=True, transform=True)
-            yield np.stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]], axis=1)
-    except (RuntimeError, KeyError, ValueError) as exc:
-        raise DataError(f"{path}: not a readable E57 file with cartesian points ({exc})") from None
-
-
-def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
-    import open3d as o3d
-
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        cloud = o3d.t.io.read_point_cloud(str(path))
-    if "positions" not in cloud.point or not len(cloud.point.positions):
-        raise DataError(f"{path}: no points (empty, malformed or truncated file)")
-    points = cloud.point.positions.numpy()
-    for start in range(0, len(points), chunk_points):
-        yield points[start : start + chunk_points].astype(np.float64)
 
 
 def _compact(keys: np.ndarray) -> tuple[np.ndarray, int]:
@@ -192,9 +139,7 @@ def voxelize_chunks(
         try:
             chunk_keys = voxel_keys(chunk, voxel_m)
         except ValueError as exc:
-            raise DataError(
-                f"{source}: {exc}; move the origin near the map with --transform"
-            ) from None
+            raise DataError(f"{source}: {exc}; {_recentre_hint(chunk)}") from None
         if len(chunk):
             grid = _merge_sorted(grid, _reduce_voxels(chunk_keys, chunk))
         n_points += len(chunk)
@@ -202,8 +147,27 @@ def voxelize_chunks(
             advance(len(chunk))
     if not n_points:
         raise DataError(f"{source}: no finite points")
-    rows = grid[1]
-    return (rows[:, :3] / rows[:, 3:]).astype(np.float32), n_points
+    centroids = grid[1][:, :3] / grid[1][:, 3:]
+    step_m = float(np.spacing(np.float32(np.abs(centroids).max())))
+    if step_m > FLOAT32_STEP_WARN_M:  # e.g. UTM coordinates: 0.5 m steps at 5e6 m
+        log.warning(
+            "%s: map.pcd stores float32: at %.0f m from the origin points keep only %.1f mm "
+            "steps; %s",
+            source,
+            np.abs(centroids).max(),
+            1e3 * step_m,
+            _recentre_hint(centroids),
+        )
+    return centroids.astype(np.float32), n_points
+
+
+def _recentre_hint(points: np.ndarray) -> str:
+    """What to pass to bring ``points`` ``[n, 3]`` near the origin (a whole-km shift)."""
+    shift_m = -np.round(np.median(points, axis=0), -3)
+    return (
+        "move the origin near the map with --transform: a 4x4 matrix with translation "
+        + " ".join(f"{x:.0f}" for x in shift_m + 0.0)
+    )
 
 
 def import_map(

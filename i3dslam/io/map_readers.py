@@ -1,0 +1,142 @@
+"""Point-cloud map files as float64 chunks ``[n, 3]`` in the file's frame, one reader per
+format: laspy (LAS/LAZ), pye57 (E57), open3d (PCD, PLY) and numpy (XYZ-like text).
+
+What other tools write and how it is read (the table in ``docs/recordings.md``):
+
+* LAS 1.2 formats 0-3, 1.4 formats 6-8, LAZ: the stored integers times scale plus offset,
+  in float64 (UTM-size coordinates keep their millimetres until ``--transform``).
+* E57: every scan moved by its own header pose; cartesian or spherical-only scans; points
+  flagged invalid are left out (pye57's ``read_scan``).
+* PCD ascii / binary / binary_compressed, PLY ascii / binary either endianness, float or
+  double: positions only; NaN points of organized clouds are dropped later. A PLY mesh
+  gives its vertices (logged: its faces are not sampled).
+* Text (``.xyz``, ``.txt``, ``.csv``, ``.asc``): x y z first, then any columns; space, tab,
+  comma or semicolon separated; header lines (``X,Y,Z``, ``//X Y Z``) before the numbers.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from collections.abc import Iterator
+from itertools import islice
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+
+log = logging.getLogger(__name__)
+
+TEXT_SUFFIXES = (".xyz", ".txt", ".csv", ".asc")
+MAP_SUFFIXES = (".pcd", ".ply", ".las", ".laz", ".e57", *TEXT_SUFFIXES)
+DEFAULT_CHUNK_POINTS = 5_000_000
+_NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+
+def iter_point_chunks(path: Path, chunk_points: int = DEFAULT_CHUNK_POINTS) -> Iterator[np.ndarray]:
+    """Points of a map file as float64 chunks ``[n, 3]`` (file frame)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: map file not found")
+    suffix = path.suffix.lower()
+    if suffix not in MAP_SUFFIXES:
+        raise DataError(f"{path}: unknown map format (supported: {', '.join(MAP_SUFFIXES)})")
+    if suffix in (".las", ".laz"):
+        yield from _las_chunks(path, chunk_points)
+    elif suffix == ".e57":
+        yield from _e57_chunks(path)
+    elif suffix in TEXT_SUFFIXES:
+        yield from _text_chunks(path, chunk_points)
+    else:
+        yield from _open3d_chunks(path, chunk_points)
+
+
+def _las_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
+    import laspy
+
+    try:
+        with laspy.open(path) as reader:
+            if reader.header.point_count == 0:
+                raise DataError(f"{path}: LAS file has no points")
+            scales, offsets = reader.header.scales, reader.header.offsets
+            for chunk in reader.chunk_iterator(chunk_points):
+                xyz = np.empty((len(chunk), 3))  # scaled from the stored integers
+                for k, name in enumerate("XYZ"):
+                    np.multiply(chunk[name], scales[k], out=xyz[:, k])
+                    xyz[:, k] += offsets[k]
+                yield xyz
+    except (laspy.LaspyException, OSError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable LAS/LAZ file ({exc})") from None
+
+
+def _e57_chunks(path: Path) -> Iterator[np.ndarray]:
+    import pye57
+
+    try:
+        e57 = pye57.E57(str(path))
+        for scan in range(e57.scan_count):
+            data = e57.read_scan(scan, ignore_missing_fields=True, transform=True)
+            yield np.stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]], axis=1)
+    except (RuntimeError, KeyError, ValueError) as exc:
+        raise DataError(f"{path}: not a readable E57 file with 3D points ({exc})") from None
+
+
+def _open3d_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
+    import open3d as o3d
+
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        cloud = o3d.t.io.read_point_cloud(str(path))
+    if "positions" not in cloud.point or not len(cloud.point.positions):
+        raise DataError(f"{path}: no points (empty, malformed or truncated file)")
+    if path.suffix.lower() == ".ply":
+        _note_mesh(path, len(cloud.point.positions))
+    points = cloud.point.positions.numpy()
+    for start in range(0, len(points), chunk_points):
+        yield points[start : start + chunk_points].astype(np.float64)
+
+
+def _note_mesh(path: Path, n_vertices: int) -> None:
+    """A PLY with faces is a mesh: its vertices are read as points (logged)."""
+    with path.open("rb") as f:
+        header = f.read(4096).split(b"end_header")[0].decode("ascii", "replace")
+    faces = re.search(r"^element\s+face\s+(\d+)", header, re.MULTILINE)
+    if faces and int(faces.group(1)):
+        log.warning(
+            "%s: a mesh of %s faces: only its %d vertices are read as points (sample the "
+            "surface into a point cloud first for a denser map)",
+            path,
+            faces.group(1),
+            n_vertices,
+        )
+
+
+def _text_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
+    """x y z of the first three columns of a text cloud, ``chunk_points`` lines at a time."""
+    try:
+        with path.open(encoding="utf-8-sig") as f:
+            line_no, first = _first_numeric_line(path, f)
+            delimiter = next((d for d in (",", ";") if d in first), None)
+            lines = iter([first, *f])
+            while chunk := list(islice(lines, chunk_points)):
+                try:
+                    yield np.loadtxt(chunk, delimiter=delimiter, usecols=(0, 1, 2), ndmin=2)
+                except ValueError as exc:
+                    raise DataError(
+                        f"{path}: lines {line_no}-{line_no + len(chunk) - 1}: not x y z "
+                        f"numbers ({exc})"
+                    ) from None
+                line_no += len(chunk)
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text point cloud") from None
+
+
+def _first_numeric_line(path: Path, f) -> tuple[int, str]:
+    """Skip header lines (column names, ``//`` comments) -> the first line of numbers."""
+    for line_no, line in enumerate(f, start=1):
+        fields = re.split(r"[\s,;]+", line.strip())
+        if len(fields) >= 3 and all(_NUMBER.match(x) for x in fields[:3]):
+            return line_no, line
+        if line_no > 100:
+            break
+    raise DataError(f"{path}: no line of x y z numbers in the first 100 lines")
