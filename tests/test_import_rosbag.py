@@ -6,6 +6,8 @@ The commands (`import rosbag` and `export rosbag`) run through
 
 import numpy as np
 import pytest
+from bag_writers import bag_writer as _bag_writer
+from bag_writers import header as _header
 from typer.testing import CliRunner
 
 from i3dslam.cli import app
@@ -17,28 +19,6 @@ from i3dslam.io.scans import SCAN_DIR, ScanFolder, ScanWriter
 
 runner = CliRunner(env={"COLUMNS": "200"})
 W, H = 16, 8
-
-
-def _bag_writer(path, ros):
-    from rosbags.typesys import Stores, get_typestore
-
-    if ros == 1:
-        from rosbags.rosbag1 import Writer
-
-        store = get_typestore(Stores.ROS1_NOETIC)
-        return Writer(path), store, store.serialize_ros1
-    from rosbags.rosbag2 import Writer
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    return Writer(path, version=9), store, store.serialize_cdr
-
-
-def _header(store, ros, t_sec, frame="camera"):
-    T = store.types
-    sec, nsec = divmod(int(round(t_sec * 1e9)), 10**9)
-    stamp = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
-    extra = {"seq": 0} if ros == 1 else {}
-    return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame, **extra)
 
 
 def write_raw_image_bag(path, ros, encoding, frames, t0=100.0, odometry=None):
@@ -231,8 +211,15 @@ def test_bad_bags_give_one_clear_error(tmp_path):
     ):
         import_rosbag([bag], tmp_path / "out", "/cam/image_raw", pose_topic="/cam/image_raw")
     depth = write_raw_image_bag(tmp_path / "d.bag", 1, "16UC1", [np.zeros((H, W, 2), np.uint8)])
-    with pytest.raises(DataError, match=r"d.bag: /cam/image_raw: image encoding '16UC1' is not"):
+    with pytest.raises(DataError, match=r"d.bag: /cam/image_raw: image encoding '16UC1' is a 16"):
         import_rosbag([depth], tmp_path / "out", "/cam/image_raw")
+    odd = write_raw_image_bag(
+        tmp_path / "o.bag", 1, "bayer_rggb16", [np.zeros((H, W, 2), np.uint8)]
+    )
+    with pytest.raises(
+        DataError, match=r"o.bag: /cam/image_raw: .*'bayer_rggb16' is not supported"
+    ):
+        import_rosbag([odd], tmp_path / "out", "/cam/image_raw")
     square = write_raw_image_bag(tmp_path / "q.bag", 1, "rgb8", [np.zeros((H, H, 3), np.uint8)])
     with pytest.raises(DataError, match=r"q.bag: frames are 8x8, not a 2:1 equirectangular"):
         import_rosbag([square], tmp_path / "out", "/cam/image_raw")

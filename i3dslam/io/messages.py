@@ -27,7 +27,30 @@ _BAYER_TO_RGB = {
     "bayer_gbrg8": cv2.COLOR_BayerGR2RGB,
     "bayer_grbg8": cv2.COLOR_BayerGB2RGB,
 }
-RAW_ENCODINGS = ("rgb8", "bgr8", "mono8", *_BAYER_TO_RGB)
+# encoding -> (bytes per pixel, OpenCV conversion to RGB or None for rgb8 itself); the
+# untyped OpenCV names mean what cv_bridge makes of them (8UC3 = bgr8, 8UC1 = mono8)
+_RAW_TO_RGB = {
+    "rgb8": (3, None),
+    "bgr8": (3, cv2.COLOR_BGR2RGB),
+    "8uc3": (3, cv2.COLOR_BGR2RGB),
+    "rgba8": (4, cv2.COLOR_RGBA2RGB),
+    "bgra8": (4, cv2.COLOR_BGRA2RGB),
+    "8uc4": (4, cv2.COLOR_BGRA2RGB),
+    "mono8": (1, cv2.COLOR_GRAY2RGB),
+    "8uc1": (1, cv2.COLOR_GRAY2RGB),
+    "mono16": (2, cv2.COLOR_GRAY2RGB),  # the high byte kept
+    "yuv422": (2, cv2.COLOR_YUV2RGB_UYVY),  # ROS's yuv422 is UYVY
+    "uyvy": (2, cv2.COLOR_YUV2RGB_UYVY),
+    "yuv422_yuy2": (2, cv2.COLOR_YUV2RGB_YUYV),
+    "yuyv": (2, cv2.COLOR_YUV2RGB_YUYV),
+    **{name: (1, code) for name, code in _BAYER_TO_RGB.items()},
+}
+RAW_ENCODINGS = tuple(_RAW_TO_RGB)
+_REFUSED = {
+    "16uc1": "a 16-bit single-channel image (depth or thermal), not a camera's grey image; "
+    "publish it as mono16 if it is one",
+    "32fc1": "a float depth image, not a camera image",
+}
 # PointField datatype codes -> numpy types
 _FIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
@@ -41,6 +64,13 @@ def stamp_sec(header) -> float:
     return stamp.sec + 1e-9 * (stamp.nanosec if hasattr(stamp, "nanosec") else stamp.nsec)
 
 
+def message_time_sec(header, record_ns: int) -> tuple[float, bool]:
+    """The header stamp in seconds, or the bag's record time when the stamp is zero (a
+    driver that never sets it) -> ``(t_sec, True when the record time was used)``."""
+    t_sec = stamp_sec(header)
+    return (record_ns * 1e-9, True) if t_sec == 0.0 else (t_sec, False)
+
+
 def stamp_ns(t_sec: float) -> int:
     return int(round(t_sec * 1e9))
 
@@ -49,29 +79,32 @@ def stamp_ns(t_sec: float) -> int:
 
 
 def raw_image_to_rgb(msg) -> np.ndarray:
-    """``sensor_msgs/Image`` -> ``[H, W, 3]`` uint8 RGB (rgb8, bgr8, mono8, bayer_*8)."""
+    """``sensor_msgs/Image`` -> ``[H, W, 3]`` uint8 RGB (``RAW_ENCODINGS``: rgb8, bgr8, rgba8,
+    bgra8, mono8, mono16, yuv422, bayer_*8, and the 8UC* names); row padding in ``step`` is
+    skipped. 16UC1 and 32FC1 (depth) are refused with the reason."""
     enc = msg.encoding.lower()
-    if enc not in RAW_ENCODINGS:
+    if enc in _REFUSED:
+        raise MessageError(f"image encoding '{msg.encoding}' is {_REFUSED[enc]}")
+    if enc not in _RAW_TO_RGB:
         raise MessageError(
             f"image encoding '{msg.encoding}' is not supported "
             f"(supported: {', '.join(RAW_ENCODINGS)})"
         )
-    channels = 3 if enc in ("rgb8", "bgr8") else 1
+    pixel_bytes, code = _RAW_TO_RGB[enc]
     data = np.frombuffer(msg.data, dtype=np.uint8)
-    if msg.step < msg.width * channels or len(data) < msg.step * msg.height:
+    if msg.step < msg.width * pixel_bytes or len(data) < msg.step * msg.height:
         raise MessageError(
             f"image data holds {len(data)} bytes, too few for "
             f"{msg.width}x{msg.height} {enc} (step {msg.step})"
         )
     rows = data[: msg.step * msg.height].reshape(msg.height, msg.step)
-    pixels = rows[:, : msg.width * channels].reshape(msg.height, msg.width, channels)
-    if enc == "rgb8":
-        return np.ascontiguousarray(pixels)
-    if enc == "bgr8":
-        return np.ascontiguousarray(pixels[:, :, ::-1])
-    if enc == "mono8":
-        return np.repeat(pixels, 3, axis=2)
-    return cv2.cvtColor(np.ascontiguousarray(pixels[:, :, 0]), _BAYER_TO_RGB[enc])
+    pixels = np.ascontiguousarray(rows[:, : msg.width * pixel_bytes])
+    if enc == "mono16":
+        pixels = pixels.view(">u2" if msg.is_bigendian else "<u2") >> 8
+        pixels = pixels.astype(np.uint8)
+    elif pixel_bytes > 1:
+        pixels = pixels.reshape(msg.height, msg.width, pixel_bytes)
+    return pixels if code is None else cv2.cvtColor(pixels, code)
 
 
 def encoded_suffix(data: bytes) -> str | None:
@@ -120,12 +153,15 @@ def pose_msg_to_T(msg, msgtype: str) -> np.ndarray:
 
 
 def pointcloud2_to_xyzi(msg) -> np.ndarray:
-    """``sensor_msgs/PointCloud2`` -> ``[N, 4]`` float32 x, y, z, intensity (NaN when the
-    cloud has no intensity field); points with a non-finite coordinate are dropped."""
+    """``sensor_msgs/PointCloud2`` -> ``[N, 4]`` float32 x, y, z, intensity (``reflectivity``
+    when there is no ``intensity``, NaN when neither); fields of any type and offset, padding
+    in ``point_step`` and ``row_step``, either endianness, organized clouds (height > 1);
+    points with a non-finite coordinate (an organized cloud's no-return) are dropped."""
     fields = {f.name: f for f in msg.fields}
     if not {"x", "y", "z"} <= fields.keys():
         raise MessageError(f"PointCloud2 without x, y, z fields (has {', '.join(fields)})")
-    names = [n for n in ("x", "y", "z", "intensity") if n in fields]
+    # intensity: Velodyne, Ouster, Hesai name it so; Livox-like drivers "reflectivity"
+    names = ["x", "y", "z"] + [n for n in ("intensity", "reflectivity") if n in fields][:1]
     for n in names:
         if fields[n].datatype not in _FIELD_DTYPES:
             raise MessageError(f"PointCloud2 field '{n}' has unknown datatype {fields[n].datatype}")

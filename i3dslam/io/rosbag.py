@@ -7,9 +7,11 @@
                           lidar topic   -> scans/ (``i3dslam.io.scans``)
 
 ``CompressedImage`` payloads are written byte for byte (no second lossy encoding);
-``Image`` messages (rgb8, bgr8, mono8, bayer) become PNG. Every time is the message
-header's stamp. A pose topic gives ground truth only where it covers every frame; otherwise
-its poses go to ``poses_recorded.tum`` and the sequence has no ground truth.
+``Image`` messages (``messages.RAW_ENCODINGS``) become PNG. Every time is the message
+header's stamp (the bag's record time where a driver leaves it zero); image messages whose
+time does not increase are skipped with a warning. A pose topic gives ground truth only
+where it covers every frame; otherwise its poses go to ``poses_recorded.tum`` and the
+sequence has no ground truth.
 """
 
 from __future__ import annotations
@@ -110,14 +112,26 @@ def interpolate_poses(t_ref: np.ndarray, T_ref: np.ndarray, t_query: np.ndarray)
 
 
 class _FrameSink:
-    """Writes image messages as frames: compressed bytes as they are, raw pixels as PNG."""
+    """Writes image messages as frames: compressed bytes as they are, raw pixels as PNG.
+
+    A frame whose time does not increase (a duplicated or reordered message) is skipped
+    and counted; a zero header stamp takes the bag's record time (counted too).
+    """
 
     def __init__(self, writer, source: str) -> None:
         self.writer, self.source = writer, source
         self.t_sec: list[float] = []
         self.size: tuple[int, int] | None = None
+        self.n_seen = self.n_record_time = 0
+        self.skipped: list[int] = []
 
-    def add(self, msg, msgtype: str) -> None:
+    def add(self, msg, msgtype: str, record_ns: int) -> None:
+        t_sec, from_record = m.message_time_sec(msg.header, record_ns)
+        self.n_record_time += from_record
+        self.n_seen += 1
+        if self.t_sec and t_sec <= self.t_sec[-1]:
+            self.skipped.append(self.n_seen - 1)
+            return
         index = len(self.t_sec)
         if msgtype == m.COMPRESSED_IMAGE:
             data = msg.data.tobytes()
@@ -129,7 +143,24 @@ class _FrameSink:
         else:
             self._check_size((msg.width, msg.height))
             self.writer.write_image(index, m.raw_image_to_rgb(msg))
-        self.t_sec.append(m.stamp_sec(msg.header))
+        self.t_sec.append(t_sec)
+
+    def report(self, topic: str) -> None:
+        if self.n_record_time:
+            log.warning(
+                "%s: %d of %d frames have a zero header stamp: the bag's record time is used",
+                topic,
+                self.n_record_time,
+                self.n_seen,
+            )
+        if self.skipped:
+            log.warning(
+                "%s: %d frames skipped because their time does not increase (duplicated or "
+                "reordered messages; first: message %d)",
+                topic,
+                len(self.skipped),
+                self.skipped[0],
+            )
 
     def _check_size(self, size: tuple[int, int]) -> None:
         if self.size is None:
@@ -184,14 +215,15 @@ def import_rosbag(
         pose_t, pose_T = [], []
         advance = (progress or NoProgress()).task(f"import {name}", sum(c.msgcount for c in conns))
         try:
-            for conn, _, raw in _messages(reader, conns, start_sec, duration_sec):
+            for conn, record_ns, raw in _messages(reader, conns, start_sec, duration_sec):
                 msg = decode(reader, raw, conn, source)
                 if conn.topic == image_topic:
-                    frames.add(msg, conn.msgtype)
+                    frames.add(msg, conn.msgtype, record_ns)
                 elif conn.topic == lidar_topic:
-                    scans.write(m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg))
+                    t_scan = m.message_time_sec(msg.header, record_ns)[0]
+                    scans.write(t_scan, m.pointcloud2_to_xyzi(msg))
                 else:
-                    pose_t.append(m.stamp_sec(msg.header))
+                    pose_t.append(m.message_time_sec(msg.header, record_ns)[0])
                     pose_T.append(m.pose_msg_to_T(msg, conn.msgtype))
                 advance(1)
         except m.MessageError as exc:
@@ -200,7 +232,8 @@ def import_rosbag(
             raise DataError(f"{source}: bag is truncated or corrupt ({exc})") from None
         if not frames.t_sec:
             raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
-        t_sec = _check_increasing(source, image_topic, np.asarray(frames.t_sec))
+        frames.report(image_topic)
+        t_sec = np.asarray(frames.t_sec)
         bag_names = ", ".join(b.name for b in bags)
         writer.meta = sequence_meta(
             f"rosbag:{bag_names}",
@@ -214,16 +247,6 @@ def import_rosbag(
         writer.finish(poses_gt, t_sec)
     log.info("imported %d frames of %s into %s", len(t_sec), source, writer.root)
     return writer.root
-
-
-def _check_increasing(source: str, topic: str, t_sec: np.ndarray) -> np.ndarray:
-    bad = np.flatnonzero(np.diff(t_sec) <= 0)
-    if len(bad):
-        raise DataError(
-            f"{source}: {topic}: frame {bad[0] + 1}'s header stamp "
-            f"{t_sec[bad[0] + 1]:.6f} does not increase"
-        )
-    return t_sec
 
 
 def _ground_truth(seq_dir: Path, topic, pose_t, pose_T, t_sec) -> Trajectory | None:
@@ -261,9 +284,10 @@ def bag_scans(bags: list[Path], lidar_topic: str) -> tuple[int, Iterator[tuple[f
         with open_bags(bags) as reader:
             conns = topic_connections(reader, bags, lidar_topic, (m.POINT_CLOUD2,))
             try:
-                for conn, _, raw in reader.messages(connections=conns):
+                for conn, record_ns, raw in reader.messages(connections=conns):
                     msg = decode(reader, raw, conn, _names(bags))
-                    yield m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg)
+                    t_sec = m.message_time_sec(msg.header, record_ns)[0]
+                    yield t_sec, m.pointcloud2_to_xyzi(msg)
             except m.MessageError as exc:
                 raise DataError(f"{_names(bags)}: {lidar_topic}: {exc}") from None
             except _reader_errors() as exc:
