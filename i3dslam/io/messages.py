@@ -116,6 +116,14 @@ def encoded_suffix(data: bytes) -> str | None:
     return None
 
 
+def decode_rgb(data: bytes) -> np.ndarray:
+    """PNG / JPEG bytes -> ``[H, W, 3]`` uint8 RGB."""
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise MessageError("compressed image does not decode (corrupt or truncated)")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
 def encoded_size(data: bytes) -> tuple[int, int]:
     """``(width, height)`` of PNG / JPEG bytes from their header, without decoding pixels."""
     if data[:8] == b"\x89PNG\r\n\x1a\n":

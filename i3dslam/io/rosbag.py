@@ -29,7 +29,7 @@ from ..geometry import Trajectory, write_tum
 from ..progress import NoProgress, Progress
 from . import messages as m
 from .scans import SCAN_DIR, ScanWriter
-from .target import check_equirect, new_sequence, sequence_meta
+from .target import check_equirect, check_not_dual_fisheye, new_sequence, sequence_meta
 
 log = logging.getLogger(__name__)
 
@@ -139,10 +139,15 @@ class _FrameSink:
             if suffix is None:
                 raise m.MessageError(f"compressed image format '{msg.format}' is not JPEG or PNG")
             self._check_size(m.encoded_size(data))
+            if not index:
+                check_not_dual_fisheye(Path(self.source), m.decode_rgb(data))
             self.writer.write_encoded(index, data, suffix)
         else:
             self._check_size((msg.width, msg.height))
-            self.writer.write_image(index, m.raw_image_to_rgb(msg))
+            rgb = m.raw_image_to_rgb(msg)
+            if not index:
+                check_not_dual_fisheye(Path(self.source), rgb)
+            self.writer.write_image(index, rgb)
         self.t_sec.append(t_sec)
 
     def report(self, topic: str) -> None:

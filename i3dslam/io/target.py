@@ -28,6 +28,38 @@ def check_equirect(source: Path, width: int, height: int) -> None:
         )
 
 
+# a dual-fisheye frame (two image circles side by side: Insta360 .insv, the Insta360 ROS
+# driver's default topic, Theta's raw mode) is 2:1 too, but black outside its circles
+_FISHEYE_CORNER_MAX = 12  # brightest corner pixel still "black" after lossy coding
+_FISHEYE_CENTRE_MIN = 24.0  # the circles' centres must show an image
+
+
+def check_not_dual_fisheye(source: Path, rgb: np.ndarray) -> None:
+    """Refuse a 2:1 frame ``[H, W, 3]`` that is black outside two inscribed circles (the six
+    half-frame corners and the diagonals at 0.6 H from each half's centre, latitudes beyond
+    +-76 degrees if it were equirectangular) while both circles' centres are not."""
+    h, w = rgb.shape[:2]
+    p = max(1, h // 32)
+    d = int(0.424 * h)  # 0.6 H along a diagonal: outside a circle of radius H / 2
+    spots = [(r, c) for r in (0, h - p) for c in (0, w // 2 - p, w // 2, w - p)]
+    spots += [
+        (h // 2 + sr * d - p // 2, cx + sc * d - p // 2)
+        for cx in (w // 4, 3 * w // 4)
+        for sr in (-1, 1)
+        for sc in (-1, 1)
+    ]
+    dark = max(int(rgb[r : r + p, c : c + p].max()) for r, c in spots)
+    lit = min(
+        float(rgb[h // 2 - p : h // 2 + p, c - p : c + p].mean()) for c in (w // 4, 3 * w // 4)
+    )
+    if dark <= _FISHEYE_CORNER_MAX and lit >= _FISHEYE_CENTRE_MIN:
+        raise DataError(
+            f"{source}: frames look dual-fisheye (two image circles on black), not "
+            "equirectangular: stitch them first (the camera's app, or ffmpeg's "
+            "v360=dfisheye:equirect filter)"
+        )
+
+
 def rate_hz_of(t_sec: np.ndarray) -> float:
     """Median frame rate of times ``[N]`` (1 Hz for a single frame)."""
     dt = np.diff(np.asarray(t_sec, dtype=np.float64))

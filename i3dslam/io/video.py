@@ -6,7 +6,8 @@
                         or the lines of a --timestamps file, one per video frame)
 
 Frames are decoded to RGB and stored losslessly (the video itself is the lossy step).
-Input that is not 2:1 (a dual-fisheye recording, a cropped export) is rejected.
+Input that is not 2:1 (a cropped export) or is two fisheye circles side by side (an unstitched
+dual-fisheye recording) is rejected.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from ..dataset import read_timestamps
 from ..errors import DataError
 from ..progress import NoProgress, Progress
-from .target import check_equirect, new_sequence, sequence_meta
+from .target import check_equirect, check_not_dual_fisheye, new_sequence, sequence_meta
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +84,10 @@ def _decode_frames(video, container, stream, writer, every, timestamps, t_file, 
             advance(1)
             if k % every:
                 continue
-            writer.write_image(len(t_sec), frame.to_ndarray(format="rgb24"))
+            rgb = frame.to_ndarray(format="rgb24")
+            if not t_sec:
+                check_not_dual_fisheye(video, rgb)
+            writer.write_image(len(t_sec), rgb)
             t_sec.append(_frame_time(video, timestamps, t_file, k, frame.time))
     except av.FFmpegError as exc:
         raise DataError(f"{video}: decoding failed at frame {n_decoded} ({exc})") from None
