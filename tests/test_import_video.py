@@ -4,10 +4,11 @@ The commands (`import video`) run through
 ``i3dslam/cli/importers.py``.
 """
 
-import av
 import numpy as np
 import pytest
+import video_writer
 from typer.testing import CliRunner
+from video_writer import flat_frames
 
 from i3dslam.cli import app
 from i3dslam.dataset import Sequence
@@ -19,21 +20,9 @@ W, H = 64, 32
 
 
 def write_video(path, n_frames=6, width=W, height=H, rate=10, fmt=None):
-    """Frames of flat colour ``40 * k`` (k = frame index); ``fmt="h264"`` writes a raw
-    elementary stream, which carries no timestamps."""
-    container = av.open(str(path), "w", format=fmt)
-    stream = container.add_stream("libx264", rate=rate)
-    stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
-    for k in range(n_frames):
-        frame = av.VideoFrame.from_ndarray(
-            np.full((height, width, 3), 40 * k, np.uint8), format="rgb24"
-        )
-        for packet in stream.encode(frame):
-            container.mux(packet)
-    for packet in stream.encode():
-        container.mux(packet)
-    container.close()
-    return path
+    """Frames of flat colour ``40 * k`` (k = frame index), H.264."""
+    frames = flat_frames(n_frames, width, height)
+    return video_writer.write_video(path, frames=frames, rate=rate, fmt=fmt)
 
 
 def test_mp4_frames_and_container_times(tmp_path):

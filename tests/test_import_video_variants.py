@@ -4,38 +4,15 @@ unstitched dual-fisheye recording (refused, in a video and in a bag)."""
 
 from fractions import Fraction
 
-import av
 import cv2
 import numpy as np
 import pytest
+from video_writer import write_video
 
 from i3dslam.dataset import Sequence
 from i3dslam.errors import DataError
 from i3dslam.io.rosbag import import_rosbag
 from i3dslam.io.video import import_video
-
-
-def write_video(path, codec="libx264", frames=None, rate=10, pts=None, time_base=None, pix=None):
-    """``frames`` ``[N, H, W, 3]`` uint8 (default: 6 flat frames of ``40 k`` at 64x32);
-    ``pts`` in ``time_base`` units make the frame times uneven."""
-    if frames is None:
-        frames = np.stack([np.full((32, 64, 3), 40 * k, np.uint8) for k in range(6)])
-    container = av.open(str(path), "w")
-    stream = container.add_stream(codec, rate=rate)
-    stream.height, stream.width = frames.shape[1:3]
-    stream.pix_fmt = pix or ("yuvj420p" if codec == "mjpeg" else "yuv420p")
-    if time_base is not None:
-        stream.time_base = stream.codec_context.time_base = time_base
-    for k, rgb in enumerate(frames):
-        frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
-        if pts is not None:
-            frame.pts, frame.time_base = pts[k], time_base
-        for packet in stream.encode(frame):
-            container.mux(packet)
-    for packet in stream.encode():
-        container.mux(packet)
-    container.close()
-    return path
 
 
 def mean_levels(seq):
