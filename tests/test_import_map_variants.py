@@ -224,3 +224,54 @@ def test_text_cloud_errors_name_the_lines(tmp_path, points):
     path.write_text("name,comment\nfoo,bar\n")
     with pytest.raises(DataError, match=r"m.txt: no line of x y z numbers"):
         read_all(path)
+
+
+def _pcd(path, points, **kw):
+    import open3d as o3d
+
+    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(points.astype(np.float32)))
+    assert o3d.t.io.write_point_cloud(str(path), pc, **kw)
+    return path
+
+
+CUT_WRITERS = {
+    "ascii.pcd": lambda p, x: _pcd(p, x, write_ascii=True),
+    "binary.pcd": lambda p, x: _pcd(p, x),
+    "compressed.pcd": lambda p, x: _pcd(p, x, compressed=True),
+    "ascii.ply": lambda p, x: write_cloudcompare_ply(p, x, "ascii", "f4"),
+    "binary.ply": lambda p, x: write_cloudcompare_ply(p, x, "binary_little_endian", "f8"),
+    "m.las": lambda p, x: write_las(p, x, "1.2", 3),
+    "m.laz": lambda p, x: write_las(p, x, "1.4", 6),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CUT_WRITERS))
+def test_cut_files_are_one_clear_error(tmp_path, points, name):
+    """open3d fills a cut PCD / PLY's missing points with zeros or garbage: the header's
+    point count is checked against the file's size."""
+    path = CUT_WRITERS[name](tmp_path / name, points)
+    path.write_bytes(path.read_bytes()[: int(0.6 * path.stat().st_size)])
+    with pytest.raises(
+        DataError, match=rf"{name}: (truncated: the header declares 1000|not a rea)"
+    ):
+        import_map(path, tmp_path / "ds")
+
+
+def test_cut_e57_and_empty_or_foreign_files(tmp_path, points):
+    import pye57
+
+    e57 = pye57.E57(str(tmp_path / "m.e57"), mode="w")
+    e57.write_scan_raw({f"cartesian{a}": points[:, k] for k, a in enumerate("XYZ")})
+    del e57
+    data = (tmp_path / "m.e57").read_bytes()
+    (tmp_path / "m.e57").write_bytes(data[: len(data) // 2])
+    with pytest.raises(
+        DataError, match=r"m.e57: not a readable E57 file .*\(size in file [^;]*\)$"
+    ):
+        import_map(tmp_path / "m.e57", tmp_path / "ds")
+    (tmp_path / "e.pcd").write_bytes(b"")
+    with pytest.raises(DataError, match=r"e.pcd: empty file"):
+        import_map(tmp_path / "e.pcd", tmp_path / "ds")
+    (tmp_path / "x.ply").write_bytes(b"solid cube\n")
+    with pytest.raises(DataError, match=r"x.ply: not a PLY file"):
+        import_map(tmp_path / "x.ply", tmp_path / "ds")

@@ -131,7 +131,7 @@ def test_bad_maps_give_one_clear_error(tmp_path):
         import_map(junk, tmp_path / "ds")
     bad_ply = tmp_path / "bad.ply"
     bad_ply.write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n")
-    with pytest.raises(DataError, match=r"bad.ply: no points"):
+    with pytest.raises(DataError, match=r"bad.ply: truncated: the header declares 3 points"):
         import_map(bad_ply, tmp_path / "ds")
     with pytest.raises(DataError, match=r"m.obj: map file not found"):
         import_map(tmp_path / "m.obj", tmp_path / "ds")
