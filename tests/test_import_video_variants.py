@@ -21,7 +21,13 @@ def mean_levels(seq):
 
 @pytest.mark.parametrize(
     "codec, suffix",
-    [("libx264", ".mkv"), ("libx265", ".mp4"), ("libx265", ".mkv"), ("mjpeg", ".avi")],
+    [
+        ("libx264", ".mkv"),
+        ("libx265", ".mp4"),
+        ("libx265", ".mkv"),
+        ("mjpeg", ".avi"),
+        ("libvpx-vp9", ".webm"),
+    ],
 )
 def test_codecs_and_containers(tmp_path, codec, suffix):
     video = write_video(tmp_path / f"v{suffix}", codec)
