@@ -192,3 +192,60 @@ def test_driver_point_clouds(tmp_path, driver, organized, big_endian):
     scan = ScanFolder.open(seq_dir / SCAN_DIR).load(0)
     keep = np.isfinite(xyz).all(axis=1)
     assert np.array_equal(scan[:, :3], xyz[keep]) and (scan[:, 3] == 200).all()
+
+
+# --------------------------------------------------------------------------- tf poses
+
+
+def write_tf_bag(path, poses, ros=2):
+    """JPEG frames on CAM at 100.0, 100.1, ... and ``/tf`` with ``map -> base`` (``poses``
+    ``[N, 4, 4]`` at the frame times) beside ``base -> camera`` (a fixed mount)."""
+    from scipy.spatial.transform import Rotation
+
+    writer, store, ser = bag_writer(path, ros)
+    T = store.types
+
+    def stamped(t, parent, child, pose):
+        x, y, z, w = Rotation.from_matrix(pose[:3, :3]).as_quat()
+        transform = T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=pose[0, 3], y=pose[1, 3], z=pose[2, 3]),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+        )
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=header(store, ros, t, parent), child_frame_id=child, transform=transform
+        )
+
+    with writer:
+        cam = writer.add_connection(CAM, COMPRESSED, typestore=store)
+        tf = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
+        for k, pose in enumerate(poses):
+            t = 100.0 + 0.1 * k
+            _, fields = jpeg_frame()
+            writer.write(
+                cam,
+                int(t * 1e9),
+                ser(T[COMPRESSED](header=header(store, ros, t), **fields), COMPRESSED),
+            )
+            msg = T["tf2_msgs/msg/TFMessage"](
+                transforms=[
+                    stamped(t, "map", "base", pose),
+                    stamped(t, "base", "camera", np.eye(4)),
+                ]
+            )
+            writer.write(tf, int(t * 1e9), ser(msg, tf.msgtype))
+    return path
+
+
+def test_tf_child_frame_gives_the_poses(tmp_path):
+    from helpers import toy_trajectory
+
+    from i3dslam.errors import DataError
+
+    truth = toy_trajectory(4).T_world_cam
+    bag = write_tf_bag(tmp_path / "tf", truth)
+    seq_dir = import_rosbag([bag], tmp_path / "ds", CAM, pose_topic="/tf", tf_frame="base")
+    assert np.allclose(Sequence.open(seq_dir).poses_gt.T_world_cam, truth, atol=1e-9)
+    for frame in (None, "odom"):
+        with pytest.raises(DataError, match=r"tf: /tf is tf2_msgs/msg/TFMessage: .*--tf-frame "
+                           r"\(transforms seen: base->camera, map->base\)"):  # fmt: skip
+            import_rosbag([bag], tmp_path / "ds", CAM, pose_topic="/tf", tf_frame=frame, name="x")

@@ -33,7 +33,10 @@ def import_rosbag(
     bags: list[Path] = typer.Argument(..., help="ROS 1 .bag files or ROS 2 bag folders"),
     image_topic: str = typer.Option(..., help="sensor_msgs/Image or CompressedImage topic"),
     lidar_topic: str = typer.Option(None, help="sensor_msgs/PointCloud2 topic -> scans/"),
-    pose_topic: str = typer.Option(None, help="PoseStamped / Odometry topic -> poses_gt.tum"),
+    pose_topic: str = typer.Option(
+        None, help="PoseStamped / Odometry / TFMessage topic -> poses_gt.tum"
+    ),
+    tf_frame: str = typer.Option(None, help="child frame of the poses when --pose-topic is /tf"),
     start: float = typer.Option(None, help="seconds after the bag's start"),
     duration: float = typer.Option(None, help="seconds to import"),
     out: Path = typer.Option(..., help="dataset folder to write into (created if needed)"),
@@ -55,6 +58,7 @@ def import_rosbag(
             name,
             overwrite,
             RichProgress(bar),
+            tf_frame,
         )
     _print_sequence(seq_dir)
 

@@ -18,7 +18,8 @@ POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 POSE_COV_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
 ODOMETRY = "nav_msgs/msg/Odometry"
-POSE_TYPES = (POSE_STAMPED, POSE_COV_STAMPED, ODOMETRY)
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+POSE_TYPES = (POSE_STAMPED, POSE_COV_STAMPED, ODOMETRY, TF_MESSAGE)
 
 # ROS Bayer names the top-left 2x2 tile; OpenCV names the second row's (as in cv_bridge)
 _BAYER_TO_RGB = {
@@ -154,6 +155,15 @@ def pose_msg_to_T(msg, msgtype: str) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
     T[:3, 3] = [pose.position.x, pose.position.y, pose.position.z]
+    return T
+
+
+def transform_to_T(transform) -> np.ndarray:
+    """``geometry_msgs/Transform`` -> ``T_parent_child`` ``[4, 4]``."""
+    q, t = transform.rotation, transform.translation
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    T[:3, 3] = [t.x, t.y, t.z]
     return T
 
 

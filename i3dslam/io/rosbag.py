@@ -28,8 +28,9 @@ from ..errors import DataError
 from ..geometry import Trajectory, write_tum
 from ..progress import NoProgress, Progress
 from . import messages as m
+from .bag_sinks import FrameSink, PoseSink
 from .scans import SCAN_DIR, ScanWriter
-from .target import check_equirect, check_not_dual_fisheye, new_sequence, sequence_meta
+from .target import new_sequence, sequence_meta
 
 log = logging.getLogger(__name__)
 
@@ -111,74 +112,6 @@ def interpolate_poses(t_ref: np.ndarray, T_ref: np.ndarray, t_query: np.ndarray)
     return out
 
 
-class _FrameSink:
-    """Writes image messages as frames: compressed bytes as they are, raw pixels as PNG.
-
-    A frame whose time does not increase (a duplicated or reordered message) is skipped
-    and counted; a zero header stamp takes the bag's record time (counted too).
-    """
-
-    def __init__(self, writer, source: str) -> None:
-        self.writer, self.source = writer, source
-        self.t_sec: list[float] = []
-        self.size: tuple[int, int] | None = None
-        self.n_seen = self.n_record_time = 0
-        self.skipped: list[int] = []
-
-    def add(self, msg, msgtype: str, record_ns: int) -> None:
-        t_sec, from_record = m.message_time_sec(msg.header, record_ns)
-        self.n_record_time += from_record
-        self.n_seen += 1
-        if self.t_sec and t_sec <= self.t_sec[-1]:
-            self.skipped.append(self.n_seen - 1)
-            return
-        index = len(self.t_sec)
-        if msgtype == m.COMPRESSED_IMAGE:
-            data = msg.data.tobytes()
-            suffix = m.encoded_suffix(data)
-            if suffix is None:
-                raise m.MessageError(f"compressed image format '{msg.format}' is not JPEG or PNG")
-            self._check_size(m.encoded_size(data))
-            if not index:
-                check_not_dual_fisheye(Path(self.source), m.decode_rgb(data))
-            self.writer.write_encoded(index, data, suffix)
-        else:
-            self._check_size((msg.width, msg.height))
-            rgb = m.raw_image_to_rgb(msg)
-            if not index:
-                check_not_dual_fisheye(Path(self.source), rgb)
-            self.writer.write_image(index, rgb)
-        self.t_sec.append(t_sec)
-
-    def report(self, topic: str) -> None:
-        if self.n_record_time:
-            log.warning(
-                "%s: %d of %d frames have a zero header stamp: the bag's record time is used",
-                topic,
-                self.n_record_time,
-                self.n_seen,
-            )
-        if self.skipped:
-            log.warning(
-                "%s: %d frames skipped because their time does not increase (duplicated or "
-                "reordered messages; first: message %d)",
-                topic,
-                len(self.skipped),
-                self.skipped[0],
-            )
-
-    def _check_size(self, size: tuple[int, int]) -> None:
-        if self.size is None:
-            check_equirect(Path(self.source), *size)
-            self.size = size
-            self.writer.meta = sequence_meta(self.source, *size, np.zeros(1), {})
-        elif size != self.size:
-            raise m.MessageError(
-                f"frame {len(self.t_sec)} is {size[0]}x{size[1]}, frame 0 "
-                f"{self.size[0]}x{self.size[1]}"
-            )
-
-
 def _messages(
     reader, conns: list, start_sec: float | None, duration_sec: float | None
 ) -> Iterator[tuple[object, int, bytes]]:
@@ -198,11 +131,14 @@ def import_rosbag(
     name: str | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    tf_frame: str | None = None,
 ) -> Path:
     """Import one traversal from ``bags`` into dataset ``out_dir`` -> the sequence folder.
 
     ``start_sec`` counts from the bag's first message; ``duration_sec`` bounds the window.
-    The sequence joins the dataset's eval split (``splits.yaml`` is created if needed).
+    A ``pose_topic`` of ``tf2_msgs/TFMessage`` (``/tf``) needs ``tf_frame``, the child frame
+    whose transforms are the poses. The sequence joins the dataset's eval split
+    (``splits.yaml`` is created if needed).
     """
     bags = [Path(b) for b in bags]
     name = name or bags[0].stem
@@ -215,9 +151,10 @@ def import_rosbag(
             if topic is not None
             for c in topic_connections(reader, bags, topic, allowed)
         ]
-        frames = _FrameSink(writer, source)
+        frames = FrameSink(writer, source)
         scans = ScanWriter(writer.root / SCAN_DIR) if lidar_topic else None
-        pose_t, pose_T = [], []
+        poses = PoseSink(pose_topic, tf_frame)
+        pose_type = next((c.msgtype for c in conns if c.topic == pose_topic), None)
         advance = (progress or NoProgress()).task(f"import {name}", sum(c.msgcount for c in conns))
         try:
             for conn, record_ns, raw in _messages(reader, conns, start_sec, duration_sec):
@@ -228,8 +165,7 @@ def import_rosbag(
                     t_scan = m.message_time_sec(msg.header, record_ns)[0]
                     scans.write(t_scan, m.pointcloud2_to_xyzi(msg))
                 else:
-                    pose_t.append(m.message_time_sec(msg.header, record_ns)[0])
-                    pose_T.append(m.pose_msg_to_T(msg, conn.msgtype))
+                    poses.add(msg, conn.msgtype, record_ns)
                 advance(1)
         except m.MessageError as exc:
             raise DataError(f"{source}: {conn.topic}: {exc}") from None
@@ -237,6 +173,7 @@ def import_rosbag(
             raise DataError(f"{source}: bag is truncated or corrupt ({exc})") from None
         if not frames.t_sec:
             raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
+        poses.check(source, pose_type)
         frames.report(image_topic)
         t_sec = np.asarray(frames.t_sec)
         bag_names = ", ".join(b.name for b in bags)
@@ -246,7 +183,7 @@ def import_rosbag(
             t_sec,
             {"image_topic": image_topic, "lidar_topic": lidar_topic, "pose_topic": pose_topic},
         )
-        poses_gt = _ground_truth(writer.root, pose_topic, pose_t, pose_T, t_sec)
+        poses_gt = _ground_truth(writer.root, pose_topic, poses.t_sec, poses.T, t_sec)
         if scans is not None:
             scans.finish()
         writer.finish(poses_gt, t_sec)
