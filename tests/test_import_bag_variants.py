@@ -249,3 +249,19 @@ def test_tf_child_frame_gives_the_poses(tmp_path):
         with pytest.raises(DataError, match=r"tf: /tf is tf2_msgs/msg/TFMessage: .*--tf-frame "
                            r"\(transforms seen: base->camera, map->base\)"):  # fmt: skip
             import_rosbag([bag], tmp_path / "ds", CAM, pose_topic="/tf", tf_frame=frame, name="x")
+
+
+def test_lidar_zero_and_repeated_stamps(tmp_path, caplog):
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    xyz = np.random.default_rng(3).uniform(-30, 30, (8, 3)).astype(np.float32)
+    clouds = [cloud_fields(store, "velodyne", xyz + k, 1) for k in range(4)]
+    clouds[0]["stamp"] = 0.0  # -> record time 100.0
+    clouds[2]["stamp"] = 100.1  # repeats scan 1's stamp
+    bag = write_bag(tmp_path / "b", images=[jpeg_frame()], clouds=clouds)
+    seq_dir = import_rosbag([bag], tmp_path / "ds", CAM, lidar_topic=LIDAR, name="s")
+    folder = ScanFolder.open(seq_dir / SCAN_DIR)
+    assert np.allclose(folder.t_sec, [100.0, 100.1, 100.3])
+    assert np.array_equal(folder.load(2)[:, :3], xyz + 3)
+    assert "1 scans skipped" in caplog.text

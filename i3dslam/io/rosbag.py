@@ -154,6 +154,7 @@ def import_rosbag(
         frames = FrameSink(writer, source)
         scans = ScanWriter(writer.root / SCAN_DIR) if lidar_topic else None
         poses = PoseSink(pose_topic, tf_frame)
+        n_scans_skipped = 0
         pose_type = next((c.msgtype for c in conns if c.topic == pose_topic), None)
         advance = (progress or NoProgress()).task(f"import {name}", sum(c.msgcount for c in conns))
         try:
@@ -163,7 +164,10 @@ def import_rosbag(
                     frames.add(msg, conn.msgtype, record_ns)
                 elif conn.topic == lidar_topic:
                     t_scan = m.message_time_sec(msg.header, record_ns)[0]
-                    scans.write(t_scan, m.pointcloud2_to_xyzi(msg))
+                    if scans.t_sec and t_scan <= scans.t_sec[-1]:
+                        n_scans_skipped += 1  # a repeated or reordered scan
+                    else:
+                        scans.write(t_scan, m.pointcloud2_to_xyzi(msg))
                 else:
                     poses.add(msg, conn.msgtype, record_ns)
                 advance(1)
@@ -186,6 +190,8 @@ def import_rosbag(
         poses_gt = _ground_truth(writer.root, pose_topic, poses.t_sec, poses.T, t_sec)
         if scans is not None:
             scans.finish()
+        if n_scans_skipped:
+            log.warning("%s: %d scans skipped: time not increasing", lidar_topic, n_scans_skipped)
         writer.finish(poses_gt, t_sec)
     log.info("imported %d frames of %s into %s", len(t_sec), source, writer.root)
     return writer.root
