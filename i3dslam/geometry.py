@@ -212,13 +212,14 @@ def write_tum(path: str | Path, traj: Trajectory) -> Path:
 
 
 def read_numeric_rows(
-    path: Path, n_fields: int, kind: str, what: str = "poses"
+    path: Path, n_fields: int, kind: str, what: str = "poses", hints: dict[int, str] | None = None
 ) -> tuple[np.ndarray, list[int]]:
     """Parse a whitespace- or comma-separated numeric file into ``[N, n_fields]`` float64 plus
     each row's line number; errors name the file and line.
 
     Accepted as other tools write them: ``#`` comments, blank lines, CRLF line ends, a UTF-8
     byte-order mark, and one column-name line before the first row (a CSV header).
+    ``hints`` adds a sentence to the error for a known wrong field count.
     """
     if not path.is_file():
         raise DataError(f"{path}: {kind} file not found")
@@ -236,9 +237,10 @@ def read_numeric_rows(
             log.info("%s:%d: column names, not numbers: skipped", path, line_no)
             continue
         if len(fields) != n_fields:
+            hint = (hints or {}).get(len(fields), "")
             raise DataError(
                 f"{path}:{line_no}: expected {n_fields} numbers in a {kind} line, "
-                f"found {len(fields)}"
+                f"found {len(fields)}{hint}"
             )
         try:
             values = [float(f) for f in fields]
@@ -298,12 +300,18 @@ def _tum_seconds(path: Path, rows: np.ndarray, line_numbers: list[int]) -> np.nd
     return np.delete(rows, repeat, axis=0)
 
 
+_TUM_HINTS = {
+    17: " (a EuRoC ground-truth data.csv? `evo_traj euroc data.csv --save_as_tum` converts it)",
+    12: " (a KITTI pose file? it is read where KITTI poses are accepted)",
+}
+
+
 def read_tum(path: str | Path) -> Trajectory:
     """Read a TUM trajectory ``t x y z qx qy qz qw``, validating every line (errors name file
     and line number). Nanosecond times are converted to seconds and exact duplicate lines
     dropped, both with a warning (``_tum_seconds``)."""
     path = Path(path)
-    rows, line_numbers = read_numeric_rows(path, 8, "TUM trajectory")
+    rows, line_numbers = read_numeric_rows(path, 8, "TUM trajectory", hints=_TUM_HINTS)
     quat_norm = np.linalg.norm(rows[:, 4:8], axis=1)
     bad = np.flatnonzero(np.abs(quat_norm - 1.0) > 1e-2)
     if len(bad):

@@ -92,3 +92,19 @@ def test_column_names_only_before_the_first_row(tmp_path, traj):
     path.write_text("\n".join([*lines[:3], "t x y z qx qy qz qw", *lines[3:]]) + "\n")
     with pytest.raises(DataError, match="late_names.tum:4: non-numeric"):
         read_tum(path)
+
+
+def test_euroc_ground_truth_csv_names_the_converter(tmp_path, traj):
+    # state_groundtruth_estimate0/data.csv: t_ns, p xyz, q wxyz, v xyz, bias_w xyz, bias_a xyz
+    rows = tum_rows(traj)
+    euroc = np.c_[
+        np.round(rows[:, 0] * 1e9), rows[:, 1:4], rows[:, [7, 4, 5, 6]], np.zeros((20, 9))
+    ]
+    path = tmp_path / "data.csv"
+    with open(path, "w") as f:
+        f.write("#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [] ...\n")
+        np.savetxt(f, euroc, fmt="%.9g", delimiter=",")
+    with pytest.raises(
+        DataError, match=r"data.csv:2: expected 8 numbers .* found 17 .*evo_traj euroc"
+    ):
+        read_tum(path)
