@@ -214,6 +214,13 @@ def test_text_clouds(tmp_path, points, header, sep, extra):
     assert np.allclose(read_all(path), points, atol=1e-6)
 
 
+def test_semicolon_csv_with_decimal_commas(tmp_path, points):
+    path = tmp_path / "m.csv"
+    lines = [";".join(f"{v:.4f}".replace(".", ",") for v in p) + ";7" for p in points]
+    path.write_text("X;Y;Z;Klasse\n" + "\n".join(lines) + "\n")
+    assert np.allclose(read_all(path), points, atol=1e-4)
+
+
 def test_text_cloud_errors_name_the_lines(tmp_path, points):
     path = tmp_path / "m.txt"
     lines = [" ".join(f"{v:.3f}" for v in p) for p in points[:400]]

@@ -11,7 +11,8 @@ What other tools write and how it is read (the table in ``docs/recordings.md``):
   double: positions only; NaN points of organized clouds are dropped later. A PLY mesh
   gives its vertices (logged: its faces are not sampled).
 * Text (``.xyz``, ``.txt``, ``.csv``, ``.asc``): x y z first, then any columns; space, tab,
-  comma or semicolon separated; header lines (``X,Y,Z``, ``//X Y Z``) before the numbers.
+  comma or semicolon separated (semicolons with decimal commas too); header lines
+  (``X,Y,Z``, ``//X Y Z``) before the numbers.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from __future__ import annotations
 import logging
 import re
 from collections.abc import Iterator
-from itertools import islice, takewhile
+from itertools import chain, islice, takewhile
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ log = logging.getLogger(__name__)
 TEXT_SUFFIXES = (".xyz", ".txt", ".csv", ".asc")
 MAP_SUFFIXES = (".pcd", ".ply", ".las", ".laz", ".e57", *TEXT_SUFFIXES)
 DEFAULT_CHUNK_POINTS = 5_000_000
+TEXT_CHUNK_LINES = 1_000_000  # a line is a Python str (~80 B) until numpy parses the chunk
 _NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
 
@@ -49,7 +51,7 @@ def iter_point_chunks(path: Path, chunk_points: int = DEFAULT_CHUNK_POINTS) -> I
     elif suffix == ".e57":
         yield from _e57_chunks(path)
     elif suffix in TEXT_SUFFIXES:
-        yield from _text_chunks(path, chunk_points)
+        yield from _text_chunks(path, min(chunk_points, TEXT_CHUNK_LINES))
     else:
         yield from _open3d_chunks(path, chunk_points)
 
@@ -146,8 +148,10 @@ def _text_chunks(path: Path, chunk_points: int) -> Iterator[np.ndarray]:
     try:
         with path.open(encoding="utf-8-sig") as f:
             line_no, first = _first_numeric_line(path, f)
-            delimiter = next((d for d in (",", ";") if d in first), None)
-            lines = iter([first, *f])
+            delimiter = next((d for d in (";", ",") if d in first), None)
+            lines = chain([first], f)  # the file object streams: never all lines at once
+            if delimiter == ";" and "," in first:  # semicolon CSV with decimal commas
+                lines = (line.replace(",", ".") for line in lines)
             while chunk := list(islice(lines, chunk_points)):
                 try:
                     yield np.loadtxt(chunk, delimiter=delimiter, usecols=(0, 1, 2), ndmin=2)
