@@ -7,9 +7,11 @@
                           lidar topic   -> scans/ (``i3dslam.io.scans``)
 
 ``CompressedImage`` payloads are written byte for byte (no second lossy encoding);
-``Image`` messages (rgb8, bgr8, mono8, bayer) become PNG. Every time is the message
-header's stamp. A pose topic gives ground truth only where it covers every frame; otherwise
-its poses go to ``poses_recorded.tum`` and the sequence has no ground truth.
+``Image`` messages (``messages.RAW_ENCODINGS``) become PNG. Every time is the message
+header's stamp (the bag's record time where a driver leaves it zero); image messages whose
+time does not increase are skipped with a warning. A pose topic gives ground truth only
+where it covers every frame; otherwise its poses go to ``poses_recorded.tum`` and the
+sequence has no ground truth.
 """
 
 from __future__ import annotations
@@ -26,8 +28,9 @@ from ..errors import DataError
 from ..geometry import Trajectory, write_tum
 from ..progress import NoProgress, Progress
 from . import messages as m
+from .bag_sinks import FrameSink, PoseSink
 from .scans import SCAN_DIR, ScanWriter
-from .target import check_equirect, new_sequence, sequence_meta
+from .target import new_sequence, sequence_meta
 
 log = logging.getLogger(__name__)
 
@@ -109,40 +112,6 @@ def interpolate_poses(t_ref: np.ndarray, T_ref: np.ndarray, t_query: np.ndarray)
     return out
 
 
-class _FrameSink:
-    """Writes image messages as frames: compressed bytes as they are, raw pixels as PNG."""
-
-    def __init__(self, writer, source: str) -> None:
-        self.writer, self.source = writer, source
-        self.t_sec: list[float] = []
-        self.size: tuple[int, int] | None = None
-
-    def add(self, msg, msgtype: str) -> None:
-        index = len(self.t_sec)
-        if msgtype == m.COMPRESSED_IMAGE:
-            data = msg.data.tobytes()
-            suffix = m.encoded_suffix(data)
-            if suffix is None:
-                raise m.MessageError(f"compressed image format '{msg.format}' is not JPEG or PNG")
-            self._check_size(m.encoded_size(data))
-            self.writer.write_encoded(index, data, suffix)
-        else:
-            self._check_size((msg.width, msg.height))
-            self.writer.write_image(index, m.raw_image_to_rgb(msg))
-        self.t_sec.append(m.stamp_sec(msg.header))
-
-    def _check_size(self, size: tuple[int, int]) -> None:
-        if self.size is None:
-            check_equirect(Path(self.source), *size)
-            self.size = size
-            self.writer.meta = sequence_meta(self.source, *size, np.zeros(1), {})
-        elif size != self.size:
-            raise m.MessageError(
-                f"frame {len(self.t_sec)} is {size[0]}x{size[1]}, frame 0 "
-                f"{self.size[0]}x{self.size[1]}"
-            )
-
-
 def _messages(
     reader, conns: list, start_sec: float | None, duration_sec: float | None
 ) -> Iterator[tuple[object, int, bytes]]:
@@ -162,11 +131,14 @@ def import_rosbag(
     name: str | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    tf_frame: str | None = None,
 ) -> Path:
     """Import one traversal from ``bags`` into dataset ``out_dir`` -> the sequence folder.
 
     ``start_sec`` counts from the bag's first message; ``duration_sec`` bounds the window.
-    The sequence joins the dataset's eval split (``splits.yaml`` is created if needed).
+    A ``pose_topic`` of ``tf2_msgs/TFMessage`` (``/tf``) needs ``tf_frame``, the child frame
+    whose transforms are the poses. The sequence joins the dataset's eval split
+    (``splits.yaml`` is created if needed).
     """
     bags = [Path(b) for b in bags]
     name = name or bags[0].stem
@@ -179,20 +151,25 @@ def import_rosbag(
             if topic is not None
             for c in topic_connections(reader, bags, topic, allowed)
         ]
-        frames = _FrameSink(writer, source)
+        frames = FrameSink(writer, source)
         scans = ScanWriter(writer.root / SCAN_DIR) if lidar_topic else None
-        pose_t, pose_T = [], []
+        poses = PoseSink(pose_topic, tf_frame)
+        n_scans_skipped = 0
+        pose_type = next((c.msgtype for c in conns if c.topic == pose_topic), None)
         advance = (progress or NoProgress()).task(f"import {name}", sum(c.msgcount for c in conns))
         try:
-            for conn, _, raw in _messages(reader, conns, start_sec, duration_sec):
+            for conn, record_ns, raw in _messages(reader, conns, start_sec, duration_sec):
                 msg = decode(reader, raw, conn, source)
                 if conn.topic == image_topic:
-                    frames.add(msg, conn.msgtype)
+                    frames.add(msg, conn.msgtype, record_ns)
                 elif conn.topic == lidar_topic:
-                    scans.write(m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg))
+                    t_scan = m.message_time_sec(msg.header, record_ns)[0]
+                    if scans.t_sec and t_scan <= scans.t_sec[-1]:
+                        n_scans_skipped += 1  # a repeated or reordered scan
+                    else:
+                        scans.write(t_scan, m.pointcloud2_to_xyzi(msg))
                 else:
-                    pose_t.append(m.stamp_sec(msg.header))
-                    pose_T.append(m.pose_msg_to_T(msg, conn.msgtype))
+                    poses.add(msg, conn.msgtype, record_ns)
                 advance(1)
         except m.MessageError as exc:
             raise DataError(f"{source}: {conn.topic}: {exc}") from None
@@ -200,7 +177,9 @@ def import_rosbag(
             raise DataError(f"{source}: bag is truncated or corrupt ({exc})") from None
         if not frames.t_sec:
             raise DataError(f"{source}: no '{image_topic}' messages in the chosen time window")
-        t_sec = _check_increasing(source, image_topic, np.asarray(frames.t_sec))
+        poses.check(source, pose_type)
+        frames.report(image_topic)
+        t_sec = np.asarray(frames.t_sec)
         bag_names = ", ".join(b.name for b in bags)
         writer.meta = sequence_meta(
             f"rosbag:{bag_names}",
@@ -208,22 +187,14 @@ def import_rosbag(
             t_sec,
             {"image_topic": image_topic, "lidar_topic": lidar_topic, "pose_topic": pose_topic},
         )
-        poses_gt = _ground_truth(writer.root, pose_topic, pose_t, pose_T, t_sec)
+        poses_gt = _ground_truth(writer.root, pose_topic, poses.t_sec, poses.T, t_sec)
         if scans is not None:
             scans.finish()
+        if n_scans_skipped:
+            log.warning("%s: %d scans skipped: time not increasing", lidar_topic, n_scans_skipped)
         writer.finish(poses_gt, t_sec)
     log.info("imported %d frames of %s into %s", len(t_sec), source, writer.root)
     return writer.root
-
-
-def _check_increasing(source: str, topic: str, t_sec: np.ndarray) -> np.ndarray:
-    bad = np.flatnonzero(np.diff(t_sec) <= 0)
-    if len(bad):
-        raise DataError(
-            f"{source}: {topic}: frame {bad[0] + 1}'s header stamp "
-            f"{t_sec[bad[0] + 1]:.6f} does not increase"
-        )
-    return t_sec
 
 
 def _ground_truth(seq_dir: Path, topic, pose_t, pose_T, t_sec) -> Trajectory | None:
@@ -261,9 +232,10 @@ def bag_scans(bags: list[Path], lidar_topic: str) -> tuple[int, Iterator[tuple[f
         with open_bags(bags) as reader:
             conns = topic_connections(reader, bags, lidar_topic, (m.POINT_CLOUD2,))
             try:
-                for conn, _, raw in reader.messages(connections=conns):
+                for conn, record_ns, raw in reader.messages(connections=conns):
                     msg = decode(reader, raw, conn, _names(bags))
-                    yield m.stamp_sec(msg.header), m.pointcloud2_to_xyzi(msg)
+                    t_sec = m.message_time_sec(msg.header, record_ns)[0]
+                    yield t_sec, m.pointcloud2_to_xyzi(msg)
             except m.MessageError as exc:
                 raise DataError(f"{_names(bags)}: {lidar_topic}: {exc}") from None
             except _reader_errors() as exc:
