@@ -99,8 +99,9 @@ def test_ground_rings_pull_whole_scan_steps_short():
     wherever it is, so kiss-icp on whole scans under-estimates the steps (7 % in this yard
     of pillars, 20-70 % on the open campus)."""
     traj = drive(n=12)
-    whole, _ = lidar_odometry(scans_of(traj), LidarOdometryConfig(max_range_m=60.0, ground=None))
-    split, _ = lidar_odometry(scans_of(traj), LidarOdometryConfig(max_range_m=60.0))
+    kiss = LidarOdometryConfig(max_range_m=60.0, refine_rounds=0)  # kiss-icp's steps only
+    whole, _ = lidar_odometry(scans_of(traj), kiss.model_copy(update={"ground": None}))
+    split, _ = lidar_odometry(scans_of(traj), kiss)
     travelled = [np.linalg.norm(t.T_world_cam[-1, :3, 3]) for t in (whole, split)]
     truth = np.linalg.norm(traj.T_world_cam[-1, :3, 3] - traj.T_world_cam[0, :3, 3])
     assert travelled[0] < 0.95 * truth and abs(travelled[1] - truth) < 0.02 * truth, travelled
@@ -122,7 +123,9 @@ def test_relock_keeps_track_through_a_sharp_turn():
     gt_rel = np.linalg.inv(traj.T_world_cam[0]) @ traj.T_world_cam
     errors_m = []
     for relock in (None, RelockConfig()):
-        config = LidarOdometryConfig(max_range_m=60.0, icp_voxel_m=0.5, relock=relock)
+        config = LidarOdometryConfig(
+            max_range_m=60.0, icp_voxel_m=0.5, relock=relock, refine_rounds=0
+        )
         est, _ = lidar_odometry(scans_of(traj), config)
         errors_m.append(np.linalg.norm(est.T_world_cam[:, :3, 3] - gt_rel[:, :3, 3], axis=1))
     assert errors_m[0][-1] > 1.0 and errors_m[1].max() < 0.1, errors_m

@@ -37,7 +37,8 @@ def test_register_pair_recovers_the_relative_pose():
     truth = invert_pose(traj.T_world_cam[0]) @ traj.T_world_cam  # the last: 2 m, 6 degrees on
     turn = Rotation.from_euler("z", 3, degrees=True).as_matrix()
     guess = truth[-1] @ make_pose(turn, [0.4, -0.3, 0.1])
-    T, fitness = register_pair(xyz[-1], xyz[0], guess, LoopConfig())
+    config = LoopConfig()
+    T, fitness = register_pair(xyz[-1], xyz[0], guess, config.voxel_m, config.max_correspondence_m)
     assert fitness > 0.8 and np.linalg.norm(T[:3, 3] - truth[-1, :3, 3]) < 0.03
     assert np.degrees(Rotation.from_matrix(T[:3, :3] @ truth[-1, :3, :3].T).magnitude()) < 0.2
     # found as a loop against the submap of the nearest earlier scan and its neighbours (at
@@ -58,7 +59,8 @@ def test_loop_factor_takes_out_the_drift_of_a_round():
     odometry = Trajectory(np.arange(len(truth)) * 0.1, drifted)
     loop = Loop(0, len(truth) - 1, invert_pose(truth[0]) @ truth[-1], 1.0)
     none = [None] * len(truth)
-    held = hold_to_ground(odometry, none, GroundConfig(), [loop]).T_world_cam
+    held = hold_to_ground(odometry, none, GroundConfig(), [([loop], LoopConfig().sigmas)])
+    held = held.T_world_cam
     before_m = np.linalg.norm(drifted[:, :3, 3] - truth[:, :3, 3], axis=1)
     after_m = np.linalg.norm(held[:, :3, 3] - truth[:, :3, 3], axis=1)
     assert before_m[-1] > 1.0 and after_m[-1] < 0.1 and after_m.max() < 0.5 * before_m.max()

@@ -10,7 +10,8 @@ constrained come back from the ground planes in a gtsam graph::
     x_k --BetweenFactorPose3 (kiss-icp step: tight yaw and x, y; loose z, roll, pitch)--> x_k+1
     x_k --OrientedPlane3Factor(ground_k)--> g_k <--OrientedPlane3Factor(ground_k+1)-- x_k+1
 
-Loop closures (``loop_closure``) join the same graph as ``BetweenFactorPose3(x_i, x_j)``.
+Loop closures (``loop_closure``) and the scans refined against their neighbours
+(``map_refine``) join the same graph as ``BetweenFactorPose3(x_i, x_j)``.
 One plane landmark ``g_k`` per pair of consecutive scans: the ground is taken as locally
 flat (one step), not as one plane for the whole route. Planes are ``[4]`` ``(n, d)`` with
 ``n . p + d = 0`` for ``p`` in the scan's LiDAR frame and ``n`` pointing up (``+z``).
@@ -25,7 +26,10 @@ from pydantic import Field
 
 from ..config import StrictModel
 from ..geometry import Trajectory, invert_pose
-from .loop_closure import Loop, LoopConfig
+from .loop_closure import Loop
+
+BetweenGroup = tuple[Sequence[Loop], Sequence[float]]
+"""Relative poses ``T_i_j`` of scan pairs and their noise: roll, pitch, yaw (rad), x, y, z (m)."""
 
 
 class GroundConfig(StrictModel):
@@ -72,19 +76,20 @@ def hold_to_ground(
     odometry: Trajectory,
     planes: list[np.ndarray | None],
     config: GroundConfig,
-    loops: Sequence[Loop] = (),
-    loop_sigmas: Sequence[float] = LoopConfig().sigmas,
+    between: Sequence[BetweenGroup] = (),
+    initial: np.ndarray | None = None,
 ) -> Trajectory:
     """``T_world_lidar`` ``[S, 4, 4]`` of ``odometry`` (kiss-icp, first pose identity) after
     a gtsam Levenberg-Marquardt solve with the ground planes ``planes`` ``[S]`` (``None``:
-    no ground in that scan) and the loop closures ``loops`` (noise ``loop_sigmas``: roll,
-    pitch, yaw, x, y, z). Without two consecutive planes or a loop the odometry comes back
-    as it is."""
+    no ground in that scan) and the relative poses ``between`` (loop closures, refined
+    scans), from ``initial`` ``[S, 4, 4]`` (default: the odometry). Without two consecutive
+    planes or a relative pose the odometry comes back as it is."""
     import gtsam
 
     T = odometry.T_world_cam
+    T_init = T if initial is None else initial
     pairs = [k for k in range(len(T) - 1) if planes[k] is not None and planes[k + 1] is not None]
-    if not pairs and not loops:
+    if not pairs and not any(len(loops) for loops, _ in between):
         return odometry
     X, G = (lambda k: gtsam.symbol("x", k)), (lambda k: gtsam.symbol("g", k))
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
@@ -96,19 +101,21 @@ def hold_to_ground(
         np.array([config.plane_normal_sigma_rad] * 2 + [config.plane_offset_sigma_m])
     )
     for k, T_world_lidar in enumerate(T):
-        values.insert(X(k), gtsam.Pose3(T_world_lidar))
+        values.insert(X(k), gtsam.Pose3(T_init[k]))
         if k:
             step = gtsam.Pose3(invert_pose(T[k - 1]) @ T_world_lidar)
             graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), step, step_noise))
     for k in pairs:
-        values.insert(G(k), gtsam.OrientedPlane3(planes[k]).transform(gtsam.Pose3(T[k]).inverse()))
+        plane_world = gtsam.OrientedPlane3(planes[k]).transform(gtsam.Pose3(T_init[k]).inverse())
+        values.insert(G(k), plane_world)
         graph.add(gtsam.OrientedPlane3Factor(planes[k], plane_noise, X(k), G(k)))
         graph.add(gtsam.OrientedPlane3Factor(planes[k + 1], plane_noise, X(k + 1), G(k)))
-    loop_noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(loop_sigmas))
-    for loop in loops:
-        graph.add(
-            gtsam.BetweenFactorPose3(X(loop.i), X(loop.j), gtsam.Pose3(loop.T_i_j), loop_noise)
-        )
+    for loops, sigmas in between:
+        noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas))
+        for loop in loops:
+            graph.add(
+                gtsam.BetweenFactorPose3(X(loop.i), X(loop.j), gtsam.Pose3(loop.T_i_j), noise)
+            )
     result = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
     return Trajectory(
         odometry.t_sec.copy(), np.stack([result.atPose3(X(k)).matrix() for k in range(len(T))])

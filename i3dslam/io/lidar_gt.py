@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 class MapRegistrationConfig(StrictModel):
     """ICP of each scan against the map (open3d)."""
 
-    odometry: LidarOdometryConfig = LidarOdometryConfig()
+    odometry: LidarOdometryConfig = LidarOdometryConfig(refine_rounds=0)  # the map refines
     max_correspondence_m: float = Field(0.5, gt=0)
     normal_radius_m: float = Field(0.5, gt=0)
     scan_voxel_m: float = Field(0.2, gt=0, description="scans are thinned to this before ICP")
@@ -112,6 +112,13 @@ def register_scans(
     return Trajectory(odom.t_sec, T_world)
 
 
+def camera_poses(lidar: Trajectory, t_frames: np.ndarray, T_cam_lidar: np.ndarray) -> Trajectory:
+    """``T_world_lidar`` of ``lidar`` interpolated at ``t_frames`` ``[F]`` (within its time
+    span) -> ``T_world_cam = T_world_lidar @ T_lidar_cam`` ``[F, 4, 4]``."""
+    T_world_lidar = interpolate_poses(lidar.t_sec, lidar.T_world_cam, t_frames)
+    return Trajectory(t_frames, T_world_lidar @ invert_pose(T_cam_lidar))
+
+
 def gt_from_lidar(
     sequence: Sequence,
     scans: Iterable[tuple[float, np.ndarray]],
@@ -130,8 +137,7 @@ def gt_from_lidar(
             f"{sequence.root}: scans cover {lidar.t_sec[0]:.3f}..{lidar.t_sec[-1]:.3f}"
             f" s, frames {t_frames[0]:.3f}..{t_frames[-1]:.3f} s"
         )
-    T_world_lidar = interpolate_poses(lidar.t_sec, lidar.T_world_cam, t_frames)
-    traj = Trajectory(t_frames, T_world_lidar @ invert_pose(T_cam_lidar))
+    traj = camera_poses(lidar, t_frames, T_cam_lidar)
     write_tum(sequence.root / "poses_gt.tum", traj)
     write_tum(sequence.root / "lidar_poses_registered.tum", lidar)
     log.info(

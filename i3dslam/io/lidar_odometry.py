@@ -9,6 +9,8 @@
       --gtsam graph: steps + ground planes--> held trajectory
       --revisits registered against the earlier place (``loop_closure``)--> loop factors
       --the same graph with the loops--> T_world_lidar per scan (world = first scan's frame)
+      --refine_rounds x: each scan against its neighbours' submap (``map_refine``), the
+        relative poses into the same graph--> refined T_world_lidar
       --all points transformed, voxelized in chunks--> map/map.pcd + map/lidar_poses.tum
 
 Scans are taken as instantaneous (no per-point times are stored, so no deskewing). Why the
@@ -31,6 +33,7 @@ from ..progress import NoProgress, Progress
 from .ground_planes import GroundConfig, hold_to_ground, split_ground
 from .kiss_register import RelockConfig, RelockingStep
 from .loop_closure import LoopConfig, find_loops
+from .map_refine import RefineConfig, match_to_previous, thin_scans
 from .pointcloud import voxelize_chunks
 
 log = logging.getLogger(__name__)
@@ -46,6 +49,8 @@ class LidarOdometryConfig(StrictModel):
     ground: GroundConfig | None = GroundConfig()
     relock: RelockConfig | None = RelockConfig()  # None: kiss-icp's register_frame as it is
     loops: LoopConfig | None = LoopConfig()  # None: no loop closure
+    refine_rounds: int = Field(1, ge=0, description="scans refined against their neighbours")
+    refine: RefineConfig = RefineConfig()
 
 
 def kiss_icp(config: LidarOdometryConfig):
@@ -60,11 +65,11 @@ def kiss_icp(config: LidarOdometryConfig):
     return KissICP(kiss)
 
 
-def lidar_odometry(
+def kiss_steps(
     scans: Iterable[tuple[float, np.ndarray]], config: LidarOdometryConfig, advance=None
-) -> tuple[Trajectory, list[np.ndarray]]:
-    """Register ``(t_sec, points [N, >=3])`` scans in order -> ``T_world_lidar`` per scan and
-    the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
+) -> tuple[Trajectory, list[np.ndarray], list[np.ndarray | None]]:
+    """kiss-icp over ``(t_sec, points [N, >=3])`` scans in order -> its ``T_world_lidar`` per
+    scan, the scans' xyz ``[N, 3]`` float64 (within range) and their ground planes."""
     odometry = kiss_icp(config)
     relock = None if config.relock is None else RelockingStep(config.relock)
     t_sec, poses, clouds, planes = [], [], [], []
@@ -88,18 +93,44 @@ def lidar_odometry(
             advance(1)
     if relock is not None and relock.relocked:
         log.info("kiss-icp re-locked at scans %s", relock.relocked)
-    traj = Trajectory(np.asarray(t_sec), np.asarray(poses))
+    return Trajectory(np.asarray(t_sec), np.asarray(poses)), clouds, planes
+
+
+def lidar_odometry(
+    scans: Iterable[tuple[float, np.ndarray]], config: LidarOdometryConfig, advance=None
+) -> tuple[Trajectory, list[np.ndarray]]:
+    """Register ``(t_sec, points [N, >=3])`` scans in order -> ``T_world_lidar`` per scan and
+    the scans' xyz ``[N, 3]`` float64 (within range), for accumulation."""
+    odometry, clouds, planes = kiss_steps(scans, config, advance)
+    return solve_trajectory(odometry, clouds, planes, config), clouds
+
+
+def solve_trajectory(
+    odometry: Trajectory,
+    clouds: list[np.ndarray],
+    planes: list[np.ndarray | None],
+    config: LidarOdometryConfig,
+) -> Trajectory:
+    """kiss-icp's ``odometry`` held to the ground ``planes``, closed at its loops and refined
+    against the map ``config.refine_rounds`` times -> ``T_world_lidar`` per scan."""
     ground_config = config.ground or GroundConfig()  # its step noise, where no planes
+    traj = odometry
     if config.ground is not None:
-        traj = hold_to_ground(traj, planes, ground_config)
+        traj = hold_to_ground(odometry, planes, ground_config)
         log.info("ground plane in %d of %d scans", sum(p is not None for p in planes), len(traj))
+    between = []
     if config.loops is not None:  # found on the held trajectory, solved in one graph with it
         loops = find_loops(traj.T_world_cam, clouds, config.loops)
         if loops:
-            odometry_traj = Trajectory(traj.t_sec, np.asarray(poses))
-            traj = hold_to_ground(odometry_traj, planes, ground_config, loops, config.loops.sigmas)
+            between.append((loops, config.loops.sigmas))
+            traj = hold_to_ground(odometry, planes, ground_config, between, traj.T_world_cam)
             log.info("%d loop closures", len(loops))
-    return traj, clouds
+    thin = thin_scans(clouds, config.refine.voxel_m) if config.refine_rounds else []
+    for _ in range(config.refine_rounds):  # register against the map, solve the graph again
+        matches = match_to_previous(traj.T_world_cam, thin, config.refine)
+        refined = [*between, (matches, config.refine.sigmas)]
+        traj = hold_to_ground(odometry, planes, ground_config, refined, traj.T_world_cam)
+    return traj
 
 
 def _world_chunks(traj: Trajectory, clouds: list[np.ndarray]) -> Iterator[np.ndarray]:

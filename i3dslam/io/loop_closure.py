@@ -83,34 +83,47 @@ def revisit_pairs(T_world_lidar: np.ndarray, config: LoopConfig) -> list[tuple[i
     return pairs
 
 
-def _cloud(xyz: np.ndarray, config: LoopConfig):
+def _cloud(xyz: np.ndarray, voxel_m: float, normals: bool):
     import open3d as o3d
 
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz)).voxel_down_sample(
-        config.voxel_m
-    )
-    cloud.estimate_normals(
-        o3d.geometry.KDTreeSearchParamHybrid(radius=5 * config.voxel_m, max_nn=30)
-    )
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz)).voxel_down_sample(voxel_m)
+    if normals:
+        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel_m, max_nn=30))
     return cloud
 
 
 def register_pair(
-    source_xyz: np.ndarray, target_xyz: np.ndarray, T_target_source: np.ndarray, config: LoopConfig
+    source_xyz: np.ndarray,
+    target_xyz: np.ndarray,
+    T_target_source: np.ndarray,
+    voxel_m: float,
+    max_correspondence_m: Sequence[float],
 ) -> tuple[np.ndarray, float]:
-    """``source_xyz`` ``[N, 3]`` onto ``target_xyz`` ``[M, 3]`` from the guess
-    ``T_target_source`` -> the registered ``T_target_source`` and its fitness."""
+    """``source_xyz`` ``[N, 3]`` onto ``target_xyz`` ``[M, 3]`` (both thinned to ``voxel_m``)
+    from the guess ``T_target_source``, point-to-plane ICP within each of
+    ``max_correspondence_m`` in turn -> the registered ``T_target_source`` and its fitness."""
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    source, target = _cloud(source_xyz, config), _cloud(target_xyz, config)
+    source, target = _cloud(source_xyz, voxel_m, False), _cloud(target_xyz, voxel_m, True)
     T, fitness = T_target_source, 0.0
-    for max_m in config.max_correspondence_m:
+    for max_m in max_correspondence_m:
         result = reg.registration_icp(
             source, target, max_m, T, reg.TransformationEstimationPointToPlane()
         )
         T, fitness = result.transformation, result.fitness
     return np.asarray(T), float(fitness)
+
+
+def submap(
+    T_world_lidar: np.ndarray, clouds: Sequence[np.ndarray], anchor: int, scans: Sequence[int]
+) -> np.ndarray:
+    """The points ``[M, 3]`` of ``clouds[k]`` for ``k`` in ``scans``, at their poses
+    ``T_world_lidar`` ``[S, 4, 4]``, in the frame of scan ``anchor``."""
+    T_anchor_world = invert_pose(T_world_lidar[anchor])
+    return np.concatenate(
+        [transform_points(T_anchor_world @ T_world_lidar[k], clouds[k]) for k in scans]
+    )
 
 
 def find_loops(
@@ -126,11 +139,13 @@ def find_loops(
             for k in range(i - config.submap_scans, i + config.submap_scans + 1)
             if 0 <= k < len(clouds) and route_m[k] <= route_m[j] - config.min_gap_m
         ]
-        T_i_world = invert_pose(T_world_lidar[i])
-        submap = np.concatenate(
-            [transform_points(T_i_world @ T_world_lidar[k], clouds[k]) for k in near]
+        T_i_j, fitness = register_pair(
+            clouds[j],
+            submap(T_world_lidar, clouds, i, near),
+            guess,
+            config.voxel_m,
+            config.max_correspondence_m,
         )
-        T_i_j, fitness = register_pair(clouds[j], submap, guess, config)
         correction_m = np.linalg.norm((invert_pose(guess) @ T_i_j)[:3, 3])
         accepted = fitness >= config.min_fitness and correction_m <= config.max_correction_m
         log.info(
