@@ -38,39 +38,30 @@ def rig_T_cam_lidar(config: SimConfig) -> np.ndarray:
     return make_pose(R_CAM_LIDAR, [0.0, below_m, 0.0])
 
 
-def traversal_scans(config: SimConfig, world_name: str, seed: int, eval_index: int, frames):
-    """Eval traversal ``eval_index``: its camera truth ``T_world_cam`` and the scans
-    ``[(t_sec, [N, 4])]`` of the rig's LiDAR at every frame, through the traversal's scene."""
+def traversal_scans(
+    config: SimConfig, world_name: str, seed: int, eval_index: int, frames: int, every: int
+):
+    """Eval traversal ``eval_index`` (its first ``frames``): the world, its camera truth
+    ``T_world_cam`` and the scans ``[(t_sec, [N, 4])]`` of the rig's LiDAR at every
+    ``every``-th frame and the last, through the traversal's scene."""
     from i3dslam.sim import simulate as sim
     from i3dslam.sim.dynamics import dynamic_objects_mesh
     from i3dslam.sim.lidar import get_lidar, raycasting_scene
-    from i3dslam.sim.trajectory import camera_trajectory
     from i3dslam.sim.worlds import build_world
 
     preset = config.worlds[world_name]
     world = build_world(world_name, seed, preset.route_length_m)
     index = preset.traversals.first_index + len(preset.traversals.train) + eval_index
-    cam = config.camera
-    truth = camera_trajectory(
-        world,
-        rate_hz=cam.rate_hz,
-        speed_mps=cam.speed_mps,
-        eye_height_m=cam.eye_height_m,
-        roll_pitch_jitter_deg=cam.roll_pitch_jitter_deg,
-        casual_yaw_deg=cam.casual_yaw_deg,
-        lateral_offset_m=cam.lateral_offset_m,
-        reverse=eval_index % 2 == 1,
-        seed=sim.derive_seed(seed, sim._STREAM_TRAVERSAL, index),
-        max_frames=frames,
-    )
+    frames_config = config.model_copy(update={"max_frames_per_traversal": frames})
+    truth = sim.traversal_trajectory(world, index, eval_index % 2 == 1, frames_config, seed)
     dynamics = dynamic_objects_mesh(world, seed=sim.derive_seed(seed, sim._STREAM_DYNAMICS, index))
     scene = raycasting_scene([world.static_mesh, dynamics])
     lidar, rng = get_lidar(config.lidar), np.random.default_rng([seed, index])
     T_cam_lidar = rig_T_cam_lidar(config)
     scans = []
-    for t_sec, T_world_cam in zip(truth.t_sec, truth.T_world_cam):
-        xyz = lidar.scan(scene, T_world_cam @ T_cam_lidar, rng)
-        scans.append((float(t_sec), np.c_[xyz, np.full(len(xyz), np.nan, np.float32)]))
+    for k in sorted({*range(0, len(truth), every), len(truth) - 1}):
+        xyz = lidar.scan(scene, truth.T_world_cam[k] @ T_cam_lidar, rng)
+        scans.append((float(truth.t_sec[k]), np.c_[xyz, np.full(len(xyz), np.nan, np.float32)]))
     return world, truth, scans
 
 
@@ -114,9 +105,8 @@ def main() -> None:
     config = load_config(args.preset, SimConfig)
     start = time.perf_counter()
     world, truth, scans = traversal_scans(
-        config, args.world, args.seed, args.eval_index, args.frames
+        config, args.world, args.seed, args.eval_index, args.frames, args.scan_every
     )
-    scans = scans[:: args.scan_every] + ([scans[-1]] if (len(scans) - 1) % args.scan_every else [])
     if args.map is not None:
         map_points = np.load(args.map)
     else:

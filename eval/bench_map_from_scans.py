@@ -2,9 +2,10 @@
 
 The mapping traversal of a preset's world (route, LiDAR, cars and people exactly as
 ``simulate`` drives them) is scanned into a ``scans/`` folder, the simulator's map is
-accumulated from the same route, and ``map from-scans`` (kiss-icp + ground planes in gtsam)
-runs over the scans. Scored in the world frame, once through the first scan's true pose (the
-map frame of ``map from-scans``) and once after an SE(3) fit of the trajectory:
+accumulated from the same route, and ``map from-scans`` (kiss-icp + ground planes in gtsam,
+loops, ``--refine-rounds`` of each scan against the previous ones) runs over the scans.
+Scored in the world frame, once through the first scan's true pose (the map frame of
+``map from-scans``) and once after an SE(3) fit of the trajectory:
 
 * LiDAR trajectory APE (evo, translation), target <= 0.10 m;
 * median distance of each map point to the nearest point of the simulator's ``map.pcd``
@@ -108,6 +109,9 @@ def main() -> None:
     parser.add_argument("--icp-voxel", type=float, default=None, help="kiss-icp voxel (m)")
     parser.add_argument("--no-relock", action="store_true", help="kiss-icp's own steps only")
     parser.add_argument("--no-loops", action="store_true", help="no loop closure")
+    parser.add_argument(
+        "--refine-rounds", type=int, default=None, help="scans refined against the map"
+    )
     parser.add_argument("--reuse", action="store_true", help="scans of a previous run")
     parser.add_argument("--work", type=Path, required=True, help="scratch folder (scans, map)")
     parser.add_argument("--out", type=Path, required=True, help="folder of the result JSON")
@@ -134,6 +138,7 @@ def main() -> None:
         **({"ground": None} if args.no_ground else {}),
         **({"relock": None} if args.no_relock else {}),
         **({"loops": None} if args.no_loops else {}),
+        **({} if args.refine_rounds is None else {"refine_rounds": args.refine_rounds}),
     )
     load, start, cpu_start = os.getloadavg()[0], time.perf_counter(), time.process_time()
     map_from_scans(folder_scans(folder), len(folder), args.work / "ds", odometry)
@@ -147,6 +152,7 @@ def main() -> None:
         "icp_voxel_m": args.icp_voxel,
         "relock": not args.no_relock,
         "loops": not args.no_loops,
+        "refine_rounds": odometry.refine_rounds,
         "scan_sec": scan_sec,
         "from_scans_sec": time.perf_counter() - start,
         "from_scans_cpu_sec": time.process_time() - cpu_start,
@@ -155,6 +161,7 @@ def main() -> None:
     }
     args.out.mkdir(parents=True, exist_ok=True)
     flags = "".join(f"_no-{k}" for k in ("ground", "relock", "loops") if getattr(args, f"no_{k}"))
+    flags += f"_refine{odometry.refine_rounds}"
     name = f"from_scans_{args.world}_{args.preset.stem}_{args.spacing}_{args.icp_voxel}{flags}.json"
     (args.out / name).write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))

@@ -7,6 +7,7 @@ from scipy.spatial.transform import Rotation
 from test_import_lidar import drive, scans_of
 
 from i3dslam.geometry import Trajectory, invert_pose, make_pose
+from i3dslam.io.ground_planes import GroundConfig, split_ground
 from i3dslam.io.lidar_odometry import LidarOdometryConfig, solve_trajectory
 from i3dslam.io.map_refine import RefineConfig, match_to_previous, thin_scans
 
@@ -60,12 +61,10 @@ def test_match_to_previous_pulls_perturbed_steps_back(yard):
 def test_refine_rounds_take_the_perturbation_out_of_the_graph(yard):
     truth, t_sec, clouds = yard
     odometry = Trajectory(t_sec, perturbed(truth, seed=1))  # as if kiss-icp's steps
-    planes = [None] * len(clouds)
+    planes = [split_ground(xyz, GroundConfig())[1] for xyz in clouds]
     errors_m = []
     for rounds in (0, 1):
-        config = LidarOdometryConfig(
-            max_range_m=60.0, ground=None, loops=None, refine_rounds=rounds
-        )
+        config = LidarOdometryConfig(max_range_m=60.0, loops=None, refine_rounds=rounds)
         est = solve_trajectory(odometry, clouds, planes, config).T_world_cam
         errors_m.append(np.linalg.norm(est[:, :3, 3] - truth[:, :3, 3], axis=1))
     assert errors_m[0].max() > 0.04 and errors_m[1].max() < 0.015, errors_m

@@ -134,6 +134,9 @@ def map_from_scans(
     loops: bool = typer.Option(
         True, "--loops/--no-loops", help="loop closures where the route revisits a place"
     ),
+    refine_rounds: int = typer.Option(
+        None, min=0, help="rounds of each scan registered again against the previous ones"
+    ),
     out: Path = typer.Option(..., help="dataset folder to write map/ into"),
 ):
     """LiDAR odometry (kiss-icp) over scans -> DATASET/map/map.pcd + map/lidar_poses.tum."""
@@ -158,6 +161,7 @@ def map_from_scans(
         max_range_m=max_range,
         **({} if ground else {"ground": None}),
         **({} if loops else {"loops": None}),
+        **({} if refine_rounds is None else {"refine_rounds": refine_rounds}),
     )
     with progress_bar() as bar:
         path = run_map(stream, n, out, config, RichProgress(bar))

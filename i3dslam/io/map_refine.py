@@ -1,20 +1,21 @@
-"""Each scan refined against the map of its neighbours (open3d point-to-plane ICP).
+"""Each scan registered again against the previous scans' submap (open3d point-to-plane ICP).
 
-After odometry, ground planes and loops, the scans still sit a few centimetres and a few
-hundredths of a degree off each other: kiss-icp registered the structure alone, one scan
-against its running local map, and the ground planes fix height, roll and pitch only. So
-every scan ``k`` is registered again, whole (ground included), against the submap of its
-neighbours at their current poses (scans ``k - submap_scans .. k + submap_scans`` but ``k``,
-in the frame of scan ``k - 1``)::
+After odometry, ground planes and loops, the steps between scans are still a centimetre
+off: kiss-icp registered the structure alone (the ground split off), against its running
+local map. So every scan ``k`` is registered again, in order and whole (ground included),
+against the submap of the ``submap_scans`` previous scans at their refined poses, in the
+frame of scan ``k - 1``, from its current relative pose::
 
-    T_world_lidar [S, 4, 4] --ICP(scan k -> neighbours' submap in scan k-1's frame)-->
-      fitness >= min_fitness and within max_correction_m of the current pose
+    T_world_lidar [S, 4, 4] --ICP(scan k -> previous scans' submap in scan k-1's frame)-->
+      fitness >= min_fitness and within max_correction_m of the current step
       --> Loop(k - 1, k, T_k-1_k)  (one between factor per scan)
 
-The relative poses join the ground-plane graph (``ground_planes.hold_to_ground``) beside the
-kiss-icp steps, the planes and the loops, so the ground still holds height, roll and pitch
-and the loops still spread over the route; a round is one registration of all scans and one
-solve, and the next round registers against the map the last solve left.
+Against a submap of its predecessors a scan's step is within 2-3 mm of the truth on the
+simulator's campus (9 mm before), but its pitch is biased by 0.02-0.05 deg per step, always
+the same way: a chain of such steps bends (its older scans tilt the submap that the next scan
+follows). So the relative poses join the ground-plane graph (``ground_planes.hold_to_ground``)
+with tight yaw, x and y and loose roll, pitch and z, which the ground planes keep; the kiss-icp
+steps and the loops stay in the same graph. A round is one pass and one solve.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ log = logging.getLogger(__name__)
 
 
 class RefineConfig(StrictModel):
-    """Which neighbours form a scan's submap, the ICP, and the factor's noise."""
+    """Which scans form a scan's submap, the ICP, and the factor's noise."""
 
     submap_scans: int = Field(5, ge=1, description="previous scans in a scan's submap")
     voxel_m: float = Field(0.2, gt=0, description="scans and submaps thinned for the ICP")
@@ -41,7 +42,7 @@ class RefineConfig(StrictModel):
     min_fitness: float = Field(0.5, gt=0, le=1, description="share of points matched")
     max_correction_m: float = Field(0.5, gt=0, description="larger change of the current pose")
     sigmas: tuple[float, float, float, float, float, float] = Field(
-        (0.0005, 0.0005, 0.0005, 0.005, 0.005, 0.005),
+        (0.01, 0.01, 0.0005, 0.005, 0.005, 0.05),  # roll, pitch, z: the ground planes'
         description="refined relative pose: roll, pitch, yaw (rad), x, y, z (m)",
     )
 

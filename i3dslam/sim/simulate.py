@@ -115,6 +115,25 @@ def _render_frame(index: int) -> int:
     return index
 
 
+def traversal_trajectory(
+    world: World, traversal_index: int, reverse: bool, config: SimConfig, seed: int
+) -> Trajectory:
+    """The camera's ``T_world_cam`` of traversal ``traversal_index``, as it is rendered."""
+    cam = config.camera
+    return camera_trajectory(
+        world,
+        rate_hz=cam.rate_hz,
+        speed_mps=cam.speed_mps,
+        eye_height_m=cam.eye_height_m,
+        roll_pitch_jitter_deg=cam.roll_pitch_jitter_deg,
+        casual_yaw_deg=cam.casual_yaw_deg,
+        lateral_offset_m=cam.lateral_offset_m,
+        reverse=reverse,
+        seed=derive_seed(seed, _STREAM_TRAVERSAL, traversal_index),
+        max_frames=config.max_frames_per_traversal,
+    )
+
+
 def render_traversal(
     world: World,
     condition_name: str,
@@ -127,18 +146,7 @@ def render_traversal(
 ) -> Trajectory:
     """Render one camera traversal into ``writer``; returns its ground-truth trajectory."""
     cam = config.camera
-    traj = camera_trajectory(
-        world,
-        rate_hz=cam.rate_hz,
-        speed_mps=cam.speed_mps,
-        eye_height_m=cam.eye_height_m,
-        roll_pitch_jitter_deg=cam.roll_pitch_jitter_deg,
-        casual_yaw_deg=cam.casual_yaw_deg,
-        lateral_offset_m=cam.lateral_offset_m,
-        reverse=reverse,
-        seed=derive_seed(seed, _STREAM_TRAVERSAL, traversal_index),
-        max_frames=config.max_frames_per_traversal,
-    )
+    traj = traversal_trajectory(world, traversal_index, reverse, config, seed)
     renderer_kwargs = dict(
         static_mesh=world.static_mesh,
         condition=get_condition(condition_name),
