@@ -172,7 +172,15 @@ def test_cli_map_from_scans(tmp_path, source):
         seq.finish(t_sec=np.zeros(1))
         (tmp_path / "scans").rename(seq.root / "scans")
         bag = export_rosbag(Sequence.open(seq.root), tmp_path / "s.bag")
-        args = ["--bag", str(bag), "--lidar-topic", LIDAR_TOPIC, "--no-loops"]
+        args = [
+            "--bag",
+            str(bag),
+            "--lidar-topic",
+            LIDAR_TOPIC,
+            "--no-loops",
+            "--refine-rounds",
+            "0",
+        ]
     result = runner.invoke(
         app, ["map", "from-scans", *args, "--max-range", "60", "--out", str(tmp_path / "ds")]
     )
