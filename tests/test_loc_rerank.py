@@ -142,3 +142,31 @@ def test_refine_yaw_is_exact_for_a_fractional_shift_of_a_band_limited_image():
         moved = np.fft.irfft(spectrum * np.exp(-2j * np.pi * k * shift / 64), n=64, axis=1)
         fit = refine_yaw(moved, image)
         assert fit.shift_cols == pytest.approx(shift, abs=0.01) and fit.ncc > 0.999
+
+
+def test_peak_gap_tells_an_ambiguous_yaw_from_a_unique_one():
+    """A place that repeats every 120 degrees (only every third longitude harmonic) matches
+    three yaws equally: its peak gap is ~0 and ``prior_yaw`` gives no yaw; the same image with
+    a structure of its own keeps a clear gap and the known shift (7.5 columns)."""
+    rng = np.random.default_rng(4)
+    k = np.fft.rfftfreq(48) * 48
+    spectrum = np.fft.rfft(rng.normal(size=(6, 48)), axis=1)
+    spectrum[:, 9:] = 0
+    repeating = spectrum * (k % 3 == 0)
+    T_key = np.eye(4)
+    T_key[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]  # level, optical axis along +x
+    for spec, ambiguous in ((repeating, True), (spectrum, False)):
+        image = np.fft.irfft(spec, n=48, axis=1)
+        moved = np.fft.irfft(spec * np.exp(-2j * np.pi * k * 7.5 / 48), n=48, axis=1)
+        fit = refine_yaw(moved, image)
+        assert fit.ncc > 0.999
+        yaw = prior_yaw(moved, image, T_key, YawConfig(min_peak_gap=0.05, sigma_max_deg=90))
+        if ambiguous:
+            assert fit.peak_gap < 0.01 and yaw is None
+        else:
+            assert fit.shift_cols == pytest.approx(7.5, abs=0.01) and fit.peak_gap > 0.2
+            assert yaw_of_R_world_cam(T_key[:3, :3]) == pytest.approx(0.0)
+            assert np.degrees(yaw[0]) == pytest.approx(7.5 * 360 / 48, abs=0.2)
+    # the gap counts only peaks beyond the separation: within it the best peak's own flank
+    image = np.fft.irfft(spectrum, n=48, axis=1)
+    assert refine_yaw(image, image, separation_cols=24).peak_gap > 0.2

@@ -47,7 +47,9 @@ class YawConfig(StrictModel):
     """The map-frame yaw of a prior from the re-ranking's range match (``rerank.refine_yaw``):
     the matched map keyframe's yaw plus the sub-column shift of the best NCC, with a sigma of
     ``sigma_scale`` x the shift at which the NCC falls by its shortfall (at least
-    ``sigma_min_deg``); a match less sharp than ``sigma_max_deg`` gives no yaw."""
+    ``sigma_min_deg``); a match less sharp than ``sigma_max_deg``, or one whose best NCC
+    stands less than ``min_peak_gap`` above another peak ``separation_deg`` or more away (an
+    ambiguous yaw), gives no yaw."""
 
     enabled: bool = Field(True, description="give priors a yaw (needs range re-ranking)")
     min_ncc: float = Field(0.3, ge=-1, le=1, description="a weaker range match gives no yaw")
@@ -55,6 +57,19 @@ class YawConfig(StrictModel):
     sigma_scale: float = Field(1.0, gt=0, description="sigma = scale x NCC-shortfall width")
     sigma_min_deg: float = Field(1.0, gt=0, description="floor of the yaw sigma")
     sigma_max_deg: float = Field(15.0, gt=0, description="a less certain yaw is not given")
+    min_peak_gap: float = Field(
+        0.0, ge=0, le=2, description="best NCC minus the best other peak below this: no yaw"
+    )
+    separation_deg: float = Field(
+        30.0, gt=0, lt=180, description="... counting peaks at least this far from the best"
+    )
+    confirm_deg: float | None = Field(
+        None,
+        gt=0,
+        description="unaligned segment: a yaw goes on only if a recent one of the "
+        "segment, carried by the VO's turn, agrees within this (yaw_confirm.py; null: off)",
+    )
+    confirm_keyframes: int = Field(3, ge=1, description="... among its last this many yaws")
 
 
 _RENAMED = {

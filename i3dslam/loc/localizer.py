@@ -47,6 +47,7 @@ from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visu
 from .config import LocalizeConfig
 from .database import MapDatabase
 from .retriever import RetrievalInfo, Retriever
+from .yaw_confirm import YawConfirmer
 
 logger = logging.getLogger(__name__)
 
@@ -119,6 +120,7 @@ class Localizer:
         backend: FusionBackend,
         every_n_keyframes: int = 1,
         camera_height_m: float | None = None,
+        yaw_confirmer: YawConfirmer | None = None,
     ) -> None:
         model = retriever.model
         if model.height != model.width:  # image_input squeezes the equirect to a square
@@ -136,6 +138,7 @@ class Localizer:
         self._recent_fixes: list[tuple[float, np.ndarray]] = []  # (t_sec, centre) online
         self._height_vo: dict[int, float | None] = {}  # VO segment -> latest camera height
         self._segment_path: dict[int, list[tuple[float, np.ndarray]]] = {}  # (t, centre VO)
+        self.yaw_confirmer = yaw_confirmer  # vets the yaws of unaligned segments (None: off)
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
@@ -235,6 +238,11 @@ class Localizer:
             result.retrieval = self._query(kf.kf_id, image_rgb, result.timing_ms)
         t0 = time.perf_counter()
         prior = None if result.retrieval is None else result.retrieval.prior
+        if prior is not None and self.yaw_confirmer is not None:
+            ref = self._ref  # the segment's previous keyframe, localized: aligned
+            aligned = ref is not None and ref.segment_id == kf.segment_id
+            aligned = aligned and self._T_world_ref is not None
+            prior = self.yaw_confirmer.check(kf.segment_id, kf.T_vo_cam[:3, :3], prior, aligned)
         if prior is not None:
             self.backend.add_prior(
                 kf.kf_id,
@@ -358,10 +366,15 @@ def get_localizer(
     if camera_height_m is None:
         camera_height_m = retriever.map_camera_height_m()
         logger.info("camera height above the ground from the map: %s m", camera_height_m)
+    yaw, up_axis_cam = config.retrieval.yaw, config.backend.up_axis_cam
+    confirmer = None
+    if yaw.confirm_deg is not None and up_axis_cam is not None:
+        confirmer = YawConfirmer(yaw.confirm_deg, yaw.confirm_keyframes, up_axis_cam)
     return Localizer(
         get_visual_odometry(config.vo, width, height),
         retriever,
         get_backend(config.backend, metric_scale=False),
         config.retrieval.every_n_keyframes,
         camera_height_m,
+        confirmer,
     )

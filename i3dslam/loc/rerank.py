@@ -14,7 +14,12 @@ to ``2 pi / W``. All shifts come at once from FFTs along the longitude: O(K H W 
 ``refine_yaw`` sharpens the best candidate's shift to a fraction of a column: the
 correlation is band-limited, so zero-padding its spectrum interpolates it exactly on a finer
 grid, and a parabola through the finest peak gives the shift and, from its curvature and
-height, an uncertainty (``YawFit``).
+height, an uncertainty (``YawFit``). The curvature only says how sharp the best peak is, not
+whether it is the right one: a place whose structure repeats around the horizon (or a
+predicted range image that blurs it) has a second peak of nearly the same height far away.
+``YawFit.peak_gap`` -- the best NCC minus the best other local maximum at least
+``separation_cols`` away -- measures that ambiguity (``retriever.prior_yaw`` refuses a yaw
+whose gap is small).
 """
 
 from __future__ import annotations
@@ -31,12 +36,15 @@ class YawFit:
     """Sub-column yaw of a query against one candidate: ``np.roll(candidate, shift_cols,
     axis=1)`` (fractional) best matches the query with correlation ``ncc``; ``curvature``
     is ``-d2 NCC / d shift^2`` at the peak (per column^2) and ``sigma_cols`` the shift at
-    which the NCC falls by its own shortfall ``1 - ncc``: ``sqrt((1 - ncc) / curvature)``."""
+    which the NCC falls by its own shortfall ``1 - ncc``: ``sqrt((1 - ncc) / curvature)``.
+    ``peak_gap``: ``ncc`` minus the highest other local maximum of the NCC over shifts at
+    least ``separation_cols`` away (small: another yaw matches about as well)."""
 
     shift_cols: float
     ncc: float
     curvature: float
     sigma_cols: float
+    peak_gap: float
 
 
 def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -57,11 +65,17 @@ def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.n
     return corr[np.arange(len(corr)), shift_cols], shift_cols
 
 
-def refine_yaw(range_query: np.ndarray, range_candidate: np.ndarray, upsample: int = 16) -> YawFit:
+def refine_yaw(
+    range_query: np.ndarray,
+    range_candidate: np.ndarray,
+    upsample: int = 16,
+    separation_cols: float | None = None,
+) -> YawFit:
     """The circular column shift of ``range_candidate`` ``[H, W]`` best matching
     ``range_query`` ``[H, W]`` to a fraction of a column (see ``YawFit``): the NCC over
     shifts interpolated ``upsample`` times finer (spectrum zero-padded), then a parabola
-    through its peak."""
+    through its peak; the peak gap to other maxima ``separation_cols`` (default ``W / 12``:
+    30 degrees) or more away."""
     spectrum, n_pixels = _cross_spectrum(range_query, np.asarray(range_candidate)[None])
     width = np.shape(range_query)[1]
     if width % 2 == 0:  # the Nyquist term splits evenly between +-W/2 on the finer grid
@@ -76,7 +90,21 @@ def refine_yaw(range_query: np.ndarray, range_candidate: np.ndarray, upsample: i
     curvature = max(-second * upsample**2, 1e-12)  # per column^2
     shift = float(np.mod((m + delta) / upsample + 0.5 * width, width) - 0.5 * width)
     sigma_cols = float(np.sqrt(max(1.0 - ncc, 1e-6) / curvature))
-    return YawFit(shift, float(np.clip(ncc, -1.0, 1.0)), float(curvature), sigma_cols)
+    separation = width / 12.0 if separation_cols is None else separation_cols
+    gap = float(peak - _other_peak(corr, m, separation * upsample))
+    return YawFit(shift, float(np.clip(ncc, -1.0, 1.0)), float(curvature), sigma_cols, gap)
+
+
+def _other_peak(corr: np.ndarray, m: int, separation: float) -> float:
+    """Highest local maximum of the circular ``corr`` ``[n]`` at least ``separation`` steps
+    from index ``m`` (the highest value there when it holds no local maximum)."""
+    n = len(corr)
+    offset = np.abs((np.arange(n) - m + n // 2) % n - n // 2)
+    far = offset >= separation
+    if not far.any():
+        return float(corr.min())
+    local_max = far & (corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1))
+    return float(corr[local_max].max() if local_max.any() else corr[far].max())
 
 
 def _cross_spectrum(range_query: np.ndarray, range_candidates: np.ndarray):

@@ -198,16 +198,21 @@ def prior_yaw(
     """Map-frame yaw (rad, ``geometry.yaw_of_R_world_cam``) and its sigma (rad) of a camera
     whose range image ``range_query`` ``[H, W]`` matches the map keyframe's ``range_key``
     ``[H, W]`` taken at ``T_world_key`` ``[4, 4]``; None when the match is weaker than
-    ``min_ncc`` or its sigma above ``sigma_max_deg``. A column shift ``s``
+    ``min_ncc``, its sigma above ``sigma_max_deg`` or another yaw nearly as good (peak gap
+    below ``min_peak_gap``). A column shift ``s``
     (``np.roll(range_key, s, axis=1)`` ~ query) puts every direction ``2 pi s / W`` further
     right in the query (longitude grows to the right): the query is turned ``2 pi s / W``
     counter-clockwise about map ``+z`` from the keyframe."""
-    fit = refine_yaw(range_query, range_key, config.upsample)
     rad_per_col = 2.0 * np.pi / np.shape(range_query)[1]
+    separation_cols = np.radians(config.separation_deg) / rad_per_col
+    fit = refine_yaw(range_query, range_key, config.upsample, separation_cols)
     sigma_rad = max(
         config.sigma_scale * fit.sigma_cols * rad_per_col, np.radians(config.sigma_min_deg)
     )
     if fit.ncc < config.min_ncc or sigma_rad > np.radians(config.sigma_max_deg):
+        return None
+    if fit.peak_gap < config.min_peak_gap:
+        logger.debug("no yaw: NCC %.3f only %.3f above another peak", fit.ncc, fit.peak_gap)
         return None
     yaw_rad = wrap_angle_rad(yaw_of_R_world_cam(T_world_key[:3, :3]) + fit.shift_cols * rad_per_col)
     return float(yaw_rad), float(sigma_rad)
