@@ -19,6 +19,7 @@ retrieval:
   # re-rank the top_k candidates by score = distance - weight * NCC of the predicted range
   # image with each candidate's map projection (best yaw); top_k 0: descriptor order
   rerank: {top_k: 10, weight: 2.0}
+  yaw: {min_peak_gap: 0.08, sigma_max_deg: 40.0}  # no yaw where another 30+ deg off nearly matches
   max_descriptor_distance: 0.9  # best distance above this: no prior (2 keeps all)
   # retrieval confidence -> prior sigma, in metres: correct retrievals are a few metres off
   prior_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}

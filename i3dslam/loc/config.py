@@ -49,16 +49,19 @@ class YawConfig(StrictModel):
     ``sigma_scale`` x the shift at which the NCC falls by its shortfall (at least
     ``sigma_min_deg``); a match less sharp than ``sigma_max_deg``, or one whose best NCC
     stands less than ``min_peak_gap`` above another peak ``separation_deg`` or more away (an
-    ambiguous yaw), gives no yaw."""
+    ambiguous yaw), gives no yaw. Optionally, before a segment is aligned, a yaw must also
+    agree with a recent one of the segment carried by the VO's turn (``confirm_deg``,
+    ``yaw_confirm.py``; off: it delayed snow's first fix 1.5 -> 3.6 s).
+    The defaults' measurements: docs/experiments.md, 2026-12-17."""
 
     enabled: bool = Field(True, description="give priors a yaw (needs range re-ranking)")
     min_ncc: float = Field(0.3, ge=-1, le=1, description="a weaker range match gives no yaw")
     upsample: int = Field(16, ge=1, description="finer shift grid before the parabola")
     sigma_scale: float = Field(1.0, gt=0, description="sigma = scale x NCC-shortfall width")
     sigma_min_deg: float = Field(1.0, gt=0, description="floor of the yaw sigma")
-    sigma_max_deg: float = Field(15.0, gt=0, description="a less certain yaw is not given")
+    sigma_max_deg: float = Field(40.0, gt=0, description="a less certain yaw is not given")
     min_peak_gap: float = Field(
-        0.0, ge=0, le=2, description="best NCC minus the best other peak below this: no yaw"
+        0.08, ge=0, le=2, description="best NCC minus the best other peak below this: no yaw"
     )
     separation_deg: float = Field(
         30.0, gt=0, lt=180, description="... counting peaks at least this far from the best"
