@@ -5,9 +5,12 @@ stays, and an aligned segment's yaws all go on."""
 from __future__ import annotations
 
 import numpy as np
+from oracle import OracleModel
 from scipy.spatial.transform import Rotation
 
 from i3dslam.geometry import wrap_angle_rad, yaw_of_R_world_cam
+from i3dslam.loc.config import LocalizeConfig
+from i3dslam.loc.localizer import get_localizer
 from i3dslam.loc.retriever import Prior
 from i3dslam.loc.yaw_confirm import YawConfirmer
 
@@ -58,3 +61,12 @@ def test_unconfirmed_yaw_is_dropped_and_a_consistent_one_goes_on():
         assert forgetful.check(0, R_vo_cam(turn_deg), prior, False).yaw_world_rad is None
     no_yaw = Prior(p, 3.0)
     assert confirmer.check(0, R_vo_cam(0.0), no_yaw, False) is no_yaw
+
+
+def test_localize_config_switches_the_confirmation(campus, oracle_db):
+    db, keys = oracle_db
+    model = OracleModel(campus.sequences["train_00_sunny_noon"], keys)
+    assert get_localizer(LocalizeConfig(), model, db, 256, 128).yaw_confirmer is None
+    config = LocalizeConfig.model_validate({"retrieval": {"yaw": {"confirm_deg": 7.0}}})
+    confirmer = get_localizer(config, model, db, 256, 128).yaw_confirmer
+    assert confirmer.confirm_rad == np.radians(7.0) and confirmer.confirm_keyframes == 3
