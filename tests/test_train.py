@@ -96,5 +96,5 @@ def test_baseline_skips_the_transfer_stage(tiny_campus, run_dir):
     )
     _, model_config, extra = load_checkpoint(train(tiny_campus, config, run_dir / "nv.pt"))
     assert model_config.name == "netvlad"
-    assert extra["epochs"] == {"transfer": 0, "descriptor": 1}
+    assert extra["epochs"] == {"transfer": 0, "descriptor": 1, "image": 0}
     assert {h["stage"] for h in extra["history"]} == {"descriptor"}

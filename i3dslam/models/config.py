@@ -28,6 +28,9 @@ class TransferConfig(StrictModel):
     channels: tuple[int, int] = Field((16, 32), description="encoder widths (stride 2 each)")
     code_channels: int = Field(16, ge=1, description="channels of z_G and of z_C each")
     decoder_channels: tuple[int, int] = Field((16, 8), description="decoder widths (x2 up each)")
+    image_encoder_blocks: int = Field(
+        1, ge=1, description="conv blocks of p_theta1 at 1/4 resolution (more: wider context)"
+    )
     disc_channels: tuple[int, int] = Field((16, 32), description="discriminator widths")
     n_conditions: int = Field(4, ge=1, description="classes of the condition classifier on z_C")
     recon_uses_condition: bool = Field(

@@ -40,6 +40,7 @@ def get_model(
             t.n_conditions,
             t.recon_uses_condition,
             t.input_norm,
+            t.image_encoder_blocks,
         )
         if config.name == "i3dloc":
             s = config.spherical

@@ -236,3 +236,25 @@ def joint_loss(
     if transfer_total is not None:
         loss = loss + config.weight_transfer * transfer_total
     return loss
+
+
+def distill_loss(
+    desc_image: torch.Tensor,
+    desc_range: torch.Tensor,
+    excluded: torch.Tensor,
+    temperature: float,
+) -> torch.Tensor:
+    """InfoNCE of image descriptors against the batch's range descriptors: row ``i``'s
+    positive is ``desc_range[i]`` (its own place), the others are negatives except where
+    ``excluded`` (the same place seen again: another sample close by).
+
+    Args:
+        desc_image, desc_range: ``[B x D]`` L2-normalized; ``excluded``: ``[B x B]`` bool,
+        False on the diagonal; ``temperature``: of the cosine similarities.
+    Returns:
+        scalar tensor (mean cross-entropy over the rows).
+    """
+    logits = (desc_image @ desc_range.T) / temperature
+    logits = logits.masked_fill(excluded, float("-inf"))
+    target = torch.arange(len(logits), device=logits.device)
+    return F.cross_entropy(logits, target)

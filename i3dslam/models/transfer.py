@@ -23,15 +23,17 @@ from .layers import EquirectConv2d, LocalContrastNorm, conv_block, up_block
 
 
 class Encoder(nn.Module):
-    """Two stride-2 conv blocks, a conv block, a 1x1 head: ``[B x C_in x H x W]`` ->
-    ``[B x C_out x H/4 x W/4]``."""
+    """Two stride-2 conv blocks, ``blocks`` conv blocks, a 1x1 head: ``[B x C_in x H x W]``
+    -> ``[B x C_out x H/4 x W/4]``."""
 
-    def __init__(self, in_channels: int, channels: tuple[int, int], out_channels: int):
+    def __init__(
+        self, in_channels: int, channels: tuple[int, int], out_channels: int, blocks: int = 1
+    ):
         super().__init__()
         self.body = nn.Sequential(
             conv_block(in_channels, channels[0], stride=2),
             conv_block(channels[0], channels[1], stride=2),
-            conv_block(channels[1], channels[1]),
+            *(conv_block(channels[1], channels[1]) for _ in range(blocks)),
         )
         self.head = nn.Conv2d(channels[1], out_channels, 1)
 
@@ -80,6 +82,7 @@ class CrossDomainTransfer(nn.Module):
         n_conditions: int = 4,
         recon_uses_condition: bool = True,
         input_norm: str = "none",
+        image_encoder_blocks: int = 1,
     ):
         super().__init__()
         self.code_channels = code_channels
@@ -87,7 +90,9 @@ class CrossDomainTransfer(nn.Module):
         # "local_contrast": p_theta1 sees normalized luminance only (LocalContrastNorm)
         self.input_norm = LocalContrastNorm() if input_norm == "local_contrast" else None
         in_channels = 3 if self.input_norm is None else 1
-        self.image_encoder = Encoder(in_channels, channels, 2 * code_channels)  # p_theta1
+        self.image_encoder = Encoder(  # p_theta1
+            in_channels, channels, 2 * code_channels, image_encoder_blocks
+        )
         self.range_decoder = Decoder(code_channels, decoder_channels, 1)  # q_phi1
         self.lidar_encoder = Encoder(1, channels, code_channels)  # p_theta2
         recon_in = code_channels * (2 if recon_uses_condition else 1)
@@ -137,6 +142,10 @@ class CrossDomainTransfer(nn.Module):
         if y is not None:
             out["z_geometry_lidar"] = self.lidar_encoder(y)
         return out
+
+    def image_to_range_parameters(self) -> list[nn.Parameter]:
+        """p_theta1 and q_phi1: what ``image_to_range`` computes with."""
+        return [*self.image_encoder.parameters(), *self.range_decoder.parameters()]
 
     def generator_parameters(self) -> list[nn.Parameter]:
         """All parameters except the discriminator's (for the generator optimizer)."""

@@ -3,7 +3,8 @@
 One ``TrainConfig`` tree per run, loaded from ``configs/train/<preset>.yaml`` and saved
 resolved next to the checkpoint. Stage 1 trains the cross-domain transfer alone on paired
 images and projections (models without a transfer skip it); stage 2 trains everything on
-tuples with L_Joint = L_Transfer + L_Domain + L_View.
+tuples with L_Joint = L_Transfer + L_Domain + L_View; stage 3 (off by default) trains the
+image branch alone onto the frozen range head.
 """
 
 from __future__ import annotations
@@ -87,6 +88,14 @@ class StageConfig(StrictModel):
         return base_lr * (f + (1 - f) * 0.5 * (1 + math.cos(math.pi * epoch / (self.epochs - 1))))
 
 
+class ImageStageConfig(StageConfig):
+    """Stage 3: p_theta1 and q_phi1 alone, distilled onto the frozen range head
+    (``train/steps.py DistillStep``)."""
+
+    temperature: float = Field(0.07, gt=0, description="InfoNCE temperature (cosine similarity)")
+    weight_range_l1: float = Field(1.0, ge=0, description="weight of L1(y_hat, y) beside InfoNCE")
+
+
 class AugmentConfig(StrictModel):
     """Appearance augmentation of training images (so that unseen conditions, e.g. night,
     are less far from the training ones): random sky, point lights, pools of light and
@@ -134,6 +143,12 @@ class TrainConfig(StrictModel):
     augment: AugmentConfig = AugmentConfig()
     transfer_stage: StageConfig = StageConfig(epochs=4, batch_size=16)
     descriptor_stage: StageConfig = StageConfig(epochs=8, batch_size=8)
+    image_stage: ImageStageConfig = ImageStageConfig(epochs=0, batch_size=64, lr=2e-3)
+    init_parts: Literal["all", "head"] = Field(
+        "all",
+        description="what --init loads: all weights, or the range head only (spherical CNN + "
+        "NetVLAD; the transfer starts afresh and may differ in its widths)",
+    )
     seed: int = 0
     device: str = Field("cpu", description="cpu or cuda")
     threads: int = Field(1, ge=1, description="torch CPU threads (1 is fastest on a busy host)")

@@ -34,18 +34,28 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def init_from_checkpoint(model: DescriptorModel, config: ModelConfig, ckpt: Path) -> None:
-    """Load the weights of ``ckpt`` into ``model`` (built from ``config``) in place."""
+def init_from_checkpoint(
+    model: DescriptorModel, config: ModelConfig, ckpt: Path, parts: str = "all"
+) -> None:
+    """Load the weights of ``ckpt`` into ``model`` (built from ``config``) in place:
+    ``parts="all"`` every weight, ``"head"`` the range head only (the transfer's config,
+    e.g. its widths, may then differ)."""
     source, source_config, _ = load_checkpoint(ckpt, model.device)
     ours = config.model_dump(mode="json")
     theirs = source_config.model_dump(mode="json")
     ours["transfer"].pop("n_conditions"), theirs["transfer"].pop("n_conditions")
+    if parts == "head":
+        ours.pop("transfer"), theirs.pop("transfer")
     diff = _differences(ours, theirs)
     if diff:
         raise ConfigError(
             f"{ckpt}: --init checkpoint does not fit the train config's model: "
             f"model.{diff[0]} (train config vs checkpoint)"
         )
+    if parts == "head":
+        model.head.load_state_dict(source.head.state_dict())
+        logger.info("range head initialized from %s (the transfer starts afresh)", ckpt)
+        return
     state = source.state_dict()
     fresh = model.state_dict()
     if any(k.startswith(_CLASSIFIER) and fresh[k].shape != v.shape for k, v in state.items()):

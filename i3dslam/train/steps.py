@@ -5,6 +5,7 @@ step's whole forward, up to its scalar loss, lives in one ``forward`` here:
 
     TransferStep(x, y, labels)           -> L_Transfer                       (stage 1)
     JointStep(x, y, labels, counts, ...) -> L_Joint = L_Transfer + L_Domain + L_View (stage 2)
+    DistillStep(x, y, excluded)          -> InfoNCE onto the frozen head + L1(y_hat, y) (stage 3)
 
 p_theta2(y) is encoded only when L_M needs it. Both also return the detached loss terms
 and the range predictions y_hat of their anchors, on which the discriminator D_beta is
@@ -24,7 +25,7 @@ from torch import nn
 
 from ..models import DescriptorModel
 from ..models.config import LossConfig
-from ..models.losses import domain_loss, joint_loss, transfer_loss, view_loss
+from ..models.losses import distill_loss, domain_loss, joint_loss, transfer_loss, view_loss
 
 
 class TransferStep(nn.Module):
@@ -140,3 +141,28 @@ class JointStep(nn.Module):
         total = joint_loss(transfer_total, terms["domain"], terms["view"], cfg)
         detached = {k: v.detach() for k, v in terms.items()}
         return total, detached, None if range_pred is None else range_pred.detach()
+
+
+class DistillStep(nn.Module):
+    """Stage 3: the image branch alone. The range head is frozen (``requires_grad`` off:
+    the trainer's job); its descriptors of the paired projections are the targets that
+    ``head(y_hat)`` must pick out of the batch."""
+
+    def __init__(self, model: DescriptorModel, temperature: float, weight_range_l1: float):
+        super().__init__()
+        self.model, self.temperature, self.weight_range_l1 = model, temperature, weight_range_l1
+
+    def forward(self, x: torch.Tensor, y: torch.Tensor, excluded: torch.Tensor):
+        """``x [B x 3 x H x W]``, paired ``y [B x 1 x H x W]``, ``excluded [B x B]`` (pairs
+        that are no negatives) -> (total, terms, None)."""
+        with torch.no_grad():
+            desc_range = self.model.head(y)
+        range_pred = self.model.transfer.image_to_range(x)
+        terms = {
+            "distill": distill_loss(
+                self.model.head(range_pred), desc_range, excluded, self.temperature
+            ),
+            "range_l1": (range_pred - y).abs().mean(),
+        }
+        total = terms["distill"] + self.weight_range_l1 * terms["range_l1"]
+        return total, {k: v.detach() for k, v in terms.items()}, None

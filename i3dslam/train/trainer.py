@@ -39,7 +39,7 @@ from .finetune import init_from_checkpoint
 from .history import epoch_means, plot_history
 from .netvlad_init import describe_all_samples, init_netvlad_clusters
 from .sampler import TupleSampler, hard_negative_candidates
-from .steps import JointStep, TransferStep
+from .steps import DistillStep, JointStep, TransferStep
 from .tuples import TrainingSamples, cache_key, load_training_samples
 from .validate import sample_recall, validation_summary
 from .worlds import gather_samples
@@ -47,7 +47,7 @@ from .worlds import gather_samples
 logger = logging.getLogger(__name__)
 
 STATE_FORMAT = "i3dslam-train-state"
-STAGES = ("transfer", "descriptor")
+STAGES = ("transfer", "descriptor", "image")
 
 
 def state_path(out_ckpt: Path) -> Path:
@@ -99,7 +99,7 @@ class Trainer:
         self.rng = self.ranks.rng(config.seed)
         self.model: DescriptorModel = get_model(self.model_config, device)
         if init_ckpt is not None:
-            init_from_checkpoint(self.model, self.model_config, init_ckpt)
+            init_from_checkpoint(self.model, self.model_config, init_ckpt, config.init_parts)
         self.initialized = init_ckpt is not None  # NetVLAD keeps the checkpoint's clusters
         self.model.train()
         has_t = self.model.has_transfer
@@ -112,6 +112,11 @@ class Trainer:
             self.optimizers["transfer"] = torch.optim.Adam(
                 self.model.transfer.generator_parameters(), lr=t.lr, weight_decay=t.weight_decay
             )
+            i = config.image_stage
+            image_params = self.model.transfer.image_to_range_parameters()
+            self.optimizers["image"] = torch.optim.Adam(
+                image_params, lr=i.lr, weight_decay=i.weight_decay
+            )
             # One discriminator optimizer for both stages (stage 2 keeps L_GAN in L_Transfer).
             self.optimizers["discriminator"] = torch.optim.Adam(
                 self.model.discriminator_parameters(), lr=t.lr_discriminator, betas=(0.5, 0.999)
@@ -122,6 +127,9 @@ class Trainer:
         self.steps = {
             "transfer": TransferStep(self.model, config.loss),
             "descriptor": JointStep(self.model, config.loss, tc.n_neg),
+            "image": DistillStep(
+                self.model, config.image_stage.temperature, config.image_stage.weight_range_l1
+            ),
         }
         self._wrapped: dict[str, torch.nn.Module] = {}
 
@@ -259,6 +267,26 @@ class Trainer:
             advance(len(anchors) * self.ranks.world_size)
         return steps
 
+    # ------------------------------------------------------------------ stage 3
+
+    def image_epoch(self, advance) -> list[dict[str, float]]:
+        """The image branch onto the frozen range head: each image's descriptor must pick
+        its own projection's out of the batch; samples of one world closer than
+        ``d_neg_m`` to each other are no negatives."""
+        for p in self.model.head.parameters():
+            p.requires_grad_(False)  # before the DDP wrap: the head gets no gradients
+        steps, samples = [], self.samples
+        for batch in self._epoch_batches(np.arange(len(samples)), self.config.image_stage):
+            rot = self.rng.integers(0, samples.n_rotations, len(batch))
+            x, y = self.image_batch(batch, rot), self.range_batch(batch, rot)
+            xyz, world = samples.positions_xyz[batch], samples.world_index[batch]
+            near = np.linalg.norm(xyz[:, None] - xyz[None], axis=2) < self.config.data.d_neg_m
+            excluded = near & (world[:, None] == world[None]) & ~np.eye(len(batch), dtype=bool)
+            step, _ = self._step("image", x, y, torch.from_numpy(excluded).to(self.device))
+            steps.append(step)
+            advance(len(batch) * self.ranks.world_size)
+        return steps
+
     # ------------------------------------------------------------------ state
 
     def state_dict(self, run: RunState, config_json: str) -> dict:
@@ -277,9 +305,12 @@ class Trainer:
     def load_state_dict(self, state: dict) -> RunState:
         self.model.load_state_dict(state["model"])
         for k, o in self.optimizers.items():
-            o.load_state_dict(state["optimizers"][k])
+            if k in state["optimizers"]:
+                o.load_state_dict(state["optimizers"][k])
         run = RunState(
-            dict(state["epochs_done"]), json.loads(state["history"]), float(state["train_seconds"])
+            dict.fromkeys(STAGES, 0) | dict(state["epochs_done"]),
+            json.loads(state["history"]),
+            float(state["train_seconds"]),
         )
         if self.ranks.rank == 0:
             self.rng.bit_generator.state = json.loads(state["numpy_rng"])
@@ -406,12 +437,16 @@ def train(
     if ranks.is_main:
         save_config(config, out_ckpt.with_name(out_ckpt.stem + "_config.yaml"))
 
-    epochs = {
-        "transfer": config.transfer_stage.epochs if trainer.model.has_transfer else 0,
-        "descriptor": config.descriptor_stage.epochs,
+    stage_cfgs = {
+        "transfer": config.transfer_stage,
+        "descriptor": config.descriptor_stage,
+        "image": config.image_stage,
     }
+    epochs = {s: c.epochs for s, c in stage_cfgs.items()}
+    if not trainer.model.has_transfer:
+        epochs["transfer"] = epochs["image"] = 0
     for stage in STAGES:
-        stage_cfg = config.transfer_stage if stage == "transfer" else config.descriptor_stage
+        stage_cfg = stage_cfgs[stage]
         for epoch in range(run.epochs_done[stage], epochs[stage]):
             t0 = time.perf_counter()
             trainer.set_learning_rates(stage, stage_cfg, epoch)
@@ -419,6 +454,10 @@ def train(
                 n = config.transfer_stage.samples_per_epoch or len(samples)
                 advance = progress.task(f"transfer epoch {epoch + 1}/{epochs[stage]}", n)
                 steps = trainer.transfer_epoch(advance)
+            elif stage == "image":
+                n = config.image_stage.samples_per_epoch or len(samples)
+                advance = progress.task(f"image epoch {epoch + 1}/{epochs[stage]}", n)
+                steps = trainer.image_epoch(advance)
             else:
                 if epoch == 0 and not trainer.initialized:
                     init_netvlad_clusters(trainer.model, trainer.samples, device, config.seed)
@@ -434,7 +473,7 @@ def train(
             run.history.append({"stage": stage, "epoch": epoch, "losses": epoch_means(steps)})
             run.epochs_done[stage] = epoch + 1
             last = epoch + 1 == epochs[stage]
-            if val_samples is not None and stage == "descriptor":
+            if val_samples is not None and stage != "transfer":
                 _validate_epoch(trainer, val_samples, run, out_ckpt)
             if ranks.is_main:
                 logger.info("%s epoch %d: %s", stage, epoch + 1, run.history[-1]["losses"])
