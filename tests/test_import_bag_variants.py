@@ -1,7 +1,8 @@
 """Bags as drivers and recorders write them: ROS 1 bz2 / lz4 chunks, ROS 2 sqlite3 and mcap
 with zstd per file or per message, raw image encodings with row padding, CompressedImage
 ``format`` strings, PointCloud2 layouts of Velodyne, Ouster, Hesai and Livox-like drivers,
-organized and big-endian clouds, zero and non-increasing header stamps."""
+organized and big-endian clouds, zero and non-increasing header stamps (the frame and pose
+handling of ``i3dslam/io/bag_sinks.py``, through ``import_rosbag``)."""
 
 import cv2
 import numpy as np

@@ -8,10 +8,12 @@ import uuid
 
 import laspy
 import numpy as np
+import open3d as o3d
 import pytest
 from scipy.spatial.transform import Rotation
 
 from i3dslam.errors import DataError
+from i3dslam.io.map_readers import check_complete
 from i3dslam.io.pointcloud import import_map, iter_point_chunks
 from i3dslam.map_io import read_map_pcd
 
@@ -282,3 +284,26 @@ def test_cut_e57_and_empty_or_foreign_files(tmp_path, points):
     (tmp_path / "x.ply").write_bytes(b"solid cube\n")
     with pytest.raises(DataError, match=r"x.ply: not a PLY file"):
         import_map(tmp_path / "x.ply", tmp_path / "ds")
+
+
+def test_text_clouds_stream_in_bounded_chunks(tmp_path):
+    xyz = np.random.default_rng(0).uniform(-50, 50, (2500, 3))
+    path = tmp_path / "cloud.csv"
+    path.write_text("x,y,z\n" + "".join(f"{a:.4f},{b:.4f},{c:.4f}\n" for a, b, c in xyz))
+    chunks = list(iter_point_chunks(path, chunk_points=1000))
+    assert all(len(c) <= 1000 for c in chunks) and len(chunks) >= 3
+    np.testing.assert_allclose(np.concatenate(chunks), xyz, atol=1e-4)
+
+
+def test_check_complete_finds_a_cut_binary_pcd(tmp_path):
+    cloud = o3d.geometry.PointCloud(
+        o3d.utility.Vector3dVector(np.random.default_rng(1).uniform(0, 5, (400, 3)))
+    )
+    whole = tmp_path / "whole.pcd"
+    o3d.io.write_point_cloud(str(whole), cloud, write_ascii=False)
+    check_complete(whole)  # complete: no error
+    cut = tmp_path / "cut.pcd"
+    data = whole.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DataError, match="cut.pcd"):
+        check_complete(cut)
