@@ -73,7 +73,7 @@ def test_trace_follows_weight_updates():
 
 
 def test_training_step_gives_the_same_losses_and_gradients(ref):
-    model, _, _ = load_checkpoint(reference.CHECKPOINTS / "i3dloc_general.pt")
+    model, _, _ = load_checkpoint(reference.CHECKPOINTS / f"{reference.STEP_CHECKPOINT}.pt")
     got = reference.training_step(model)
     want = {k.removeprefix("step/"): v for k, v in ref.items() if k.startswith("step/")}
     assert got.keys() == want.keys()

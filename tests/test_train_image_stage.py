@@ -36,6 +36,37 @@ def test_excluded_pairs_are_no_negatives():
     assert not torch.isclose(loss, distill_loss(desc_image, desc_range, excluded & False, 0.1))
 
 
+def test_a_bank_target_picks_its_row_out_of_all():
+    torch.manual_seed(1)
+    desc_image = torch.nn.functional.normalize(torch.randn(3, 8), dim=1)
+    bank = torch.nn.functional.normalize(torch.randn(10, 8), dim=1)
+    target = torch.tensor([7, 0, 4])
+    excluded = torch.zeros(3, 10, dtype=torch.bool)
+    excluded[0, 6] = True
+    logits = desc_image @ bank.T / 0.1
+    expected = [
+        torch.logsumexp(logits[i][~excluded[i]], 0) - logits[i, t] for i, t in enumerate(target)
+    ]
+    loss = distill_loss(desc_image, bank, excluded, 0.1, target)
+    assert torch.isclose(loss, torch.stack(expected).mean(), atol=1e-6)
+
+
+def test_all_samples_negatives_use_the_heads_rotation_zero_bank():
+    config = _image_stage_config(negatives="all_samples", samples_per_epoch=96, lr=0.01)
+    samples = synthetic_world(24, 4, seed=3)
+    trainer = Trainer(config, samples, torch.device("cpu"))
+    bank = trainer.range_bank()
+    rows = np.arange(len(samples))
+    y = torch.from_numpy(samples.range_batch(rows, np.zeros(len(rows), np.int64)))
+    with torch.no_grad():
+        assert torch.allclose(bank, trainer.model.head(y), atol=1e-5)
+    first = trainer.image_epoch(lambda n: None)
+    for _ in range(3):
+        last = trainer.image_epoch(lambda n: None)
+    assert trainer.range_bank() is bank  # the head is frozen: described once
+    assert np.mean([s["distill"] for s in last]) < np.mean([s["distill"] for s in first])
+
+
 def test_image_stage_trains_only_the_image_to_range_path():
     config = _image_stage_config()
     samples = synthetic_world(24, 4, seed=3)

@@ -243,18 +243,22 @@ def distill_loss(
     desc_range: torch.Tensor,
     excluded: torch.Tensor,
     temperature: float,
+    target: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """InfoNCE of image descriptors against the batch's range descriptors: row ``i``'s
-    positive is ``desc_range[i]`` (its own place), the others are negatives except where
+    """InfoNCE of image descriptors against range descriptors: row ``i``'s positive is
+    ``desc_range[target[i]]`` (its own place), the others are negatives except where
     ``excluded`` (the same place seen again: another sample close by).
 
     Args:
-        desc_image, desc_range: ``[B x D]`` L2-normalized; ``excluded``: ``[B x B]`` bool,
-        False on the diagonal; ``temperature``: of the cosine similarities.
+        desc_image: ``[B x D]`` and desc_range: ``[N x D]``, L2-normalized (the batch's own
+            projections, N = B, or a bank of every sample's); ``excluded``: ``[B x N]``
+            bool, False at the targets; ``temperature``: of the cosine similarities;
+            ``target``: ``[B]`` indices into ``desc_range`` (None: ``arange(B)``).
     Returns:
         scalar tensor (mean cross-entropy over the rows).
     """
     logits = (desc_image @ desc_range.T) / temperature
     logits = logits.masked_fill(excluded, float("-inf"))
-    target = torch.arange(len(logits), device=logits.device)
+    if target is None:
+        target = torch.arange(len(logits), device=logits.device)
     return F.cross_entropy(logits, target)

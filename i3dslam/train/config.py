@@ -94,6 +94,13 @@ class ImageStageConfig(StageConfig):
 
     temperature: float = Field(0.07, gt=0, description="InfoNCE temperature (cosine similarity)")
     weight_range_l1: float = Field(1.0, ge=0, description="weight of L1(y_hat, y) beside InfoNCE")
+    negatives: Literal["batch", "all_samples"] = Field(
+        "batch",
+        description="batch: the batch's other projections (samples of one world closer than "
+        "d_neg_m excluded); all_samples: every training sample's projection at rotation 0, "
+        "described once by the frozen head (same-world samples closer than d_pos_m excluded): "
+        "each image must find its own place among all of its world's, as a retrieval does",
+    )
 
 
 class AugmentConfig(StrictModel):

@@ -5,7 +5,7 @@ step's whole forward, up to its scalar loss, lives in one ``forward`` here:
 
     TransferStep(x, y, labels)           -> L_Transfer                       (stage 1)
     JointStep(x, y, labels, counts, ...) -> L_Joint = L_Transfer + L_Domain + L_View (stage 2)
-    DistillStep(x, y, excluded)          -> InfoNCE onto the frozen head + L1(y_hat, y) (stage 3)
+    DistillStep(x, y, excluded, ...)     -> InfoNCE onto the frozen head + L1(y_hat, y) (stage 3)
 
 p_theta2(y) is encoded only when L_M needs it. Both also return the detached loss terms
 and the range predictions y_hat of their anchors, on which the discriminator D_beta is
@@ -152,15 +152,25 @@ class DistillStep(nn.Module):
         super().__init__()
         self.model, self.temperature, self.weight_range_l1 = model, temperature, weight_range_l1
 
-    def forward(self, x: torch.Tensor, y: torch.Tensor, excluded: torch.Tensor):
-        """``x [B x 3 x H x W]``, paired ``y [B x 1 x H x W]``, ``excluded [B x B]`` (pairs
-        that are no negatives) -> (total, terms, None)."""
-        with torch.no_grad():
-            desc_range = self.model.head(y)
+    def forward(
+        self,
+        x: torch.Tensor,
+        y: torch.Tensor,
+        excluded: torch.Tensor,
+        bank: torch.Tensor | None = None,
+        target: torch.Tensor | None = None,
+    ):
+        """``x [B x 3 x H x W]``, paired ``y [B x 1 x H x W]``, ``excluded [B x N]`` (pairs
+        that are no negatives); ``bank [N x D]``: the frozen head's descriptors to pick from
+        and ``target [B]`` each image's own row of it (None: the batch's own ``head(y)``,
+        N = B) -> (total, terms, None)."""
+        if bank is None:
+            with torch.no_grad():
+                bank = self.model.head(y)
         range_pred = self.model.transfer.image_to_range(x)
         terms = {
             "distill": distill_loss(
-                self.model.head(range_pred), desc_range, excluded, self.temperature
+                self.model.head(range_pred), bank, excluded, self.temperature, target
             ),
             "range_l1": (range_pred - y).abs().mean(),
         }

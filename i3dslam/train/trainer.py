@@ -132,6 +132,7 @@ class Trainer:
             ),
         }
         self._wrapped: dict[str, torch.nn.Module] = {}
+        self._range_bank: torch.Tensor | None = None  # stage 3's all_samples targets
 
     def wrapped(self, name: str) -> torch.nn.Module:
         """The step module (or D_beta) ``name``, DDP-wrapped at first use when distributed."""
@@ -271,21 +272,48 @@ class Trainer:
 
     def image_epoch(self, advance) -> list[dict[str, float]]:
         """The image branch onto the frozen range head: each image's descriptor must pick
-        its own projection's out of the batch; samples of one world closer than
-        ``d_neg_m`` to each other are no negatives."""
+        its own projection's out of the batch's (samples of one world closer than
+        ``d_neg_m`` are no negatives) or, with ``negatives: all_samples``, out of every
+        sample's (same-world samples closer than ``d_pos_m`` are no negatives)."""
         for p in self.model.head.parameters():
             p.requires_grad_(False)  # before the DDP wrap: the head gets no gradients
-        steps, samples = [], self.samples
-        for batch in self._epoch_batches(np.arange(len(samples)), self.config.image_stage):
+        steps, samples, cfg = [], self.samples, self.config
+        bank = self.range_bank() if cfg.image_stage.negatives == "all_samples" else None
+        for batch in self._epoch_batches(np.arange(len(samples)), cfg.image_stage):
             rot = self.rng.integers(0, samples.n_rotations, len(batch))
             x, y = self.image_batch(batch, rot), self.range_batch(batch, rot)
-            xyz, world = samples.positions_xyz[batch], samples.world_index[batch]
-            near = np.linalg.norm(xyz[:, None] - xyz[None], axis=2) < self.config.data.d_neg_m
-            excluded = near & (world[:, None] == world[None]) & ~np.eye(len(batch), dtype=bool)
-            step, _ = self._step("image", x, y, torch.from_numpy(excluded).to(self.device))
+            if bank is None:
+                others, radius_m = batch, cfg.data.d_neg_m
+            else:
+                others, radius_m = np.arange(len(samples)), cfg.data.d_pos_m
+            xyz, world = samples.positions_xyz, samples.world_index
+            near = np.linalg.norm(xyz[batch, None] - xyz[None, others], axis=2) < radius_m
+            excluded = near & (world[batch, None] == world[None, others])
+            excluded &= batch[:, None] != others[None]
+            inputs = [x, y, torch.from_numpy(excluded).to(self.device)]
+            if bank is not None:
+                inputs += [bank, torch.from_numpy(batch).to(self.device)]
+            step, _ = self._step("image", *inputs)
             steps.append(step)
             advance(len(batch) * self.ranks.world_size)
         return steps
+
+    @torch.no_grad()
+    def range_bank(self, batch_size: int = 256) -> torch.Tensor:
+        """The frozen head's descriptors ``[N x D]`` of every sample's projection at
+        rotation 0 (as a map database holds them), computed once per run."""
+        if self._range_bank is None:
+            rows = np.arange(len(self.samples))
+            zero = np.zeros(len(rows), np.int64)
+            self._range_bank = torch.cat(
+                [
+                    self.model.head(
+                        self.range_batch(rows[i : i + batch_size], zero[i : i + batch_size])
+                    )
+                    for i in range(0, len(rows), batch_size)
+                ]
+            )
+        return self._range_bank
 
     # ------------------------------------------------------------------ state
 

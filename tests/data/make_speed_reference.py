@@ -1,10 +1,15 @@
 """Write ``speed_reference.npz``: descriptors of the shipped checkpoints and one training
 step's losses and gradients, as computed by the code before the speed work (commit 2774894).
 
-``tests/test_models_speed.py`` checks that today's code gives the same numbers. Regenerate
-only when the network's computation is meant to change:
+``tests/test_models_speed.py`` checks that today's code gives the same numbers. The general
+checkpoint's image branch (``image_encoder_blocks``) is newer than that code: its
+descriptors come from this code's batch path, which the tests hold the batch-1 trace and
+eager paths to. Regenerate only when the network's computation is meant to change, for the
+checkpoints that changed (the other arrays are kept):
 
-    .venv/bin/python tests/data/make_speed_reference.py
+    .venv/bin/python tests/data/make_speed_reference.py i3dloc_general
+    # in a worktree of 2774894, with this file copied there:
+    .venv/bin/python tests/data/make_speed_reference.py i3dloc_small netvlad_small --step
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from i3dslam.train.steps import JointStep, TransferStep
 
 CHECKPOINTS = Path(__file__).resolve().parents[2] / "i3dslam" / "checkpoints"
 SHIPPED = ("i3dloc_small", "i3dloc_general", "netvlad_small")
+STEP_CHECKPOINT = "i3dloc_small"  # the training-step reference's weights (2774894 builds them)
 # the general preset's loss terms (configs/train/i3dloc_general.yaml)
 LOSS = LossConfig(transfer_terms="recon_gan", weight_recon_range=5.0, weight_gan=0.02)
 B, R, P = 4, 1, 1  # tuples of the training-step reference (in-batch negatives: N = 0)
@@ -66,21 +72,34 @@ def training_step(model) -> dict[str, np.ndarray]:
     return out
 
 
-def main() -> None:
+def main(names: list[str], step: bool) -> None:
     torch.set_num_threads(1)
+    path = Path(__file__).with_name("speed_reference.npz")
     ref: dict[str, np.ndarray] = {}
-    for name in SHIPPED:
+    if path.is_file():
+        with np.load(path) as f:
+            ref = {k: f[k] for k in f.files}
+    for name in names:
         model, _, _ = load_checkpoint(CHECKPOINTS / f"{name}.pt")
         x, y = inputs(model.height, model.width, 4, seed=0)
         with torch.inference_mode():
             ref[f"{name}/images"] = model.describe_images(x).numpy()
             ref[f"{name}/ranges"] = model.describe_ranges(y).numpy()
-    model, _, _ = load_checkpoint(CHECKPOINTS / "i3dloc_general.pt")
-    ref |= {f"step/{k}": v for k, v in training_step(model).items()}
-    path = Path(__file__).with_name("speed_reference.npz")
+    if step:
+        model, _, _ = load_checkpoint(CHECKPOINTS / f"{STEP_CHECKPOINT}.pt")
+        ref = {k: v for k, v in ref.items() if not k.startswith("step/")}
+        ref |= {f"step/{k}": v for k, v in training_step(model).items()}
     np.savez_compressed(path, **ref)
     print(f"wrote {path} ({len(ref)} arrays)")
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", help=f"checkpoints to describe, of {SHIPPED}")
+    parser.add_argument("--step", action="store_true", help="the training step's reference too")
+    args = parser.parse_args()
+    if unknown := set(args.names) - set(SHIPPED):
+        parser.error(f"not shipped: {sorted(unknown)}")
+    main(args.names, args.step)
