@@ -1,5 +1,6 @@
 """Two-view geometry, features and refinement of the VO on exact synthetic data."""
 
+import cv2
 import numpy as np
 import pycolmap
 from helpers import random_poses
@@ -132,6 +133,26 @@ def test_speck_filter_drops_isolated_bright_dots_but_keeps_bright_corners():
     assert len(plain.extract(specks)) > 3 * n_structure
     # what is left: dots within 4 px of another dot (a ring cannot tell them apart)
     assert n_structure <= len(filtered.extract(specks)) < 1.5 * n_structure
+
+
+def test_a_fogged_frame_gets_its_corners_at_the_fallback_threshold():
+    """A smooth texture squeezed into a sixth of its grey levels (fog): FAST at its
+    threshold finds almost nothing; the fallback finds the corners again, while the frame's
+    contrast (the quality gate) is measured on the frame itself and a frame with corners
+    enough is left as it is."""
+    rng = np.random.default_rng(2)
+    W, H = 1024, 512
+    noise = cv2.GaussianBlur(rng.uniform(0, 255, (256, 512)).astype(np.float32), (0, 0), 2.0)
+    grey = cv2.normalize(noise, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    fogged = (150 + (grey.astype(np.int16) - 128) // 6).astype(np.uint8)
+    plain = OrbExtractor(W, H, n_features=1000, fallback_fast_threshold=None)
+    rescued = OrbExtractor(W, H, n_features=1000)  # the default fallback
+    assert len(plain.extract(fogged)) < 100
+    feats = rescued.extract(fogged)
+    assert len(feats) > 900
+    assert feats.contrast == plain.extract(fogged).contrast
+    assert np.array_equal(rescued.extract(grey).descriptors, plain.extract(grey).descriptors)
+    assert len(rescued.extract(np.zeros((H, W), np.uint8))) == 0  # black stays black
 
 
 def observations(T_cam_vo, points, seed=0, noise_rad=0.0):

@@ -14,6 +14,8 @@ features:
   bottom_mask_lat_deg: -45.0   # keypoints below this latitude are dropped (the carrier's body)
   median_blur_px: 0       # median filter (3 or 5 px) before corner detection; 0: off
   speck_min_contrast: 30  # drop keypoints on isolated bright spots (falling flakes); 0: off
+  fallback_fast_threshold: 5  # frames with too few corners (fog) are detected again at this
+  sparse_fraction: 0.5    # 'too few': below this share of n_features
 quality:                  # frames rejected before tracking (reported LOST with the reason)
   min_contrast: 3.0       # std of grey levels: black, white and fogged-out frames fall below
   min_sharpness: 1.2      # mean |Laplacian|: heavy blur falls below

@@ -40,6 +40,13 @@ class FeatureConfig(StrictModel):
         description="drop keypoints on isolated bright spots (snowflakes): the keypoint's grey "
         "level exceeds every pixel 3-4 px around it by more than this (0: keep all)",
     )
+    fallback_fast_threshold: int | None = Field(
+        5,
+        ge=1,
+        description="a frame with fewer corners than sparse_fraction x n_features (fog, dusk) is "
+        "detected again at this FAST threshold, as ORB-SLAM's minimum threshold (None: never)",
+    )
+    sparse_fraction: float = Field(0.5, gt=0, le=1, description="see fallback_fast_threshold")
 
 
 class MatchConfig(StrictModel):

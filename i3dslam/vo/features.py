@@ -91,6 +91,8 @@ class OrbExtractor:
         bottom_mask_lat_deg: float = -45.0,
         median_blur_px: int = 0,
         speck_min_contrast: int = 30,
+        fallback_fast_threshold: int | None = 5,
+        sparse_fraction: float = 0.5,
     ) -> None:
         self.width, self.height = width, height
         self.median_blur_px = median_blur_px
@@ -111,6 +113,15 @@ class OrbExtractor:
         # The padding only gives seam corners their neighbourhood: detect in the image proper.
         self.mask = np.pad(mask, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), constant_values=False)
         self.mask = self.mask.astype(np.uint8) * 255
+        self.min_corners = sparse_fraction * n_features
+        self.orb_sparse = None
+        if fallback_fast_threshold is not None:
+            self.orb_sparse = cv2.ORB_create(
+                nfeatures=2 * n_features,
+                scaleFactor=scale_factor,
+                nlevels=n_levels,
+                fastThreshold=fallback_fast_threshold,
+            )
 
     def extract(self, image: np.ndarray) -> Features:
         """``[H, W, 3]`` uint8 RGB, or ``[h, w]`` uint8 grey (any size, e.g. already at the
@@ -120,11 +131,9 @@ class OrbExtractor:
             grey = cv2.resize(grey, (self.work_w, self.work_h), interpolation=cv2.INTER_AREA)
         contrast, sharpness = self._quality(grey)
         padded = np.pad(grey, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), mode="wrap")
-        # corners are found on the median-filtered frame (no specks), described on the frame
-        detect_on = cv2.medianBlur(padded, self.median_blur_px) if self.median_blur_px else padded
-        keypoints = self.orb.detect(detect_on, self.mask)
-        if self.speck_min_contrast:
-            keypoints = self._drop_specks(padded, keypoints)
+        keypoints = self._detect(self.orb, padded)
+        if len(keypoints) < self.min_corners and self.orb_sparse is not None:
+            keypoints = self._detect(self.orb_sparse, padded)  # fog, dusk: weaker corners
         keypoints = self._spread(keypoints)
         keypoints, desc = self.orb.compute(padded, keypoints)
         if desc is None or len(keypoints) == 0:
@@ -136,6 +145,15 @@ class OrbExtractor:
         bearings = pixel_to_bearing(uv_work, self.work_w, self.work_h)
         pixels = uv_work * [self.width / self.work_w, self.height / self.work_h]
         return Features(pixels, bearings, np.ascontiguousarray(desc), contrast, sharpness)
+
+    def _detect(self, orb, grey: np.ndarray) -> list:
+        """Corners of the padded ``grey``: found on the median-filtered frame (no specks)
+        where configured, isolated bright specks dropped."""
+        detect_on = cv2.medianBlur(grey, self.median_blur_px) if self.median_blur_px else grey
+        keypoints = orb.detect(detect_on, self.mask)
+        if self.speck_min_contrast:
+            keypoints = self._drop_specks(grey, keypoints)
+        return keypoints
 
     def _quality(self, grey: np.ndarray) -> tuple[float, float]:
         """Contrast and sharpness of the rows where features may be detected."""
