@@ -82,8 +82,9 @@ def run_dataset(
     work.mkdir(parents=True, exist_ok=True)
     steps = []
     if not (reuse and db.is_file()):
-        steps.append(("map", ["map", "build", "--data", str(data), "--out", str(db)]))
-        steps[-1][1] += ["--ckpt", str(ckpt)]
+        steps.append(
+            ("map", ["map", "build", "--data", str(data), "--out", str(db), "--ckpt", str(ckpt)])
+        )
     if not (reuse and (run / "metrics.json").is_file()):
         args = ["localize", str(seq_dir), "--db", str(db), "--ckpt", str(ckpt)]
         args += ["--out", str(run), "--overwrite"]
