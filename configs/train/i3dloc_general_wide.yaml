@@ -34,7 +34,8 @@ tuples:
   negatives: in_batch  # negatives from the batch's other tuples: nothing encoded twice
 transfer_stage: {epochs: 0, samples_per_epoch: 1500, batch_size: 32, lr: 0.002}  # stage 1: none
 descriptor_stage: {epochs: 0, samples_per_epoch: 4000, batch_size: 32, lr: 0.001}  # stage 2: none
-image_stage: {epochs: 40, samples_per_epoch: 4000, batch_size: 64, lr: 0.002, temperature: 0.07, weight_range_l1: 1.0}  # stage 3
+image_stage: {epochs: 40, samples_per_epoch: 4000, batch_size: 64, lr: 0.002, temperature: 0.07, weight_range_l1: 1.0,
+              negatives: all_samples}  # stage 3: each image against every sample's place
 augment: {enabled: true, relight_probability: 0.8, fog_probability: 0.25}  # + distance fog
 init_parts: head  # --init loads the range head only
 seed: 0  # weights, tuples and augmentation
