@@ -99,7 +99,7 @@ def test_range_scale_is_saved_in_the_checkpoint(tmp_path):
     assert loaded.range_scale_m == 50.0 and model.range_scale_m == 50.0
 
 
-def test_shipped_general_checkpoint_fits_the_general_and_finetune_presets():
+def test_shipped_general_checkpoint_fits_its_preset_and_the_finetune_presets():
     """``--init i3dloc_general.pt --config finetune`` needs the presets' model block."""
     from pathlib import Path
 
@@ -107,11 +107,11 @@ def test_shipped_general_checkpoint_fits_the_general_and_finetune_presets():
 
     path = Path(__file__).parents[1] / "i3dslam" / "checkpoints" / "i3dloc_general.pt"
     model, config, extra = load_checkpoint(path)
-    for preset in ("i3dloc_general", "finetune"):
+    for preset in ("i3dloc_general_wide", "finetune", "finetune_indoor"):
         want = load_train_config(preset).model.model_dump(exclude={"transfer": {"n_conditions"}})
         assert config.model_dump(exclude={"transfer": {"n_conditions"}}) == want, preset
     assert len(extra["condition_names"]) == config.transfer.n_conditions
-    assert extra["val"]["score"] > 0.253  # the shipped i3dloc_small's on the validation worlds
+    assert extra["val"]["score"] > 0.508  # the general checkpoint shipped before it
     with torch.inference_mode():
         d = model.describe_images(
             torch.rand(2, 3, 64, 64, generator=torch.Generator().manual_seed(0))

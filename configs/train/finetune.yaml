@@ -1,14 +1,15 @@
 # Fine-tuning a general model on a user's site: i3dslam train --init CKPT --data MYSITE
 # --config finetune. Short, low learning rates; the model block must be the checkpoint's
-# (here: i3dloc_general's), only the condition classifier may differ in size.
+# (here: i3dloc_general_wide's, the shipped one's); only the condition classifier may differ.
 model:
   name: i3dloc
   range_scale_m: 30.0  # range inputs are range / this (must be the checkpoint's)
   transfer:
     input_norm: local_contrast  # as i3dloc_general
-    channels: [8, 16]  # as i3dloc_general
-    code_channels: 8  # as i3dloc_general
-    decoder_channels: [8, 8]  # as i3dloc_general
+    channels: [16, 32]  # as i3dloc_general_wide (the shipped image branch)
+    code_channels: 16  # as i3dloc_general_wide
+    decoder_channels: [16, 8]  # as i3dloc_general_wide
+    image_encoder_blocks: 3  # as i3dloc_general_wide
     disc_channels: [8, 16]  # as i3dloc_general
   spherical:
     channels: [8, 16, 32]  # as i3dloc_general

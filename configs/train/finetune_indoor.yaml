@@ -6,9 +6,10 @@ model:
   range_scale_m: 30.0  # range inputs are range / this (must be the checkpoint's)
   transfer:
     input_norm: local_contrast  # as i3dloc_general
-    channels: [8, 16]  # as i3dloc_general
-    code_channels: 8  # as i3dloc_general
-    decoder_channels: [8, 8]  # as i3dloc_general
+    channels: [16, 32]  # as i3dloc_general_wide (the shipped image branch)
+    code_channels: 16  # as i3dloc_general_wide
+    decoder_channels: [16, 8]  # as i3dloc_general_wide
+    image_encoder_blocks: 3  # as i3dloc_general_wide
     disc_channels: [8, 16]  # as i3dloc_general
   spherical:
     channels: [8, 16, 32]  # as i3dloc_general
