@@ -279,6 +279,7 @@ class Trainer:
             p.requires_grad_(False)  # before the DDP wrap: the head gets no gradients
         steps, samples, cfg = [], self.samples, self.config
         bank = self.range_bank() if cfg.image_stage.negatives == "all_samples" else None
+        xyz, world = samples.positions_xyz, samples.world_index
         for batch in self._epoch_batches(np.arange(len(samples)), cfg.image_stage):
             rot = self.rng.integers(0, samples.n_rotations, len(batch))
             x, y = self.image_batch(batch, rot), self.range_batch(batch, rot)
@@ -286,7 +287,6 @@ class Trainer:
                 others, radius_m = batch, cfg.data.d_neg_m
             else:
                 others, radius_m = np.arange(len(samples)), cfg.data.d_pos_m
-            xyz, world = samples.positions_xyz, samples.world_index
             near = np.linalg.norm(xyz[batch, None] - xyz[None, others], axis=2) < radius_m
             excluded = near & (world[batch, None] == world[None, others])
             excluded &= batch[:, None] != others[None]
@@ -304,14 +304,9 @@ class Trainer:
         rotation 0 (as a map database holds them), computed once per run."""
         if self._range_bank is None:
             rows = np.arange(len(self.samples))
-            zero = np.zeros(len(rows), np.int64)
+            chunks = [rows[i : i + batch_size] for i in range(0, len(rows), batch_size)]
             self._range_bank = torch.cat(
-                [
-                    self.model.head(
-                        self.range_batch(rows[i : i + batch_size], zero[i : i + batch_size])
-                    )
-                    for i in range(0, len(rows), batch_size)
-                ]
+                [self.model.head(self.range_batch(c, np.zeros_like(c))) for c in chunks]
             )
         return self._range_bank
 
@@ -471,6 +466,11 @@ def train(
         "image": config.image_stage,
     }
     epochs = {s: c.epochs for s, c in stage_cfgs.items()}
+    epoch_fns = {
+        "transfer": trainer.transfer_epoch,
+        "descriptor": trainer.descriptor_epoch,
+        "image": trainer.image_epoch,
+    }
     if not trainer.model.has_transfer:
         epochs["transfer"] = epochs["image"] = 0
     for stage in STAGES:
@@ -478,15 +478,8 @@ def train(
         for epoch in range(run.epochs_done[stage], epochs[stage]):
             t0 = time.perf_counter()
             trainer.set_learning_rates(stage, stage_cfg, epoch)
-            if stage == "transfer":
-                n = config.transfer_stage.samples_per_epoch or len(samples)
-                advance = progress.task(f"transfer epoch {epoch + 1}/{epochs[stage]}", n)
-                steps = trainer.transfer_epoch(advance)
-            elif stage == "image":
-                n = config.image_stage.samples_per_epoch or len(samples)
-                advance = progress.task(f"image epoch {epoch + 1}/{epochs[stage]}", n)
-                steps = trainer.image_epoch(advance)
-            else:
+            pool = len(samples)
+            if stage == "descriptor":
                 if epoch == 0 and not trainer.initialized:
                     init_netvlad_clusters(trainer.model, trainer.samples, device, config.seed)
                 elif config.tuples.mining == "hard" and (
@@ -494,9 +487,10 @@ def train(
                     or (epoch - 1) % config.tuples.mine_every == 0
                 ):
                     trainer.mine_hard_negatives()
-                n = config.descriptor_stage.samples_per_epoch or len(trainer.sampler.anchors)
-                advance = progress.task(f"descriptor epoch {epoch + 1}/{epochs[stage]}", n)
-                steps = trainer.descriptor_epoch(advance)
+                pool = len(trainer.sampler.anchors)
+            n = stage_cfg.samples_per_epoch or pool
+            advance = progress.task(f"{stage} epoch {epoch + 1}/{epochs[stage]}", n)
+            steps = epoch_fns[stage](advance)
             run.train_seconds += time.perf_counter() - t0
             run.history.append({"stage": stage, "epoch": epoch, "losses": epoch_means(steps)})
             run.epochs_done[stage] = epoch + 1

@@ -101,27 +101,25 @@ class OrbExtractor:
         self.work_h = max(8, round(height * image_scale))
         self.n_features = n_features
         self.grid = (grid_cols, grid_rows)
-        self.orb = cv2.ORB_create(
-            nfeatures=2 * n_features,
-            scaleFactor=scale_factor,
-            nlevels=n_levels,
-            fastThreshold=fast_threshold,
-        )
+
+        def orb(threshold: int):
+            return cv2.ORB_create(
+                nfeatures=2 * n_features,
+                scaleFactor=scale_factor,
+                nlevels=n_levels,
+                fastThreshold=threshold,
+            )
+
+        self.orb = orb(fast_threshold)
+        # frames with fewer than min_corners (fog, dusk) are detected again, more leniently
+        self.orb_sparse = None if fallback_fast_threshold is None else orb(fallback_fast_threshold)
+        self.min_corners = sparse_fraction * n_features
         mask = feature_mask(self.work_w, self.work_h, pole_mask_lat_deg, bottom_mask_lat_deg)
         rows = np.flatnonzero(mask.any(axis=1))
         self.rows = slice(rows[0], rows[-1] + 1) if len(rows) else slice(0, self.work_h)
         # The padding only gives seam corners their neighbourhood: detect in the image proper.
         self.mask = np.pad(mask, ((0, 0), (_SEAM_PAD_PX, _SEAM_PAD_PX)), constant_values=False)
         self.mask = self.mask.astype(np.uint8) * 255
-        self.min_corners = sparse_fraction * n_features
-        self.orb_sparse = None
-        if fallback_fast_threshold is not None:
-            self.orb_sparse = cv2.ORB_create(
-                nfeatures=2 * n_features,
-                scaleFactor=scale_factor,
-                nlevels=n_levels,
-                fastThreshold=fallback_fast_threshold,
-            )
 
     def extract(self, image: np.ndarray) -> Features:
         """``[H, W, 3]`` uint8 RGB, or ``[h, w]`` uint8 grey (any size, e.g. already at the
