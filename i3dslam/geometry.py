@@ -118,6 +118,12 @@ def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
     return points_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
 
 
+def rotation_about_z(angle_rad: float) -> np.ndarray:
+    """``[3, 3]`` rotation by ``angle_rad`` counter-clockwise about ``+z`` (seen from above)."""
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def R_world_cam_from_yaw_pitch_roll(
     yaw_rad: float, pitch_rad: float, roll_rad: float
 ) -> np.ndarray:

@@ -167,6 +167,29 @@ def test_one_prior_with_yaw_and_the_camera_height_align_a_chain(gt, vo):
     assert np.isnan(error_m[:12]).all() and error_m[12] < 3.0
 
 
+def test_a_scale_measured_with_the_prior_aligns_a_chain_without_the_camera_height(gt, vo):
+    """No camera height: the scale measured at the prior's own keyframe (``add_scale``, as
+    the map's ranges give it) lets that one 4-DoF prior align the segment; its sigma goes
+    into the graph as a log-scale prior."""
+    one = BackendConfig(single_shot_min_priors=1)
+    backend = get_backend(one)
+    for i in range(30):
+        T_prev_cur = invert_pose(vo.T_world_cam[i - 1]) @ vo.T_world_cam[i] if i else None
+        backend.add_keyframe(i, float(gt.t_sec[i]), 0, T_prev_cur=T_prev_cur)
+        if i == 10:
+            backend.add_prior(i, *_prior(gt, 10))
+            backend.add_scale(i, 1.03 / VO_SCALE, 0.1)
+        backend.update()
+        assert backend.is_localized(i) == (i >= 10)
+    error_m = np.linalg.norm(backend.pose(29)[:3, 3] - gt.positions_xyz[29])
+    assert error_m < 3.0
+    assert backend.scales()[0] == pytest.approx(1.0 / VO_SCALE, rel=0.06)
+    with pytest.raises(ValueError, match="positive"):
+        backend.add_scale(29, -1.0, 0.1)
+    with pytest.raises(ValueError, match="unknown keyframe"):
+        backend.add_scale(99, 1.0, 0.1)
+
+
 def test_wrong_first_fix_is_corrected_by_the_next_consistent_priors(gt, vo):
     priors = {10: _prior(gt, 10, offset_m=(30.0, -12.0, 0.0))}
     priors.update({i: _prior(gt, i) for i in range(11, 60)})

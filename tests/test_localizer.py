@@ -226,9 +226,14 @@ class BlackedOutSequence(Sequence):
         return np.zeros_like(image) if self.black[0] <= index < self.black[1] else image
 
 
-def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
-    """Black frames in mid-traversal: never a pose for them, a new VO segment after them that
-    is localized again; priors carry the camera's yaw from the range match."""
+# the tiny world's coarse frames: its young VO maps fit the range images more loosely than
+# the default 0.5 lets through
+TINY_MAP_FIT = {"max_spread_log": 0.6}
+
+
+def _range_oracle(tiny_campus):
+    """The tiny campus's first train traversal, a map database with range images, and the
+    oracle that also predicts each frame's range image."""
     dataset = Dataset.open(tiny_campus)
     seq = dataset.sequences["train_00_sunny_noon"]
     T_world_key = map_keyframe_poses(dataset.lidar_poses, 1.0)
@@ -239,10 +244,18 @@ def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
     )
     codes = np.stack([place_code(k, keys) for k in keys])
     db = MapDatabase(codes, T_world_key, {"max_range_m": 30.0}, range_db)
-    model = RangeOracleModel(seq, keys, projector)
+    return seq, db, RangeOracleModel(seq, keys, projector)
+
+
+def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
+    """Black frames in mid-traversal: never a pose for them, a new VO segment after them that
+    is localized again; priors carry the camera's yaw from the range match."""
+    seq, db, model = _range_oracle(tiny_campus)
     fields = {f.name: getattr(seq, f.name) for f in dataclasses.fields(Sequence)}
     blacked = BlackedOutSequence(**fields, black=(12, 24))
-    config = LocalizeConfig.model_validate({**SMALL_ROUTE, "camera_height_m": 1.6})
+    config = LocalizeConfig.model_validate(
+        {**SMALL_ROUTE, "camera_height_m": 1.6, "retrieval": {"map_scale": TINY_MAP_FIT}}
+    )
     steps = []
     out = localize(
         blacked,
@@ -260,10 +273,12 @@ def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
     assert fix["time_to_refix_sec"][-1] is not None  # localized again after the blackout
     assert any(s.localized for s in steps[24:])
     priors = read_priors(out / "priors.txt")
-    assert priors.has_yaw.all()
-    t_index = np.searchsorted(seq.t_sec, priors.t_sec)
+    # most priors carry a yaw (a young segment's VO points that do not fit the map take it)
+    assert priors.has_yaw.sum() > len(priors.t_sec) / 2
+    t_index = np.searchsorted(seq.t_sec, priors.t_sec[priors.has_yaw])
     yaw_gt = [yaw_of_R_world_cam(seq.poses_gt.T_world_cam[i, :3, :3]) for i in t_index]
-    yaw_error_deg = np.degrees(np.abs(wrap_angle_rad(priors.yaw_world_rad - yaw_gt)))
+    yaw_world_rad = priors.yaw_world_rad[priors.has_yaw]
+    yaw_error_deg = np.degrees(np.abs(wrap_angle_rad(yaw_world_rad - yaw_gt)))
     assert np.median(yaw_error_deg) < 3.0
     assert metrics["online_heading_error"]["median_deg"] < 5.0
 
@@ -301,3 +316,32 @@ def test_after_a_loss_the_speed_before_it_scales_the_new_segment(campus, oracle_
     assert loc._bridged_scale(late) is None
     loc._recent_fixes = [(t, np.array([0.0, 0.0, 1.6])) for t in np.arange(0.0, 2.01, 0.5)]
     assert loc._bridged_scale(path) is None  # standing: no speed to carry over
+
+
+def test_without_the_camera_height_the_map_ranges_give_the_scale(tiny_campus):
+    """The VO's camera-height cue off: with the map's ranges against the VO's points the
+    first priors with a yaw align the segment, in metres; without them the segment waits
+    for priors spread enough to fix the scale."""
+    seq, db, model = _range_oracle(tiny_campus)
+    first_fix, error_m = {}, {}
+    for map_scale in (True, False):
+        config = LocalizeConfig.model_validate(
+            {
+                **SMALL_ROUTE,
+                "vo": {"refine": {"ground_height_sigma": None}},
+                "retrieval": {"map_scale": {**TINY_MAP_FIT, "enabled": map_scale}},
+            }
+        )
+        image = seq.load_image(0)
+        loc = get_localizer(config, model, db, image.shape[1], image.shape[0])
+        steps = [loc.step(seq.load_image(i), float(seq.t_sec[i])) for i in range(len(seq))]
+        localized = [s for s in steps if s.localized]
+        first_fix[map_scale] = localized[0].frame_index
+        error_m[map_scale] = np.median(
+            [
+                np.linalg.norm(s.T_world_cam[:3, 3] - seq.poses_gt.positions_xyz[s.frame_index])
+                for s in localized
+            ]
+        )
+    assert first_fix[True] < first_fix[False]
+    assert error_m[True] < 1.0

@@ -11,10 +11,10 @@ alignment, and the ``Sim3Smoother`` (``smoother.py``) then holds the graph.
   ``up_axis_cam`` (the camera carried roughly level) the fit is gravity-aware: yaw,
   translation and scale only.
 * **Single-shot alignment** (``single_shot_alignment``): once a segment's scale is known
-  (metres per VO unit from the camera height, or metric odometry), one prior with a yaw
-  fixes the levelled 4-DoF + scale alignment alone: the hypothesis of each such prior is
-  scored by the buffered priors it agrees with and the best taken at once; later priors
-  confirm it through the gate, and a wrong one is left by the relocalization.
+  (metres per VO unit from the camera height or the map's ranges, or metric odometry), one
+  prior with a yaw fixes the levelled 4-DoF + scale alignment alone: the hypothesis of each
+  such prior is scored by the buffered priors it agrees with and the best taken at once;
+  later priors confirm it through the gate, and a wrong one is left by the relocalization.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import invert_pose, wrap_angle_rad, yaw_of_R_world_cam
+from ..geometry import invert_pose, rotation_about_z, wrap_angle_rad, yaw_of_R_world_cam
 from .alignment import Sim3Alignment, leveling_rotation, ransac_umeyama
 from .config import BackendConfig
 from .state import BackendStats, KeyframeRecord, SegmentRecord
@@ -66,7 +66,7 @@ class SegmentAligner:
         self._current_segment: dict[int, int] = {}  # VO segment id -> its back-end segment
         self._last_kf_of_vo_segment: dict[int, KeyframeRecord] = {}  # the VO chain
         self.yaw_priors: dict[int, tuple[float, float]] = {}  # kf_id -> yaw, sigma (rad)
-        self.height_scales: dict[int, float] = {}  # kf_id -> metres per VO unit (height)
+        self.scales: dict[int, tuple[float, float]] = {}  # kf_id -> metres per unit, sigma_log
         # re-placed keyframes before the first prior that backs their segment's alignment
         # (kept by the ``Relocalizer``)
         self.unsupported: set[int] = set()
@@ -219,10 +219,11 @@ class SegmentAligner:
 
     def scale_of(self, segment: SegmentRecord) -> float | None:
         """Metres per VO unit of a segment known without priors: 1 for metric odometry, else
-        the median camera-height scale of its keyframes (None before any)."""
+        the median measured scale of its keyframes (camera height, map ranges; None before
+        any)."""
         if self.metric_scale:
             return 1.0
-        scales = [self.height_scales[k] for k in segment.kf_ids if k in self.height_scales]
+        scales = [self.scales[k][0] for k in segment.kf_ids if k in self.scales]
         return float(np.median(scales)) if scales else None
 
     def _single_shot_ready(self, segment: SegmentRecord, priors: list[Prior]) -> bool:
@@ -261,8 +262,7 @@ class SegmentAligner:
             T_vo_cam = self.keyframes[kf_id].T_vo_cam
             yaw_0, sigma_0 = self.yaw_priors[kf_id]
             turn = float(wrap_angle_rad(yaw_0 - yaw_of_R_world_cam(R_level @ T_vo_cam[:3, :3])))
-            c, s = np.cos(turn), np.sin(turn)
-            R_world_vo = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_level
+            R_world_vo = rotation_about_z(turn) @ R_level
             t_world_vo = position_world_m - scale * R_world_vo @ T_vo_cam[:3, 3]
             alignment = Sim3Alignment(R_world_vo, t_world_vo, scale, np.zeros(len(priors), bool))
             mask = np.linalg.norm(alignment.apply(p_vo) - p_world, axis=1) < limit_m

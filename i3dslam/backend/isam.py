@@ -23,7 +23,8 @@ gate opened only because no prior was accepted for a while) is refused too; acce
 refused, each joins its segment's history, the evidence a relocalization weighs. After a
 re-alignment, keyframes before the first prior that backs it are no longer localized. A
 prior's yaw (4-DoF priors) enters only with its accepted position, through a gate of its own
-(``yaw_gate_chi2``); a keyframe's camera-height scale becomes a log-scale prior.
+(``yaw_gate_chi2``); a keyframe's measured scale (``add_scale``: camera height, map ranges)
+becomes a log-scale prior.
 
 Keyframes enter with their VO motion as first reported; refinements that arrive later are
 not used.
@@ -53,7 +54,7 @@ class FusionBackend:
         self._relocalizer = Relocalizer(self._aligner)
         self._smoother = Sim3Smoother(config, metric_scale, self.stats)
         self._pending_priors: list[tuple[int, np.ndarray, float]] = []
-        self._scaled_segments: set[int] = set()  # back-end segments with a height scale prior
+        self._scaled_segments: set[int] = set()  # back-end segments with a scale prior
 
     # ------------------------------------------------------------------ input
 
@@ -90,11 +91,23 @@ class FusionBackend:
         )
         self._smoother.track(kf_id)
         segment = self._aligner.segments[kf.segment_id]
-        if metres_per_unit is not None:  # a known scale: buffered priors may align now
-            self._aligner.height_scales[kf_id] = float(metres_per_unit)
-            segment.dirty = not segment.aligned
+        if metres_per_unit is not None:
+            self.add_scale(kf_id, metres_per_unit, cfg.height_scale_sigma)
         if segment.aligned:
             self._add_odometry(prev, kf)
+
+    def add_scale(self, kf_id: int, metres_per_unit: float, sigma_log: float) -> None:
+        """The VO scale measured at keyframe ``kf_id`` (metres per VO unit: the camera height,
+        or the map's ranges against the VO's points) with its log-scale sigma: what lets one
+        prior with a yaw align an unaligned segment, and its first such measurement becomes
+        a log-scale prior when the segment enters the graph."""
+        if not metres_per_unit > 0 or not sigma_log > 0:
+            raise ValueError(f"scale {metres_per_unit} and sigma {sigma_log} must be positive")
+        if kf_id not in self._aligner.keyframes:
+            raise ValueError(f"scale on unknown keyframe {kf_id}")
+        self._aligner.scales[kf_id] = (float(metres_per_unit), float(sigma_log))
+        segment = self._aligner.segments[self._aligner.keyframes[kf_id].segment_id]
+        segment.dirty = not segment.aligned  # buffered priors may align now
 
     def keyframe_time(self, kf_id: int) -> float:
         """Time (s) of keyframe ``kf_id``."""
@@ -228,15 +241,17 @@ class FusionBackend:
         self._add_yaw_prior(prior[0])
 
     def _add_scale_prior(self, kf_id: int) -> None:
-        """The camera-height scale of the first keyframe of a back-end segment that has one,
-        as a log-scale prior: it sets the scale at the first fix, and the position priors
-        that follow (more, and unbiased) refine it over the segment."""
-        scale = self._aligner.height_scales.get(kf_id)
+        """On the first keyframe of a back-end segment that has a measured scale
+        (``add_scale``), the segment's median measured scale (the one its single-shot
+        alignment used) as a log-scale prior of that keyframe's sigma: it sets the scale at
+        the first fix, and the position priors that follow (more, and unbiased) refine it."""
+        scale = self._aligner.scales.get(kf_id)
         segment_id = self._aligner.keyframes[kf_id].segment_id
         if scale is None or self.metric_scale or segment_id in self._scaled_segments:
             return
         self._scaled_segments.add(segment_id)
-        self._smoother.add_scale_prior(kf_id, scale, self.config.height_scale_sigma)
+        median = self._aligner.scale_of(self._aligner.segments[segment_id])
+        self._smoother.add_scale_prior(kf_id, median, scale[1])
 
     def _add_yaw_prior(self, kf_id: int) -> None:
         """The yaw that came with the keyframe's accepted position prior, if it passes its

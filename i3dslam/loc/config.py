@@ -75,6 +75,34 @@ class YawConfig(StrictModel):
     confirm_keyframes: int = Field(3, ge=1, description="... among its last this many yaws")
 
 
+class MapScaleConfig(StrictModel):
+    """The VO's metric scale from the map (``map_scale.py``): the VO points a keyframe sees
+    against the range image of the map keyframe its prior came from, turned by the prior's
+    yaw. Measured on keyframes of segments not aligned yet, with priors that carry a yaw:
+    what lets one such prior align its segment when the camera height is not known yet.
+    Points that do not fit the range image (``max_spread_log``) say the match is another
+    place: that prior keeps its position but loses its yaw. The defaults' measurements:
+    docs/experiments.md, 2026-12-17."""
+
+    enabled: bool = Field(True, description="measure the scale from the map (needs yaw priors)")
+    min_keyframes: int = Field(
+        3,
+        ge=1,
+        description="from the segment's this-many-th keyframe on (a young map's scale still moves)",
+    )
+    min_observations: int = Field(
+        3, ge=2, description="VO points seen by fewer keyframes are left out (unsettled depth)"
+    )
+    min_points: int = Field(20, ge=1, description="fewer VO points with a map return: none")
+    max_spread_log: float = Field(
+        0.5,
+        gt=0,
+        description="robust spread of log(range / depth) above this: another "
+        "place (no scale, and the prior loses its yaw)",
+    )
+    sigma_min_log: float = Field(0.1, gt=0, description="floor of its log-scale sigma")
+
+
 _RENAMED = {
     "gate_k_sigma": "search_radius_k_sigma",
     "gate_min_radius_m": "search_radius_min_m",
@@ -118,6 +146,7 @@ class RetrievalConfig(StrictModel):
     )
     prior_sigma: PriorSigmaConfig = PriorSigmaConfig()
     yaw: YawConfig = YawConfig()
+    map_scale: MapScaleConfig = MapScaleConfig()
     bridge_max_sec: float = Field(
         30.0, ge=0, description="after a loss, search near the last pose for this long (0: off)"
     )

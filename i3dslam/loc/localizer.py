@@ -46,7 +46,7 @@ from ..models.base import DescriptorModel
 from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visual_odometry
 from .config import LocalizeConfig
 from .database import MapDatabase
-from .retriever import RetrievalInfo, Retriever
+from .retriever import Prior, RetrievalInfo, Retriever
 from .yaw_confirm import YawConfirmer
 
 logger = logging.getLogger(__name__)
@@ -138,6 +138,7 @@ class Localizer:
         self._recent_fixes: list[tuple[float, np.ndarray]] = []  # (t_sec, centre) online
         self._height_vo: dict[int, float | None] = {}  # VO segment -> latest camera height
         self._segment_path: dict[int, list[tuple[float, np.ndarray]]] = {}  # (t, centre VO)
+        self._segment_keyframes: dict[int, int] = {}  # VO segment -> its keyframes so far
         self.yaw_confirmer = yaw_confirmer  # vets the yaws of unaligned segments (None: off)
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
@@ -238,11 +239,15 @@ class Localizer:
             result.retrieval = self._query(kf.kf_id, image_rgb, result.timing_ms)
         t0 = time.perf_counter()
         prior = None if result.retrieval is None else result.retrieval.prior
+        ref = self._ref  # the segment's previous keyframe, localized: aligned
+        aligned = ref is not None and ref.segment_id == kf.segment_id
+        aligned = aligned and self._T_world_ref is not None
         if prior is not None and self.yaw_confirmer is not None:
-            ref = self._ref  # the segment's previous keyframe, localized: aligned
-            aligned = ref is not None and ref.segment_id == kf.segment_id
-            aligned = aligned and self._T_world_ref is not None
             prior = self.yaw_confirmer.check(kf.segment_id, kf.T_vo_cam[:3, :3], prior, aligned)
+        if prior is not None and not aligned:
+            prior = self._add_map_scale(kf.kf_id, prior)
+        if prior is not None and prior is not result.retrieval.prior:  # report what is used
+            result.retrieval = dataclasses.replace(result.retrieval, prior=prior)
         if prior is not None:
             self.backend.add_prior(
                 kf.kf_id,
@@ -258,8 +263,31 @@ class Localizer:
             self._scale_ref = self.backend.metres_per_unit(kf.kf_id)
         result.timing_ms["backend"] = backend_ms + _ms_since(t0)
 
+    def _add_map_scale(self, kf_id: int, prior: Prior) -> Prior:
+        """The VO scale at keyframe ``kf_id`` of a segment not aligned yet, from its points
+        against the range image of the map keyframe its ``prior`` (with a yaw) came from;
+        returns the prior, without its yaw where the points do not fit that range image
+        (``max_spread_log``: a range match at another place, whose yaw must not align a
+        segment alone)."""
+        cfg = self.retriever.config.map_scale
+        n_keyframes = self._segment_keyframes.get(self._keyframes[kf_id].segment_id, 0)
+        if prior.yaw_world_rad is None or n_keyframes < cfg.min_keyframes:
+            return prior
+        points = self.vo.keyframe_points(kf_id, cfg.min_observations)
+        scale = None if points is None else self.retriever.map_scale(prior, *points)
+        if scale is None:
+            return prior
+        if scale.spread_log > cfg.max_spread_log:
+            logger.debug(
+                "keyframe %d: VO points do not fit the map (%.2f)", kf_id, scale.spread_log
+            )
+            return dataclasses.replace(prior, yaw_world_rad=None, sigma_yaw_rad=None)
+        self.backend.add_scale(kf_id, scale.metres_per_unit, scale.sigma_log)
+        return prior
+
     def _add_to_backend(self, kf: Keyframe) -> None:
         self._note_heights([kf])
+        self._segment_keyframes[kf.segment_id] = self._segment_keyframes.get(kf.segment_id, 0) + 1
         path = self._segment_path.setdefault(kf.segment_id, [])
         if len(path) < BRIDGE_FIXES:  # the speed scale concerns a segment's start: bounded
             path.append((kf.t_sec, kf.T_vo_cam[:3, 3].copy()))

@@ -28,11 +28,12 @@ import torch
 
 from ..backend import PositionPrediction
 from ..errors import DataError
-from ..geometry import wrap_angle_rad, yaw_of_R_world_cam
+from ..geometry import rotation_about_z, wrap_angle_rad, yaw_of_R_world_cam
 from ..models.base import DescriptorModel
 from .config import PriorSigmaConfig, RetrievalConfig, YawConfig
 from .database import MapDatabase, Retrieval
 from .inputs import image_input, to_batch
+from .map_scale import MapScale, scale_from_range_image
 from .rerank import refine_yaw, rerank
 
 logger = logging.getLogger(__name__)
@@ -42,12 +43,13 @@ logger = logging.getLogger(__name__)
 class Prior:
     """A map-frame prior: ``position_world_m`` ``[3]``, isotropic ``sigma_m``, and the
     camera's yaw ``yaw_world_rad`` (``geometry.yaw_of_R_world_cam``) with ``sigma_yaw_rad``
-    (both None without a yaw)."""
+    (both None without a yaw); ``key_index``: the map keyframe it came from."""
 
     position_world_m: np.ndarray
     sigma_m: float
     yaw_world_rad: float | None = None
     sigma_yaw_rad: float | None = None
+    key_index: int | None = None
 
 
 @dataclass(frozen=True)
@@ -95,8 +97,7 @@ class Retriever:
         the database's range images; None without them."""
         if self.db.range_db is None or self.model is None:
             return None
-        max_range_m = self.db.meta.get("max_range_m") or self.model.range_scale_m
-        return camera_height_from_ranges(self.db.range_db, float(max_range_m))
+        return camera_height_from_ranges(self.db.range_db, self._max_range_m)
 
     def will_query(self, prediction: PositionPrediction | None) -> bool:
         """Whether a keyframe with this back-end ``prediction`` is looked up at all."""
@@ -158,8 +159,41 @@ class Retriever:
         if self._confident(found):
             sigma_m = prior_sigma_m(found.distances[0], margin, cfg.prior_sigma)
             yaw = self._yaw(found, range_pred)
-            prior = Prior(found.positions_xyz[0], sigma_m, *(yaw or (None, None)))
+            yaw_world_rad, sigma_yaw_rad = yaw or (None, None)
+            key_index = int(found.indices[0])
+            prior = Prior(found.positions_xyz[0], sigma_m, yaw_world_rad, sigma_yaw_rad, key_index)
         return RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances, margin, prior)
+
+    def map_scale(
+        self, prior: Prior, bearings_cam: np.ndarray, depths_vo: np.ndarray
+    ) -> MapScale | None:
+        """The VO's metres per unit at a keyframe whose prior (with a yaw) is ``prior``, from
+        its points (unit ``bearings_cam`` ``[N, 3]``, ``depths_vo`` ``[N]``) against the
+        range image of the prior's map keyframe turned by the prior's yaw
+        (``map_scale.scale_from_range_image``: its ``spread_log`` says how well they fit);
+        None when off, without a yaw or range images, or with too few points."""
+        cfg = self.config.map_scale
+        if not cfg.enabled or prior.yaw_world_rad is None or prior.key_index is None:
+            return None
+        if self.db.range_db is None:
+            return None
+        R_world_key = self.db.T_world_key[prior.key_index][:3, :3]
+        turn_rad = prior.yaw_world_rad - yaw_of_R_world_cam(R_world_key)
+        R_key_cam = R_world_key.T @ rotation_about_z(turn_rad) @ R_world_key
+        range_key_m = self.db.range_db[prior.key_index].astype(np.float64) * self._max_range_m
+        return scale_from_range_image(
+            bearings_cam,
+            depths_vo,
+            range_key_m,
+            R_key_cam,
+            cfg.min_points,
+            cfg.sigma_min_log,
+        )
+
+    @property
+    def _max_range_m(self) -> float:
+        """Metres of a normalized range of 1 in the database's range images."""
+        return float(self.db.meta.get("max_range_m") or self.model.range_scale_m)
 
     def _yaw(self, found: Retrieval, range_pred: np.ndarray | None) -> tuple[float, float] | None:
         """Map-frame yaw and sigma (rad) of the query from its best re-ranked candidate."""

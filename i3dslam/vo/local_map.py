@@ -98,6 +98,10 @@ class LocalMap:
     def add_keyframe(self, kf: MapKeyframe) -> None:
         self.keyframes.append(kf)
 
+    def keyframe(self, kf_id: int) -> MapKeyframe | None:
+        """The keyframe ``kf_id`` of this segment (None if it is not one of them)."""
+        return next((kf for kf in reversed(self.keyframes) if kf.kf_id == kf_id), None)
+
     def window(self, n: int) -> list[MapKeyframe]:
         """The last ``n`` keyframes, oldest first."""
         return self.keyframes[-n:]

@@ -326,6 +326,25 @@ class VisualOdometry:
             self._frame_index, t_sec, TrackingStatus.LOST, -1, n_features, lost_reason=reason
         )
 
+    def keyframe_points(
+        self, kf_id: int, min_observations: int = 2
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The map points keyframe ``kf_id`` of the current segment observes, seen by at
+        least ``min_observations`` keyframes, as unit ``bearings_cam`` ``[N, 3]`` (its camera
+        frame) and ``depths_vo`` ``[N]`` (VO units), at their current refined values; None
+        once the keyframe's segment has ended. Points of two keyframes only are the last
+        pair's fresh triangulations: their depths are the least settled."""
+        local_map = self.map
+        kf = None if local_map is None else local_map.keyframe(kf_id)
+        if kf is None:
+            return None
+        ids = kf.point_ids[kf.point_ids >= 0]
+        ids = ids[local_map.alive[ids] & (local_map.n_obs[ids] >= min_observations)]
+        points_cam = local_map.positions_vo[ids] @ kf.T_cam_vo[:3, :3].T + kf.T_cam_vo[:3, 3]
+        depths_vo = np.linalg.norm(points_cam, axis=1)
+        keep = depths_vo > 0
+        return points_cam[keep] / depths_vo[keep, None], depths_vo[keep]
+
     def trajectory(self, segment_id: int) -> Trajectory:
         """Poses ``T_vo_cam`` of every tracked frame of a segment, expressed relative to
         their reference keyframes' refined poses (so later refinement carries over)."""
