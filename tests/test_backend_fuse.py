@@ -205,6 +205,25 @@ def test_wrong_first_fix_is_corrected_by_the_next_consistent_priors(gt, vo):
     assert np.isnan(error_m[:11]).all() and np.nanmax(error_m) < 5.0
 
 
+def test_two_agreeing_priors_among_many_that_disagree_do_not_fix_a_segment(gt, vo):
+    """Retrievals scattered over the map, then two that agree on the same wrong place: most
+    of the buffered priors contradict that hypothesis, so it is not taken; right priors
+    that follow align the segment."""
+    rng = np.random.default_rng(5)
+    scattered = rng.uniform(15.0, 40.0, 6)[:, None] * np.stack(
+        [np.cos(angles := rng.uniform(0.0, 2.0 * np.pi, 6)), np.sin(angles), np.zeros(6)], 1
+    )
+    priors = {2 + i: _prior(gt, 2 + i, offset_m=offset) for i, offset in enumerate(scattered)}
+    priors.update({i: _prior(gt, i, offset_m=(30.0, -12.0, 0.0)) for i in (8, 9)})
+    priors.update({i: _prior(gt, i) for i in range(10, 30)})
+    any_share = BackendConfig(single_shot_min_fraction=0.0)
+    _, error_m, _ = _feed_one_shot(_head(gt, 30), _head(vo, 30), priors, config=any_share)
+    assert error_m[9] > 10.0  # 2 of 8 agree: the wrong fix is taken
+    _, error_m, _ = _feed_one_shot(_head(gt, 30), _head(vo, 30), priors)
+    assert np.isnan(error_m[:10]).all()  # by default: not localized on 2 of 8
+    assert np.nanmax(error_m[20:]) < 5.0
+
+
 def test_a_yaw_off_by_a_half_turn_is_gated_out(gt, vo):
     priors = {i: _prior(gt, i) for i in range(10, 40, 2)}
     p, sigma, yaw, sigma_yaw = priors[30]

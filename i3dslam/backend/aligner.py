@@ -163,7 +163,11 @@ class SegmentAligner:
             alignment = self.align(segment.buffered)
         if alignment is None and self._single_shot_ready(segment, segment.buffered):
             alignment = self.align_single_shot(segment.buffered, segment)
-            if alignment is not None and alignment.n_inliers < self.config.single_shot_min_priors:
+            cfg = self.config
+            needed = max(
+                cfg.single_shot_min_priors, cfg.single_shot_min_fraction * len(segment.buffered)
+            )
+            if alignment is not None and alignment.n_inliers < needed:
                 alignment = None
         if alignment is None:
             return None
@@ -186,6 +190,8 @@ class SegmentAligner:
         least ``min_inliers_for_alignment`` of them agree with (a relocalization's test)."""
         alignment = self._ransac_align(priors)
         segment = self.segment_of(priors[0][0]) if priors else None
+        if alignment is not None and segment is not None:
+            alignment = alignment if self._scale_agrees(segment, alignment.scale) else None
         if alignment is None and segment is not None and self._single_shot_ready(segment, priors):
             alignment = self.align_single_shot(priors, segment)
             if (
@@ -225,6 +231,19 @@ class SegmentAligner:
             return 1.0
         scales = [self.scales[k][0] for k in segment.kf_ids if k in self.scales]
         return float(np.median(scales)) if scales else None
+
+    def _scale_agrees(self, segment: SegmentRecord, scale: float) -> bool:
+        """Whether a priors' alignment ``scale`` is within ``scale_gate_k_sigma`` log-sigmas
+        of the segment's measured scale (True without one): a few priors over a short path
+        fit a wrong scale that one far prior pulls."""
+        measured = [self.scales[k] for k in segment.kf_ids if k in self.scales]
+        if self.metric_scale or not measured:
+            return True
+        known, sigma_log = np.median(np.array(measured), axis=0)
+        agrees = abs(np.log(scale / known)) <= self.config.scale_gate_k_sigma * sigma_log
+        if not agrees:
+            logger.debug("alignment scale %.3f against the measured %.3f: refused", scale, known)
+        return bool(agrees)
 
     def _single_shot_ready(self, segment: SegmentRecord, priors: list[Prior]) -> bool:
         """Whether ``priors`` of ``segment`` include one with a yaw and its scale is known."""

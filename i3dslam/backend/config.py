@@ -89,6 +89,19 @@ class BackendConfig(StrictModel):
     single_shot_min_priors: int = Field(
         2, ge=1, description="... once this many priors agree with it (it included)"
     )
+    scale_gate_k_sigma: float = Field(
+        3.0,
+        gt=0,
+        description="an alignment to priors whose scale is this many log-sigmas off the "
+        "segment's measured scale (camera height, map ranges) is refused",
+    )
+    single_shot_min_fraction: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="... and at least this share of the segment's buffered priors (where "
+        "most disagree, the retrievals are unreliable: wait for a spread-out alignment)",
+    )
     relocalize: bool = Field(
         True,
         description="re-align a whole VO segment when the priors its estimate rejects agree "

@@ -277,10 +277,14 @@ class Localizer:
         scale = None if points is None else self.retriever.map_scale(prior, *points)
         if scale is None:
             return prior
-        if scale.spread_log > cfg.max_spread_log:
-            logger.debug(
-                "keyframe %d: VO points do not fit the map (%.2f)", kf_id, scale.spread_log
-            )
+        logger.debug(
+            "keyframe %d: map scale %.3f m/unit, spread %.2f over %d points",
+            kf_id,
+            scale.metres_per_unit,
+            scale.spread_log,
+            scale.n_points,
+        )
+        if scale.spread_log > cfg.max_spread_log:  # the points do not fit: another place
             return dataclasses.replace(prior, yaw_world_rad=None, sigma_yaw_rad=None)
         self.backend.add_scale(kf_id, scale.metres_per_unit, scale.sigma_log)
         return prior
