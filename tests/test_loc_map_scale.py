@@ -55,7 +55,12 @@ def test_the_map_range_image_gives_the_vo_scale(offset_m, yaw_deg):
     bearings, depths_vo = _vo_points(points, T_world_cam, metres_per_unit=2.5)
     range_key_m = range_projection(points, T_world_key, 30.0, 64, 64)
     scale = scale_from_range_image(bearings, depths_vo, range_key_m, R_key.T @ R_cam)
-    assert scale is not None and scale.n_points >= 300 and scale.spread_log < 0.35
+    assert scale is not None and scale.n_points >= 300 and scale.spread_log < 0.1
+    # each point's best-fitting range of its 3 x 3 pixels: the two sides of depth edges
+    own_pixel = scale_from_range_image(
+        bearings, depths_vo, range_key_m, R_key.T @ R_cam, window_px=0
+    )
+    assert own_pixel.spread_log > 2 * scale.spread_log
     # a 64 x 64 pixel keeps its nearest return: a few per cent short; off the keyframe
     # near facades look nearer or farther
     assert scale.metres_per_unit == pytest.approx(2.5, rel=0.05 if yaw_deg == 0 else 0.1)
@@ -66,16 +71,17 @@ def test_the_map_range_image_gives_the_vo_scale(offset_m, yaw_deg):
 
 
 def test_points_that_do_not_fit_the_range_image_spread_widely():
-    """Another place (a range image of unrelated ranges): a wide spread; too few points or
-    no returns: no scale at all."""
+    """Another place (the same street from 10 m along, off its middle, facing back): a wide
+    spread; too few points or no returns: no scale at all."""
     points = _street()
     T_world_cam = make_pose(R_world_cam_from_yaw_pitch_roll(0.0, 0.0, 0.0), [0.0, 0.0, 1.6])
     bearings, depths_vo = _vo_points(points, T_world_cam, metres_per_unit=1.0)
-    other = np.random.default_rng(3).uniform(1.0, 30.0, size=(64, 64))
+    T_world_other = make_pose(R_world_cam_from_yaw_pitch_roll(np.pi, 0.0, 0.0), [10.0, -1.0, 1.6])
+    other = range_projection(points, T_world_other, 30.0, 64, 64)
     range_key_m = range_projection(points, T_world_cam, 30.0, 64, 64)
     right = scale_from_range_image(bearings, depths_vo, range_key_m, np.eye(3))
     wrong = scale_from_range_image(bearings, depths_vo, other, np.eye(3))
-    assert right.spread_log < 0.2 and wrong.spread_log > 0.5
+    assert right.spread_log < 0.05 and wrong.spread_log > 0.4
     few = scale_from_range_image(bearings[:10], depths_vo[:10], range_key_m, np.eye(3))
     assert few is None  # below min_points
     assert scale_from_range_image(bearings, depths_vo, np.zeros((64, 64)), np.eye(3)) is None

@@ -226,9 +226,9 @@ class BlackedOutSequence(Sequence):
         return np.zeros_like(image) if self.black[0] <= index < self.black[1] else image
 
 
-# the tiny world's coarse frames: its young VO maps fit the range images more loosely than
-# the default 0.5 lets through
-TINY_MAP_FIT = {"max_spread_log": 0.6}
+# the tiny world's sparse LiDAR map (2 m scan spacing, 0.2 m voxels) and its few young VO
+# points fit more loosely than the default 0.2 lets through (0.27-0.60 at the right places)
+TINY_MAP_FIT = {"max_spread_log": 0.45}
 
 
 def _range_oracle(tiny_campus):

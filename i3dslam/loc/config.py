@@ -94,8 +94,11 @@ class MapScaleConfig(StrictModel):
         3, ge=2, description="VO points seen by fewer keyframes are left out (unsettled depth)"
     )
     min_points: int = Field(20, ge=1, description="fewer VO points with a map return: none")
+    window_px: int = Field(
+        1, ge=0, description="each point takes the best-fitting range this many pixels around"
+    )
     max_spread_log: float = Field(
-        0.5,
+        0.2,
         gt=0,
         description="robust spread of log(range / depth) above this: another "
         "place (no scale, and the prior loses its yaw)",

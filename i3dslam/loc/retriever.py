@@ -188,6 +188,7 @@ class Retriever:
             R_key_cam,
             cfg.min_points,
             cfg.sigma_min_log,
+            cfg.window_px,
         )
 
     @property
