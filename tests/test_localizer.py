@@ -345,3 +345,32 @@ def test_without_the_camera_height_the_map_ranges_give_the_scale(tiny_campus):
         )
     assert first_fix[True] < first_fix[False]
     assert error_m[True] < 1.0
+
+
+def test_priors_whose_range_image_the_vo_points_do_not_fit_are_dropped(tiny_campus):
+    """A database whose range images were rendered elsewhere on the route (its positions and
+    codes right), every yaw let through however ambiguous: the VO's points do not fit the
+    matched keyframe's ranges, so those priors are dropped; with the map's scale off they
+    all reach the back end."""
+    seq, db, model = _range_oracle(tiny_campus)
+    elsewhere = np.roll(db.range_db, len(db.range_db) // 2, axis=0)
+    moved = MapDatabase(db.desc_db, db.T_world_key, db.meta, elsewhere)
+    n_priors = {}
+    for map_scale in (True, False):
+        config = LocalizeConfig.model_validate(
+            {
+                **SMALL_ROUTE,
+                "retrieval": {
+                    "map_scale": {"enabled": map_scale},  # the default limit
+                    "yaw": {"min_peak_gap": 0.0, "sigma_max_deg": 180.0},
+                },
+            }
+        )
+        image = seq.load_image(0)
+        loc = get_localizer(config, model, moved, image.shape[1], image.shape[0])
+        steps = [loc.step(seq.load_image(i), float(seq.t_sec[i])) for i in range(len(seq))]
+        n_priors[map_scale] = sum(
+            s.retrieval is not None and s.retrieval.prior is not None for s in steps
+        )
+    assert n_priors[False] >= 10
+    assert n_priors[True] <= n_priors[False] // 2, n_priors  # the young segment's pass

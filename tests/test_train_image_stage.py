@@ -60,11 +60,12 @@ def test_all_samples_negatives_use_the_heads_rotation_zero_bank():
     y = torch.from_numpy(samples.range_batch(rows, np.zeros(len(rows), np.int64)))
     with torch.no_grad():
         assert torch.allclose(bank, trainer.model.head(y), atol=1e-5)
-    first = trainer.image_epoch(lambda n: None)
-    for _ in range(3):
-        last = trainer.image_epoch(lambda n: None)
+    losses = [
+        np.mean([s["distill"] for s in trainer.image_epoch(lambda n: None)]) for _ in range(8)
+    ]
     assert trainer.range_bank() is bank  # the head is frozen: described once
-    assert np.mean([s["distill"] for s in last]) < np.mean([s["distill"] for s in first])
+    # 96 samples an epoch: the loss is noisy from epoch to epoch, its trend is down
+    assert np.mean(losses[-3:]) < losses[0] - 0.03
 
 
 def test_image_stage_trains_only_the_image_to_range_path():

@@ -81,7 +81,7 @@ class MapScaleConfig(StrictModel):
     yaw. Measured on keyframes of segments not aligned yet, with priors that carry a yaw:
     what lets one such prior align its segment when the camera height is not known yet.
     Points that do not fit the range image (``max_spread_log``) say the match is another
-    place: that prior keeps its position but loses its yaw. The defaults' measurements:
+    place: that prior is dropped (on aligned segments too). The defaults' measurements:
     docs/experiments.md, 2026-12-17."""
 
     enabled: bool = Field(True, description="measure the scale from the map (needs yaw priors)")
@@ -102,6 +102,11 @@ class MapScaleConfig(StrictModel):
         gt=0,
         description="robust spread of log(range / depth) above this: another "
         "place (no scale, and the prior loses its yaw)",
+    )
+    drop_unfit: bool = Field(
+        True,
+        description="a prior whose points do not fit is dropped (false: it loses its yaw only); "
+        "checked on aligned segments too",
     )
     sigma_min_log: float = Field(0.1, gt=0, description="floor of its log-scale sigma")
 

@@ -244,10 +244,10 @@ class Localizer:
         aligned = aligned and self._T_world_ref is not None
         if prior is not None and self.yaw_confirmer is not None:
             prior = self.yaw_confirmer.check(kf.segment_id, kf.T_vo_cam[:3, :3], prior, aligned)
-        if prior is not None and not aligned:
-            prior = self._add_map_scale(kf.kf_id, prior)
-        if prior is not None and prior is not result.retrieval.prior:  # report what is used
-            result.retrieval = dataclasses.replace(result.retrieval, prior=prior)
+        if prior is not None:
+            prior = self._check_map_fit(kf.kf_id, prior, aligned)
+        if result.retrieval is not None and prior is not result.retrieval.prior:
+            result.retrieval = dataclasses.replace(result.retrieval, prior=prior)  # what is used
         if prior is not None:
             self.backend.add_prior(
                 kf.kf_id,
@@ -263,12 +263,12 @@ class Localizer:
             self._scale_ref = self.backend.metres_per_unit(kf.kf_id)
         result.timing_ms["backend"] = backend_ms + _ms_since(t0)
 
-    def _add_map_scale(self, kf_id: int, prior: Prior) -> Prior:
-        """The VO scale at keyframe ``kf_id`` of a segment not aligned yet, from its points
-        against the range image of the map keyframe its ``prior`` (with a yaw) came from;
-        returns the prior, without its yaw where the points do not fit that range image
-        (``max_spread_log``: a range match at another place, whose yaw must not align a
-        segment alone)."""
+    def _check_map_fit(self, kf_id: int, prior: Prior, aligned: bool) -> Prior | None:
+        """The VO points keyframe ``kf_id`` sees against the range image of the map keyframe
+        its ``prior`` (with a yaw) came from (``Retriever.map_scale``). Where they do not fit
+        (``max_spread_log``: a range match at another place) the prior is dropped
+        (``drop_unfit``) or loses its yaw; where they do and the segment is not ``aligned``
+        yet, their scale goes to the back end (what lets one prior align the segment)."""
         cfg = self.retriever.config.map_scale
         n_keyframes = self._segment_keyframes.get(self._keyframes[kf_id].segment_id, 0)
         if prior.yaw_world_rad is None or n_keyframes < cfg.min_keyframes:
@@ -285,8 +285,13 @@ class Localizer:
             scale.n_points,
         )
         if scale.spread_log > cfg.max_spread_log:  # the points do not fit: another place
-            return dataclasses.replace(prior, yaw_world_rad=None, sigma_yaw_rad=None)
-        self.backend.add_scale(kf_id, scale.metres_per_unit, scale.sigma_log)
+            return (
+                None
+                if cfg.drop_unfit
+                else dataclasses.replace(prior, yaw_world_rad=None, sigma_yaw_rad=None)
+            )
+        if not aligned:
+            self.backend.add_scale(kf_id, scale.metres_per_unit, scale.sigma_log)
         return prior
 
     def _add_to_backend(self, kf: Keyframe) -> None:
