@@ -37,6 +37,7 @@ import numpy as np
 
 from i3dslam.dataset import Dataset
 from i3dslam.errors import I3dslamError
+from i3dslam.evaluation.fix_metrics import WRONG_FIX_M
 from i3dslam.evaluation.formatting import fmt
 
 TARGETS = {
@@ -139,6 +140,12 @@ def run_one(args: dict) -> dict:
         "localized_fraction": m["localized_fraction"],
         "time_to_first_fix_sec": m["fix"]["time_to_first_fix_sec"],
         "time_to_refix_sec": m["fix"]["time_to_refix_sec"],
+        # keyframes each wrong first fix (> 10 m off) took to be corrected (None: never)
+        "wrong_fix_corrected_after_keyframes": [
+            seg.get("corrected_after_keyframes")
+            for seg in m["fix"]["segments"]
+            if (seg.get("fix_error_m") or 0.0) > WRONG_FIX_M
+        ],
         "heading_error_median_deg": m["online_heading_error"]["median_deg"],
         "heading_error_p95_deg": m["online_heading_error"]["p95_deg"],
         "rate_hz": timing["rate_hz"],
@@ -151,14 +158,23 @@ def run_one(args: dict) -> dict:
     }
 
 
+def _wrong_fixes(corrected_after: list[int | None]) -> str:
+    """ "0", or the count and each one's keyframes to correct ("never" if it was not)."""
+    if not corrected_after:
+        return "0"
+    each = ", ".join("never" if k is None else str(k) for k in corrected_after)
+    return f"{len(corrected_after)} ({each})"
+
+
 def markdown(rows: list[dict], summary: dict, title: str) -> str:
     lines = [
         f"## {title}",
         "",
         "| traversal | condition | VO APE Sim(3) (m) | fused APE none (m) | online APE (m) | "
-        "ratio | localized | first fix (s) | re-fix (s) | heading median / p95 (deg) | "
-        "real time | ms/frame (vo/desc/retr/backend) | peak RSS (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "ratio | localized | first fix (s) | re-fix (s) | wrong fixes (keyframes to correct) | "
+        "heading median / p95 (deg) | real time | ms/frame (vo/desc/retr/backend) | "
+        "peak RSS (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ms = r["mean_ms"]
@@ -171,6 +187,7 @@ def markdown(rows: list[dict], summary: dict, title: str) -> str:
             f"{fmt(r['ape_ratio'])} | {r['localized_fraction']:.0%} | "
             f"{fmt(r['time_to_first_fix_sec'], '.1f')} | "
             f"{', '.join(fmt(x, '.1f') for x in r['time_to_refix_sec']) or '-'} | "
+            f"{_wrong_fixes(r['wrong_fix_corrected_after_keyframes'])} | "
             f"{fmt(r['heading_error_median_deg'], '.1f')} / "
             f"{fmt(r['heading_error_p95_deg'], '.1f')} | "
             f"{fmt(r['realtime_factor'], '.1f', 'x')} @ {r['rate_hz']:g} Hz | {stages} | "

@@ -13,6 +13,7 @@ from i3dslam.cli import app
 from i3dslam.errors import DataError
 from i3dslam.evaluation import evaluate_run
 from i3dslam.evaluation.fix_metrics import (
+    fix_errors,
     fix_summary,
     fix_times,
     heading_errors_deg,
@@ -83,6 +84,30 @@ def test_a_run_without_poses_is_scored_with_notes(tmp_path):
     (run_dir / "fused.tum").write_text("")
     report = evaluate_run(run_dir, write_tum(tmp_path / "gt.tum", gt))
     assert report["fused"]["note"] == "no localized poses" and report["vo"]["n_segments"] == 0
+
+
+def test_a_wrong_fix_and_how_many_keyframes_correct_it():
+    """Segment 0 fixed 30 m off at frame 10, within 10 m again at frame 25 (keyframes every
+    5th frame: 15, 20, 25 after the fix); segment 1 fixed right; an unfixed segment 2."""
+    n = 60
+    t = np.arange(n) / 10.0
+    error_m = np.full(n, np.nan)
+    error_m[10:25], error_m[25:30], error_m[42:50] = 30.0, 2.0, 1.0
+    rows = [
+        {"segment_id": 0, "t_start_sec": 0.0, "t_fix_sec": 1.0},
+        {"segment_id": 1, "t_start_sec": 4.0, "t_fix_sec": 4.2},
+        {"segment_id": 2, "t_start_sec": 5.0, "t_fix_sec": None},
+    ]
+    counts = fix_errors(rows, t, error_m, np.arange(n) % 5 == 0)
+    assert counts == {"n_wrong_fixes": 1, "n_corrected": 1}
+    assert rows[0]["fix_error_m"] == 30.0
+    assert rows[0]["corrected_after_sec"] == pytest.approx(1.5)
+    assert rows[0]["corrected_after_keyframes"] == 3
+    assert rows[1]["fix_error_m"] == 1.0 and rows[1]["corrected_after_sec"] is None
+    assert rows[2]["fix_error_m"] is None
+    error_m[25:30] = 30.0  # never within 10 m again in its segment
+    assert fix_errors(rows, t, error_m, np.zeros(n, bool))["n_corrected"] == 0
+    assert rows[0]["corrected_after_sec"] is None
 
 
 def test_fix_times_count_from_the_light_after_a_loss():

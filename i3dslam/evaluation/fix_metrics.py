@@ -4,6 +4,9 @@
   with light (not skipped by the frame check) after the previous segment's last tracked frame,
   or after the start for the first segment -- to its first localized frame. The first
   segment's is the *time to first fix*, the others' the *times to re-fix* after a loss.
+* **Wrong fixes** (with ground truth): a segment's first online pose more than ``WRONG_FIX_M``
+  off is a wrong fix; how long and how many keyframes until the segment's online poses are
+  within it again is how soon it was corrected (the relocalization's work).
 * **Heading error**: the yaw difference (``geometry.yaw_of_R_world_cam``, wrapped) of each
   estimated pose to the ground-truth pose nearest in time.
 """
@@ -61,6 +64,46 @@ def fix_summary(rows: list[dict], t_first_sec: float) -> dict:
         "time_to_refix_sec": [r["time_to_fix_sec"] for r in rows[1:]],
         "segments": rows,
     }
+
+
+WRONG_FIX_M = 10.0  # a first fix farther off than this is a wrong one (#14's measure)
+
+
+def fix_errors(
+    rows: list[dict],
+    t_sec: np.ndarray,
+    error_m: np.ndarray,
+    is_keyframe: np.ndarray,
+    wrong_m: float = WRONG_FIX_M,
+) -> dict:
+    """Adds to each ``fix_times`` row ``fix_error_m`` (the online position error at its fix;
+    None without one) and, for a wrong fix (above ``wrong_m``), ``corrected_after_sec`` and
+    ``corrected_after_keyframes``: from the fix to the segment's first later online pose
+    within ``wrong_m`` (None: never). Per-frame ``[N]`` arrays: time, online error (m, NaN
+    where not localized or without ground truth), whether the frame became a keyframe.
+    Returns ``n_wrong_fixes`` and ``n_corrected``."""
+    t_sec = np.asarray(t_sec, dtype=np.float64)
+    error_m = np.asarray(error_m, dtype=np.float64)
+    is_keyframe = np.asarray(is_keyframe, dtype=bool)
+    n_wrong = n_corrected = 0
+    for i, row in enumerate(rows):
+        row.update(fix_error_m=None, corrected_after_sec=None, corrected_after_keyframes=None)
+        if row["t_fix_sec"] is None:
+            continue
+        t_end = rows[i + 1]["t_start_sec"] if i + 1 < len(rows) else np.inf
+        window = np.flatnonzero((t_sec >= row["t_fix_sec"]) & (t_sec < t_end))
+        if not len(window) or not np.isfinite(error_m[window[0]]):
+            continue
+        row["fix_error_m"] = float(error_m[window[0]])
+        if row["fix_error_m"] <= wrong_m:
+            continue
+        n_wrong += 1
+        within = window[error_m[window] <= wrong_m]  # NaN compares False
+        if len(within):
+            n_corrected += 1
+            row["corrected_after_sec"] = float(t_sec[within[0]] - row["t_fix_sec"])
+            row["corrected_after_keyframes"] = int(is_keyframe[window[1] : within[0] + 1].sum())
+    return {"n_wrong_fixes": n_wrong, "n_corrected": n_corrected}
 
 
 def heading_errors_deg(

@@ -33,7 +33,13 @@ import torch
 from ..backend import PriorSet, write_priors
 from ..config import save_config
 from ..dataset import Sequence
-from ..evaluation.fix_metrics import fix_summary, fix_times, heading_errors_deg, heading_summary
+from ..evaluation.fix_metrics import (
+    fix_errors,
+    fix_summary,
+    fix_times,
+    heading_errors_deg,
+    heading_summary,
+)
 from ..geometry import Trajectory, write_tum
 from ..models.base import DescriptorModel
 from ..models.factory import resolve_device
@@ -82,6 +88,7 @@ def localize(
     gt_index = None if gt is None else nearest_in_time(gt.t_sec, sequence.t_sec[:n])
     steps: list[StepResult] = []
     cpu_ms = np.zeros(n)
+    online_error_m = np.full(n, np.nan)  # against the ground truth, where localized
     prefetcher = Prefetcher(sequence.load_image, range(n))
     for i, image in prefetcher:  # decoded ahead, on the other core
         cpu_start, loader_start = time.process_time(), prefetcher.loader_cpu_sec
@@ -94,6 +101,7 @@ def localize(
         if step.localized and gt_index is not None and gt_index[i] >= 0:
             p_gt = gt.T_world_cam[gt_index[i], :3, 3]
             error_m = float(np.linalg.norm(step.T_world_cam[:3, 3] - p_gt))
+            online_error_m[i] = error_m
         if on_frame is not None:
             on_frame(step, error_m)
         advance(1)
@@ -104,6 +112,10 @@ def localize(
     metrics["peak_rss_mb"] = peak_rss_mb
     metrics["fix"] = _fix_stats(steps)
     if gt is not None:
+        is_keyframe = np.array([s.keyframe is not None for s in steps], dtype=bool)
+        t_steps = np.array([s.t_sec for s in steps])
+        fix = metrics["fix"]
+        fix.update(fix_errors(fix["segments"], t_steps, online_error_m[: len(steps)], is_keyframe))
         errors = heading_errors_deg(gt, trajectories.online)
         metrics["online_heading_error"] = heading_summary(errors)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
