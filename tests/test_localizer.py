@@ -227,7 +227,7 @@ class BlackedOutSequence(Sequence):
 
 
 # the tiny world's sparse LiDAR map (2 m scan spacing, 0.2 m voxels) and its few young VO
-# points fit more loosely than the default 0.2 lets through (0.27-0.60 at the right places)
+# points fit more loosely than the default 0.15 lets through (0.27-0.60 at the right places)
 TINY_MAP_FIT = {"max_spread_log": 0.45}
 
 

@@ -98,7 +98,7 @@ class MapScaleConfig(StrictModel):
         1, ge=0, description="each point takes the best-fitting range this many pixels around"
     )
     max_spread_log: float = Field(
-        0.2,
+        0.15,
         gt=0,
         description="robust spread of log(range / depth) above this: another "
         "place (no scale, and the prior loses its yaw)",
