@@ -12,7 +12,9 @@ processing time, image decoding excluded) and peak RSS. Scores come from
 
 Issue targets: fused APE mean <= 1/10 of the VO-only APE and <= 2 m; >= 2x real time at
 1024 x 512; peak RSS <= 1.5 GB; time to first fix <= 3 s, online heading error median <= 2
-deg and p95 <= 5 deg (``metrics.json``'s ``fix`` and ``online_heading_error``).
+deg and p95 <= 5 deg (``metrics.json``'s ``fix`` and ``online_heading_error``); every
+wrong first fix (> 10 m off) corrected within 10 keyframes (``fix.segments``' ``fix_error_m``
+and ``corrected_after_keyframes``).
 
     .venv/bin/python eval/bench_localize.py --data data/campus_small --db runs/db.npz \
         [--ckpt i3dslam/checkpoints/i3dloc_small.pt] [--sequences NAME ...] --out runs/bench
