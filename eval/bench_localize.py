@@ -161,7 +161,7 @@ def run_one(args: dict) -> dict:
 
 
 def _wrong_fixes(corrected_after: list[int | None]) -> str:
-    """ "0", or the count and each one's keyframes to correct ("never" if it was not)."""
+    """The wrong fixes' count and each one's keyframes to correct ("never": not), or 0."""
     if not corrected_after:
         return "0"
     each = ", ".join("never" if k is None else str(k) for k in corrected_after)

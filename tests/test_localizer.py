@@ -247,6 +247,13 @@ def _range_oracle(tiny_campus):
     return seq, db, RangeOracleModel(seq, keys, projector)
 
 
+def _step_through(seq, config, model, db):
+    """Every frame of ``seq`` through a fresh localizer: the step results."""
+    image = seq.load_image(0)
+    loc = get_localizer(config, model, db, image.shape[1], image.shape[0])
+    return [loc.step(seq.load_image(i), float(seq.t_sec[i])) for i in range(len(seq))]
+
+
 def test_a_blackout_re_fixes_with_4dof_priors(tiny_campus, tmp_path):
     """Black frames in mid-traversal: never a pose for them, a new VO segment after them that
     is localized again; priors carry the camera's yaw from the range match."""
@@ -332,9 +339,7 @@ def test_without_the_camera_height_the_map_ranges_give_the_scale(tiny_campus):
                 "retrieval": {"map_scale": {**TINY_MAP_FIT, "enabled": map_scale}},
             }
         )
-        image = seq.load_image(0)
-        loc = get_localizer(config, model, db, image.shape[1], image.shape[0])
-        steps = [loc.step(seq.load_image(i), float(seq.t_sec[i])) for i in range(len(seq))]
+        steps = _step_through(seq, config, model, db)
         localized = [s for s in steps if s.localized]
         first_fix[map_scale] = localized[0].frame_index
         error_m[map_scale] = np.median(
@@ -366,9 +371,7 @@ def test_priors_whose_range_image_the_vo_points_do_not_fit_are_dropped(tiny_camp
                 },
             }
         )
-        image = seq.load_image(0)
-        loc = get_localizer(config, model, moved, image.shape[1], image.shape[0])
-        steps = [loc.step(seq.load_image(i), float(seq.t_sec[i])) for i in range(len(seq))]
+        steps = _step_through(seq, config, model, moved)
         n_priors[map_scale] = sum(
             s.retrieval is not None and s.retrieval.prior is not None for s in steps
         )

@@ -229,17 +229,21 @@ class SegmentAligner:
         any)."""
         if self.metric_scale:
             return 1.0
-        scales = [self.scales[k][0] for k in segment.kf_ids if k in self.scales]
-        return float(np.median(scales)) if scales else None
+        measured = self._measured_scales(segment)
+        return float(np.median(measured[:, 0])) if len(measured) else None
+
+    def _measured_scales(self, segment: SegmentRecord) -> np.ndarray:
+        """``[n, 2]`` metres per unit and log-sigma of the segment's measured keyframes."""
+        return np.array([self.scales[k] for k in segment.kf_ids if k in self.scales]).reshape(-1, 2)
 
     def _scale_agrees(self, segment: SegmentRecord, scale: float) -> bool:
         """Whether a priors' alignment ``scale`` is within ``scale_gate_k_sigma`` log-sigmas
         of the segment's measured scale (True without one): a few priors over a short path
         fit a wrong scale that one far prior pulls."""
-        measured = [self.scales[k] for k in segment.kf_ids if k in self.scales]
-        if self.metric_scale or not measured:
+        measured = self._measured_scales(segment)
+        if self.metric_scale or not len(measured):
             return True
-        known, sigma_log = np.median(np.array(measured), axis=0)
+        known, sigma_log = np.median(measured, axis=0)
         agrees = abs(np.log(scale / known)) <= self.config.scale_gate_k_sigma * sigma_log
         if not agrees:
             logger.debug("alignment scale %.3f against the measured %.3f: refused", scale, known)

@@ -110,12 +110,8 @@ def localize(
     timing = _write_results(out_dir, trajectories, steps, cpu_ms, cam.rate_hz)
     metrics = _run_stats(sequence, steps, localizer.summary(), timing)
     metrics["peak_rss_mb"] = peak_rss_mb
-    metrics["fix"] = _fix_stats(steps)
+    metrics["fix"] = _fix_stats(steps, None if gt is None else online_error_m[: len(steps)])
     if gt is not None:
-        is_keyframe = np.array([s.keyframe is not None for s in steps], dtype=bool)
-        t_steps = np.array([s.t_sec for s in steps])
-        fix = metrics["fix"]
-        fix.update(fix_errors(fix["segments"], t_steps, online_error_m[: len(steps)], is_keyframe))
         errors = heading_errors_deg(gt, trajectories.online)
         metrics["online_heading_error"] = heading_summary(errors)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
@@ -187,18 +183,24 @@ def timing_summary(
     }
 
 
-def _fix_stats(steps: list[StepResult]) -> dict:
-    """Time to first fix and to re-fix per VO segment (``evaluation.fix_metrics``)."""
+def _fix_stats(steps: list[StepResult], online_error_m: np.ndarray | None) -> dict:
+    """Time to first fix and to re-fix per VO segment, and with the per-frame online error
+    against the ground truth the wrong fixes (``evaluation.fix_metrics``)."""
     if not steps:
         return fix_summary([], 0.0)
+    t_sec = np.array([s.t_sec for s in steps])
     rows = fix_times(
-        np.array([s.t_sec for s in steps]),
+        t_sec,
         np.array([s.vo.segment_id for s in steps]),
         np.array([s.vo_status is TrackingStatus.TRACKING for s in steps]),
         np.array([s.vo_status is TrackingStatus.SKIPPED for s in steps]),
         np.array([s.localized for s in steps]),
     )
-    return fix_summary(rows, steps[0].t_sec)
+    summary = fix_summary(rows, steps[0].t_sec)
+    if online_error_m is not None:
+        is_keyframe = np.array([s.keyframe is not None for s in steps], dtype=bool)
+        summary.update(fix_errors(rows, t_sec, online_error_m, is_keyframe))
+    return summary
 
 
 def _run_stats(sequence: Sequence, steps: list[StepResult], summary: dict, timing: dict):

@@ -79,7 +79,7 @@ def scale_from_range_image(
     window_m = range_key_m[rows, cols].reshape(n, -1)  # [n, (2 window_px + 1)^2]
     with np.errstate(divide="ignore"):
         window_log_ratio = np.where(window_m > 0, np.log(window_m), np.inf) - log_depth[:, None]
-    for _ in range(rounds if window_px > 0 else 0):
+    for _ in range(rounds):  # window_px 0: the own pixel again
         best = np.argmin(np.abs(window_log_ratio - centre), axis=1)
         log_ratio = window_log_ratio[np.arange(n), best]
         centre = float(np.median(log_ratio))

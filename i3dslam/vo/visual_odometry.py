@@ -16,7 +16,7 @@ import logging
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..geometry import Trajectory, invert_pose
+from ..geometry import Trajectory, invert_pose, transform_points
 from .config import (
     InitConfig,
     KeyframeConfig,
@@ -340,7 +340,7 @@ class VisualOdometry:
             return None
         ids = kf.point_ids[kf.point_ids >= 0]
         ids = ids[local_map.alive[ids] & (local_map.n_obs[ids] >= min_observations)]
-        points_cam = local_map.positions_vo[ids] @ kf.T_cam_vo[:3, :3].T + kf.T_cam_vo[:3, 3]
+        points_cam = transform_points(kf.T_cam_vo, local_map.positions_vo[ids])
         depths_vo = np.linalg.norm(points_cam, axis=1)
         keep = depths_vo > 0
         return points_cam[keep] / depths_vo[keep, None], depths_vo[keep]
