@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-STAGE_TITLES = {"transfer": "stage 1: transfer", "descriptor": "stage 2: descriptors (L_Joint)"}
+STAGE_TITLES = {
+    "transfer": "stage 1: transfer",
+    "descriptor": "stage 2: descriptors (L_Joint)",
+    "image": "stage 3: image branch (distilled)",
+}
 
 
 def epoch_means(steps: list[dict[str, float]]) -> dict[str, float]:
@@ -17,7 +21,8 @@ def plot_history(history: list[dict], png: Path) -> Path:
     """One panel per stage: every loss term's epoch mean against the epoch.
 
     Args:
-        history: entries ``{"stage": str, "epoch": int, "losses": {term: mean}}``.
+        history: entries ``{"stage": str, "epoch": int, "losses": {term: mean}}``, with
+            ``"val": {"score": float, ...}`` where the epoch was validated.
     """
     import matplotlib
 
@@ -34,11 +39,17 @@ def plot_history(history: list[dict], png: Path) -> Path:
             xs = [h["epoch"] + 1 for h in rows if term in h["losses"]]
             ys = [h["losses"][term] for h in rows if term in h["losses"]]
             ax.plot(xs, ys, marker="o", lw=2.5 if term == "total" else 1.2, label=term)
+        val = [(h["epoch"] + 1, h["val"]["score"]) for h in rows if "val" in h]
+        if val:  # validation recall on a second axis: its scale is not the losses'
+            ax_val = ax.twinx()
+            ax_val.plot(*zip(*val), color="black", ls="--", marker=".", label="validation")
+            ax_val.set_ylabel("validation recall@1")
+            ax_val.legend(fontsize=8, loc="upper right")
         ax.set_title(STAGE_TITLES[stage])
         ax.set_xlabel("epoch")
         ax.set_ylabel("loss (epoch mean)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=100)
