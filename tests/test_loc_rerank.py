@@ -14,7 +14,7 @@ from i3dslam.loc.database import MapDatabase, Retrieval
 from i3dslam.loc.inputs import range_input
 from i3dslam.loc.map_keyframes import map_keyframe_poses
 from i3dslam.loc.rerank import refine_yaw, rerank, yaw_ncc
-from i3dslam.loc.retriever import prior_yaw
+from i3dslam.loc.retriever import prior_yaw, prior_yaws
 from i3dslam.projection import MapProjector
 
 
@@ -170,3 +170,33 @@ def test_peak_gap_tells_an_ambiguous_yaw_from_a_unique_one():
     # the gap counts only peaks beyond the separation: within it the best peak's own flank
     image = np.fft.irfft(spectrum, n=48, axis=1)
     assert refine_yaw(image, image, separation_cols=24).peak_gap > 0.2
+
+
+def test_an_ambiguous_match_gives_both_yaws_for_the_localizer_to_choose():
+    """Two structures 180 degrees apart, one a little stronger: the best peak and the runner-up
+    are both refined to their shifts, and ``prior_yaws`` hands on both (best first) unless
+    ``resolve_ambiguous`` is off; a clear match still gives one."""
+    rng = np.random.default_rng(5)
+    k = np.fft.rfftfreq(48) * 48
+    spectrum = np.fft.rfft(rng.normal(size=(6, 48)), axis=1)
+    spectrum[:, 9:] = 0
+    half = np.fft.irfft(spectrum * (k % 2 == 0), n=48, axis=1)  # repeats every 180 degrees
+    image = half + 0.1 * np.fft.irfft(spectrum * (k % 2 == 1), n=48, axis=1)
+    moved = np.fft.irfft(
+        np.fft.rfft(image, axis=1) * np.exp(-2j * np.pi * k * 5.25 / 48), n=48, axis=1
+    )
+    fit = refine_yaw(moved, image)
+    assert fit.shift_cols == pytest.approx(5.25, abs=0.05)
+    assert fit.runner_up is not None and fit.runner_up.peak_gap == pytest.approx(-fit.peak_gap)
+    assert abs(fit.runner_up.shift_cols - (5.25 - 24.0)) == pytest.approx(0.0, abs=0.3)
+    T_key = np.eye(4)
+    T_key[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]  # level, optical axis along +x
+    config = YawConfig(min_peak_gap=0.5, sigma_max_deg=90)
+    yaws = prior_yaws(moved, image, T_key, config)
+    assert [round(np.degrees(y)) for y, _ in yaws] == [round(5.25 * 7.5), round(5.25 * 7.5 - 180)]
+    assert prior_yaw(moved, image, T_key, config) is None
+    assert (
+        prior_yaws(moved, image, T_key, config.model_copy(update={"resolve_ambiguous": False}))
+        == ()
+    )
+    assert len(prior_yaws(moved, image, T_key, YawConfig(min_peak_gap=0.01))) == 1

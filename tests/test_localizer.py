@@ -247,6 +247,12 @@ def _range_oracle(tiny_campus):
     return seq, db, RangeOracleModel(seq, keys, projector)
 
 
+def _ranges_from_elsewhere(db: MapDatabase) -> MapDatabase:
+    """``db`` with each keyframe's range image taken from the keyframe half the route away."""
+    elsewhere = np.roll(db.range_db, len(db.range_db) // 2, axis=0)
+    return MapDatabase(db.desc_db, db.T_world_key, db.meta, elsewhere)
+
+
 def _step_through(seq, config, model, db):
     """Every frame of ``seq`` through a fresh localizer: the step results."""
     image = seq.load_image(0)
@@ -358,8 +364,7 @@ def test_priors_whose_range_image_the_vo_points_do_not_fit_are_dropped(tiny_camp
     matched keyframe's ranges, so those priors are dropped; with the map's scale off they
     all reach the back end."""
     seq, db, model = _range_oracle(tiny_campus)
-    elsewhere = np.roll(db.range_db, len(db.range_db) // 2, axis=0)
-    moved = MapDatabase(db.desc_db, db.T_world_key, db.meta, elsewhere)
+    moved = _ranges_from_elsewhere(db)
     n_priors = {}
     for map_scale in (True, False):
         config = LocalizeConfig.model_validate(
@@ -377,3 +382,69 @@ def test_priors_whose_range_image_the_vo_points_do_not_fit_are_dropped(tiny_camp
         )
     assert n_priors[False] >= 10
     assert n_priors[True] <= n_priors[False] // 2, n_priors  # the young segment's pass
+
+
+def test_an_ambiguous_yaw_is_decided_by_the_vo_points(tiny_campus):
+    """Every range match taken as ambiguous (any peak gap is below 2): no prior keeps a yaw
+    of its own, but with ``resolve_ambiguous`` the yaw whose VO points fit the map keyframe's
+    ranges goes on, and it is the camera's; without it no prior has a yaw. (At the tiny
+    world's usual limit, 0.45, both yaws of most matches fit; at 0.25 the wrong ones do not.)"""
+    seq, db, model = _range_oracle(tiny_campus)
+    yaw_errors_deg = {}
+    for resolve in (True, False):
+        config = LocalizeConfig.model_validate(
+            {
+                **SMALL_ROUTE,
+                "retrieval": {
+                    "map_scale": {"max_spread_log": 0.25},
+                    "yaw": {"min_peak_gap": 2.0, "resolve_ambiguous": resolve},
+                },
+            }
+        )
+        steps = _step_through(seq, config, model, db)
+        priors = [
+            (s.frame_index, s.retrieval.prior)
+            for s in steps
+            if s.retrieval is not None and s.retrieval.prior is not None
+        ]
+        yaw_errors_deg[resolve] = [
+            abs(
+                np.degrees(
+                    wrap_angle_rad(
+                        p.yaw_world_rad - yaw_of_R_world_cam(seq.poses_gt.T_world_cam[i][:3, :3])
+                    )
+                )
+            )
+            for i, p in priors
+            if p.yaw_world_rad is not None
+        ]
+    assert not yaw_errors_deg[False]
+    assert len(yaw_errors_deg[True]) >= 3
+    assert np.median(yaw_errors_deg[True]) <= 5.0, yaw_errors_deg[True]
+
+
+def test_position_priors_of_an_aligned_segment_are_checked_at_its_yaw(tiny_campus):
+    """Priors without a yaw (yaws off) from a database whose range images were rendered
+    elsewhere: once the segment is aligned, each is checked at the keyframe's estimated yaw
+    and dropped; unchecked, they all reach the back end."""
+    seq, db, model = _range_oracle(tiny_campus)
+    moved = _ranges_from_elsewhere(db)
+    n_priors = {}
+    for check in (True, False):
+        config = LocalizeConfig.model_validate(
+            {
+                **SMALL_ROUTE,
+                "camera_height_m": 1.6,
+                "retrieval": {
+                    "map_scale": {"check_position_priors": check},  # the default limit
+                    "yaw": {"enabled": False},
+                },
+            }
+        )
+        steps = _step_through(seq, config, model, moved)
+        first = next(i for i, s in enumerate(steps) if s.localized)
+        n_priors[check] = sum(
+            s.retrieval is not None and s.retrieval.prior is not None for s in steps[first + 1 :]
+        )
+    assert n_priors[False] >= 5
+    assert n_priors[True] <= n_priors[False] // 2, n_priors

@@ -19,10 +19,13 @@ retrieval:
   # re-rank the top_k candidates by score = distance - weight * NCC of the predicted range
   # image with each candidate's map projection (best yaw); top_k 0: descriptor order
   rerank: {top_k: 10, weight: 2.0}
-  yaw: {min_peak_gap: 0.08, sigma_max_deg: 40.0}  # no yaw where another 30+ deg off nearly matches
+  # a match another yaw 30+ deg off nearly equals gives no yaw of its own; resolve_ambiguous:
+  # of its two yaws the one the VO's points fit in the map (map_scale) goes on, if only one does
+  yaw: {min_peak_gap: 0.08, sigma_max_deg: 40.0, resolve_ambiguous: true}
   # the VO's metric scale from the map: its points against the matched keyframe's range image;
-  # a prior whose points spread wider than max_spread_log (log ratio) is dropped: another place
-  map_scale: {enabled: true, max_spread_log: 0.15}
+  # a prior whose points spread wider than max_spread_log (log ratio) is dropped: another place;
+  # check_position_priors: on aligned segments priors without a yaw too, at the estimated yaw
+  map_scale: {enabled: true, max_spread_log: 0.15, check_position_priors: true}
   max_descriptor_distance: 0.9  # best distance above this: no prior (2 keeps all)
   # retrieval confidence -> prior sigma, in metres: correct retrievals are a few metres off
   prior_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}

@@ -49,9 +49,11 @@ class YawConfig(StrictModel):
     ``sigma_scale`` x the shift at which the NCC falls by its shortfall (at least
     ``sigma_min_deg``); a match less sharp than ``sigma_max_deg``, or one whose best NCC
     stands less than ``min_peak_gap`` above another peak ``separation_deg`` or more away (an
-    ambiguous yaw), gives no yaw. Optionally, before a segment is aligned, a yaw must also
-    agree with a recent one of the segment carried by the VO's turn (``confirm_deg``,
-    ``yaw_confirm.py``; off: it delayed snow's first fix 1.5 -> 3.6 s).
+    ambiguous yaw), gives no yaw; with ``resolve_ambiguous`` the two peaks go on as
+    candidates, and the localizer keeps the one whose VO points fit the map keyframe's range
+    image (``map_scale``) when the other's do not. Optionally, before a segment is aligned,
+    a yaw must also agree with a recent one of the segment carried by the VO's turn
+    (``confirm_deg``, ``yaw_confirm.py``; off: it delayed snow's first fix 1.5 -> 3.6 s).
     The defaults' measurements: docs/experiments.md, 2026-12-17."""
 
     enabled: bool = Field(True, description="give priors a yaw (needs range re-ranking)")
@@ -65,6 +67,11 @@ class YawConfig(StrictModel):
     )
     separation_deg: float = Field(
         30.0, gt=0, lt=180, description="... counting peaks at least this far from the best"
+    )
+    resolve_ambiguous: bool = Field(
+        True,
+        description="an ambiguous match's two yaws go to the localizer, which keeps the one "
+        "the keyframe's VO points fit in the map (map_scale) if the other does not fit",
     )
     confirm_deg: float | None = Field(
         None,
@@ -81,7 +88,8 @@ class MapScaleConfig(StrictModel):
     yaw. Measured on keyframes of segments not aligned yet, with priors that carry a yaw:
     what lets one such prior align its segment when the camera height is not known yet.
     Points that do not fit the range image (``max_spread_log``) say the match is another
-    place: that prior is dropped (on aligned segments too). The defaults' measurements:
+    place: that prior is dropped (on aligned segments too, where a prior without a yaw is
+    checked at the keyframe's estimated yaw). The defaults' measurements:
     docs/experiments.md, 2026-12-17."""
 
     enabled: bool = Field(True, description="measure the scale from the map (needs yaw priors)")
@@ -107,6 +115,11 @@ class MapScaleConfig(StrictModel):
         True,
         description="a prior whose points do not fit is dropped (false: it loses its yaw only); "
         "checked on aligned segments too",
+    )
+    check_position_priors: bool = Field(
+        True,
+        description="on an aligned segment a prior without a yaw is checked too, at the "
+        "yaw the segment's pose gives the keyframe (and dropped like one with a yaw)",
     )
     sigma_min_log: float = Field(0.1, gt=0, description="floor of its log-scale sigma")
 

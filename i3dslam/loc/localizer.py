@@ -41,11 +41,12 @@ import numpy as np
 
 from ..backend import FusionBackend, PositionPrediction, get_backend
 from ..errors import DataError
-from ..geometry import Trajectory, invert_pose
+from ..geometry import Trajectory, invert_pose, yaw_of_R_world_cam
 from ..models.base import DescriptorModel
 from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visual_odometry
 from .config import LocalizeConfig
 from .database import MapDatabase
+from .map_scale import MapScale
 from .retriever import Prior, RetrievalInfo, Retriever
 from .yaw_confirm import YawConfirmer
 
@@ -265,16 +266,35 @@ class Localizer:
 
     def _check_map_fit(self, kf_id: int, prior: Prior, aligned: bool) -> Prior | None:
         """The VO points keyframe ``kf_id`` sees against the range image of the map keyframe
-        its ``prior`` (with a yaw) came from (``Retriever.map_scale``). Where they do not fit
-        (``max_spread_log``: a range match at another place) the prior is dropped
-        (``drop_unfit``) or loses its yaw; where they do and the segment is not ``aligned``
-        yet, their scale goes to the back end (what lets one prior align the segment)."""
+        its ``prior`` came from, turned by the prior's yaw (``Retriever.map_scale``). Where
+        they do not fit (``max_spread_log``: a range match at another place) the prior is
+        dropped (``drop_unfit``) or loses its yaw; where they do and the segment is not
+        ``aligned`` yet, their scale goes to the back end (what lets one prior align the
+        segment). A prior with two candidate yaws (an ambiguous range match) takes the one
+        its points fit, if the other's do not; on an ``aligned`` segment a prior left
+        without a yaw is checked at the yaw the segment's pose gives the keyframe."""
         cfg = self.retriever.config.map_scale
         n_keyframes = self._segment_keyframes.get(self._keyframes[kf_id].segment_id, 0)
-        if prior.yaw_world_rad is None or n_keyframes < cfg.min_keyframes:
+        if not cfg.enabled or n_keyframes < cfg.min_keyframes:
             return prior
         points = self.vo.keyframe_points(kf_id, cfg.min_observations)
-        scale = None if points is None else self.retriever.map_scale(prior, *points)
+        if points is None:
+            return prior
+        scale = None
+        if prior.yaw_world_rad is not None:
+            scale = self.retriever.map_scale(prior, *points)
+        elif prior.yaw_candidates:
+            prior, scale = self._pick_yaw(kf_id, prior, points)
+        if scale is None and aligned and cfg.check_position_priors:
+            yaw_rad = self._estimated_yaw(kf_id)
+            at_yaw = dataclasses.replace(prior, yaw_world_rad=yaw_rad, yaw_candidates=())
+            fit = self.retriever.map_scale(at_yaw, *points)
+            if fit is not None and fit.spread_log > cfg.max_spread_log and cfg.drop_unfit:
+                logger.debug(
+                    "keyframe %d: position prior off the map (%.2f)", kf_id, fit.spread_log
+                )
+                return None
+            return prior
         if scale is None:
             return prior
         logger.debug(
@@ -293,6 +313,35 @@ class Localizer:
         if not aligned:
             self.backend.add_scale(kf_id, scale.metres_per_unit, scale.sigma_log)
         return prior
+
+    def _estimated_yaw(self, kf_id: int) -> float:
+        """Map-frame yaw (rad) of keyframe ``kf_id``: the segment's previous keyframe's
+        estimated rotation carried on by the VO's rotation since it."""
+        R_vo_ref, R_vo_cur = self._ref.T_vo_cam[:3, :3], self._keyframes[kf_id].T_vo_cam[:3, :3]
+        return yaw_of_R_world_cam(self._T_world_ref[:3, :3] @ R_vo_ref.T @ R_vo_cur)
+
+    def _pick_yaw(self, kf_id: int, prior: Prior, points) -> tuple[Prior, MapScale | None]:
+        """``prior`` with the one of its ``yaw_candidates`` whose ``points`` (bearings,
+        depths) fit the map within ``max_spread_log``, and that fit; unchanged and None
+        when none or both fit."""
+        limit = self.retriever.config.map_scale.max_spread_log
+        fitting = []
+        for yaw_rad, sigma_rad in prior.yaw_candidates:
+            candidate = dataclasses.replace(
+                prior, yaw_world_rad=yaw_rad, sigma_yaw_rad=sigma_rad, yaw_candidates=()
+            )
+            scale = self.retriever.map_scale(candidate, *points)
+            if scale is not None and scale.spread_log <= limit:
+                fitting.append((candidate, scale))
+        if len(fitting) != 1:
+            return prior, None
+        logger.debug(
+            "keyframe %d: of %d yaws only %.1f deg fits",
+            kf_id,
+            len(prior.yaw_candidates),
+            np.degrees(fitting[0][0].yaw_world_rad),
+        )
+        return fitting[0]
 
     def _add_to_backend(self, kf: Keyframe) -> None:
         self._note_heights([kf])

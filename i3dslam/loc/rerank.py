@@ -38,13 +38,15 @@ class YawFit:
     is ``-d2 NCC / d shift^2`` at the peak (per column^2) and ``sigma_cols`` the shift at
     which the NCC falls by its own shortfall ``1 - ncc``: ``sqrt((1 - ncc) / curvature)``.
     ``peak_gap``: ``ncc`` minus the highest other local maximum of the NCC over shifts at
-    least ``separation_cols`` away (small: another yaw matches about as well)."""
+    least ``separation_cols`` away (small: another yaw matches about as well); ``runner_up``:
+    that maximum refined the same way (its own ``peak_gap`` <= 0, no runner-up of its own)."""
 
     shift_cols: float
     ncc: float
     curvature: float
     sigma_cols: float
     peak_gap: float
+    runner_up: YawFit | None = None
 
 
 def yaw_ncc(range_query: np.ndarray, range_candidates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,9 +82,23 @@ def refine_yaw(
     width = np.shape(range_query)[1]
     if width % 2 == 0:  # the Nyquist term splits evenly between +-W/2 on the finer grid
         spectrum[:, -1] *= 0.5
-    n_fine = width * upsample
-    corr = np.fft.irfft(spectrum[0], n=n_fine) * upsample / n_pixels  # [W * upsample]
+    corr = np.fft.irfft(spectrum[0], n=width * upsample) * upsample / n_pixels  # [W * upsample]
     m = int(corr.argmax())
+    separation = width / 12.0 if separation_cols is None else separation_cols
+    other = _other_peak(corr, m, separation * upsample)
+    best = _peak_fit(corr, m, upsample, width)
+    if other is None:
+        return replace(best, peak_gap=float(corr[m] - _far_max(corr, m, separation * upsample)))
+    runner_up = replace(
+        _peak_fit(corr, other, upsample, width), peak_gap=float(corr[other] - corr[m])
+    )
+    return replace(best, peak_gap=float(corr[m] - corr[other]), runner_up=runner_up)
+
+
+def _peak_fit(corr: np.ndarray, m: int, upsample: int, width: int) -> YawFit:
+    """The parabola through the fine NCC ``corr`` ``[W * upsample]`` at its local maximum
+    ``m``: shift (columns), NCC, curvature and sigma (``peak_gap`` left 0)."""
+    n_fine = len(corr)
     left, peak, right = corr[m - 1], corr[m], corr[(m + 1) % n_fine]
     second = left - 2.0 * peak + right  # per fine step^2, negative at a maximum
     delta = 0.5 * (left - right) / second if second < 0 else 0.0
@@ -90,21 +106,30 @@ def refine_yaw(
     curvature = max(-second * upsample**2, 1e-12)  # per column^2
     shift = float(np.mod((m + delta) / upsample + 0.5 * width, width) - 0.5 * width)
     sigma_cols = float(np.sqrt(max(1.0 - ncc, 1e-6) / curvature))
-    separation = width / 12.0 if separation_cols is None else separation_cols
-    gap = float(peak - _other_peak(corr, m, separation * upsample))
-    return YawFit(shift, float(np.clip(ncc, -1.0, 1.0)), float(curvature), sigma_cols, gap)
+    return YawFit(shift, float(np.clip(ncc, -1.0, 1.0)), float(curvature), sigma_cols, 0.0)
 
 
-def _other_peak(corr: np.ndarray, m: int, separation: float) -> float:
-    """Highest local maximum of the circular ``corr`` ``[n]`` at least ``separation`` steps
-    from index ``m`` (the highest value there when it holds no local maximum)."""
-    n = len(corr)
+def _far_mask(n: int, m: int, separation: float) -> np.ndarray:
+    """``[n]``: the circular indices at least ``separation`` steps from ``m``."""
     offset = np.abs((np.arange(n) - m + n // 2) % n - n // 2)
-    far = offset >= separation
-    if not far.any():
-        return float(corr.min())
+    return offset >= separation
+
+
+def _other_peak(corr: np.ndarray, m: int, separation: float) -> int | None:
+    """Index of the highest local maximum of the circular ``corr`` ``[n]`` at least
+    ``separation`` steps from index ``m`` (None when there is none)."""
+    far = _far_mask(len(corr), m, separation)
     local_max = far & (corr >= np.roll(corr, 1)) & (corr >= np.roll(corr, -1))
-    return float(corr[local_max].max() if local_max.any() else corr[far].max())
+    if not local_max.any():
+        return None
+    return int(np.flatnonzero(local_max)[corr[local_max].argmax()])
+
+
+def _far_max(corr: np.ndarray, m: int, separation: float) -> float:
+    """Highest value of ``corr`` at least ``separation`` steps from ``m`` (its minimum when
+    no index is that far): the other peak's height where it has no local maximum."""
+    far = _far_mask(len(corr), m, separation)
+    return float(corr[far].max() if far.any() else corr.min())
 
 
 def _cross_spectrum(range_query: np.ndarray, range_candidates: np.ndarray):

@@ -43,13 +43,17 @@ logger = logging.getLogger(__name__)
 class Prior:
     """A map-frame prior: ``position_world_m`` ``[3]``, isotropic ``sigma_m``, and the
     camera's yaw ``yaw_world_rad`` (``geometry.yaw_of_R_world_cam``) with ``sigma_yaw_rad``
-    (both None without a yaw); ``key_index``: the map keyframe it came from."""
+    (both None without a yaw); ``key_index``: the map keyframe it came from;
+    ``yaw_candidates``: where the range match had two yaws about as good (no yaw given),
+    their ``(yaw_world_rad, sigma_yaw_rad)``, best first, for the localizer to choose by
+    the VO's points (``Localizer``: the one they fit in the map, if only one does)."""
 
     position_world_m: np.ndarray
     sigma_m: float
     yaw_world_rad: float | None = None
     sigma_yaw_rad: float | None = None
     key_index: int | None = None
+    yaw_candidates: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -158,10 +162,13 @@ class Retriever:
         prior = None
         if self._confident(found):
             sigma_m = prior_sigma_m(found.distances[0], margin, cfg.prior_sigma)
-            yaw = self._yaw(found, range_pred)
-            yaw_world_rad, sigma_yaw_rad = yaw or (None, None)
+            yaws = self._yaws(found, range_pred)
+            yaw_world_rad, sigma_yaw_rad = yaws[0] if len(yaws) == 1 else (None, None)
+            candidates = yaws if len(yaws) > 1 else ()
             key_index = int(found.indices[0])
-            prior = Prior(found.positions_xyz[0], sigma_m, yaw_world_rad, sigma_yaw_rad, key_index)
+            prior = Prior(
+                found.positions_xyz[0], sigma_m, yaw_world_rad, sigma_yaw_rad, key_index, candidates
+            )
         return RetrievalInfo(mode, radius_m, found.positions_xyz, found.distances, margin, prior)
 
     def map_scale(
@@ -196,14 +203,17 @@ class Retriever:
         """Metres of a normalized range of 1 in the database's range images."""
         return float(self.db.meta.get("max_range_m") or self.model.range_scale_m)
 
-    def _yaw(self, found: Retrieval, range_pred: np.ndarray | None) -> tuple[float, float] | None:
-        """Map-frame yaw and sigma (rad) of the query from its best re-ranked candidate."""
+    def _yaws(
+        self, found: Retrieval, range_pred: np.ndarray | None
+    ) -> tuple[tuple[float, float], ...]:
+        """Map-frame yaw hypotheses ``(yaw, sigma)`` (rad) of the query from its best re-ranked
+        candidate (``prior_yaws``)."""
         if not self.config.yaw.enabled or found.shift_cols is None or range_pred is None:
-            return None
+            return ()
         if found.shift_cols[0] < 0:  # not re-ranked
-            return None
+            return ()
         key = int(found.indices[0])
-        return prior_yaw(
+        return prior_yaws(
             range_pred, self.db.range_db[key], self.db.T_world_key[key], self.config.yaw
         )
 
@@ -230,27 +240,44 @@ def prior_sigma_m(distance: float, margin: float, config: PriorSigmaConfig | Non
 def prior_yaw(
     range_query: np.ndarray, range_key: np.ndarray, T_world_key: np.ndarray, config: YawConfig
 ) -> tuple[float, float] | None:
-    """Map-frame yaw (rad, ``geometry.yaw_of_R_world_cam``) and its sigma (rad) of a camera
-    whose range image ``range_query`` ``[H, W]`` matches the map keyframe's ``range_key``
-    ``[H, W]`` taken at ``T_world_key`` ``[4, 4]``; None when the match is weaker than
-    ``min_ncc``, its sigma above ``sigma_max_deg`` or another yaw nearly as good (peak gap
-    below ``min_peak_gap``). A column shift ``s``
-    (``np.roll(range_key, s, axis=1)`` ~ query) puts every direction ``2 pi s / W`` further
-    right in the query (longitude grows to the right): the query is turned ``2 pi s / W``
-    counter-clockwise about map ``+z`` from the keyframe."""
+    """The yaw and sigma (rad) of ``prior_yaws`` where the match gives exactly one, else None."""
+    yaws = prior_yaws(range_query, range_key, T_world_key, config)
+    return yaws[0] if len(yaws) == 1 else None
+
+
+def prior_yaws(
+    range_query: np.ndarray, range_key: np.ndarray, T_world_key: np.ndarray, config: YawConfig
+) -> tuple[tuple[float, float], ...]:
+    """Map-frame yaw hypotheses ``(yaw_rad, sigma_rad)`` (``geometry.yaw_of_R_world_cam``) of a
+    camera whose range image ``range_query`` ``[H, W]`` matches the map keyframe's
+    ``range_key`` ``[H, W]`` taken at ``T_world_key`` ``[4, 4]``: one where the match is clear;
+    none where it is weaker than ``min_ncc`` or its sigma above ``sigma_max_deg``; where
+    another peak ``separation_deg`` or more away stands less than ``min_peak_gap`` below the
+    best (an ambiguous yaw), the two peaks best first if ``resolve_ambiguous`` (else none).
+    A column shift ``s`` (``np.roll(range_key, s, axis=1)`` ~ query) puts every direction
+    ``2 pi s / W`` further right in the query (longitude grows to the right): the query is
+    turned ``2 pi s / W`` counter-clockwise about map ``+z`` from the keyframe."""
     rad_per_col = 2.0 * np.pi / np.shape(range_query)[1]
     separation_cols = np.radians(config.separation_deg) / rad_per_col
     fit = refine_yaw(range_query, range_key, config.upsample, separation_cols)
-    sigma_rad = max(
-        config.sigma_scale * fit.sigma_cols * rad_per_col, np.radians(config.sigma_min_deg)
-    )
-    if fit.ncc < config.min_ncc or sigma_rad > np.radians(config.sigma_max_deg):
-        return None
-    if fit.peak_gap < config.min_peak_gap:
-        logger.debug("no yaw: NCC %.3f only %.3f above another peak", fit.ncc, fit.peak_gap)
-        return None
-    yaw_rad = wrap_angle_rad(yaw_of_R_world_cam(T_world_key[:3, :3]) + fit.shift_cols * rad_per_col)
-    return float(yaw_rad), float(sigma_rad)
+    yaw_key_rad = yaw_of_R_world_cam(T_world_key[:3, :3])
+
+    def hypothesis(peak) -> tuple[float, float]:
+        sigma_rad = max(
+            config.sigma_scale * peak.sigma_cols * rad_per_col, np.radians(config.sigma_min_deg)
+        )
+        return float(wrap_angle_rad(yaw_key_rad + peak.shift_cols * rad_per_col)), float(sigma_rad)
+
+    best = hypothesis(fit)
+    if fit.ncc < config.min_ncc or best[1] > np.radians(config.sigma_max_deg):
+        return ()
+    if fit.peak_gap >= config.min_peak_gap:
+        return (best,)
+    logger.debug("ambiguous yaw: NCC %.3f only %.3f above another peak", fit.ncc, fit.peak_gap)
+    if not config.resolve_ambiguous or fit.runner_up is None:
+        return ()
+    other = hypothesis(fit.runner_up)
+    return (best, (other[0], min(other[1], np.radians(config.sigma_max_deg))))
 
 
 def camera_height_from_ranges(
