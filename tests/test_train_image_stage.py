@@ -134,3 +134,40 @@ def test_deeper_image_encoder_keeps_yaw_equivariance():
         y = model.transfer.image_to_range(x)
         y_shift = model.transfer.image_to_range(torch.roll(x, 8, dims=3))
     assert torch.allclose(torch.roll(y, 8, dims=3), y_shift, atol=1e-5)
+
+
+def test_an_image_head_starts_as_the_range_head_and_trains_while_the_range_head_stays(tmp_path):
+    """--init from a checkpoint without an image head: the new head is a copy of the range
+    head (same descriptors as the checkpoint's), and stage 3 trains it and the image-to-range
+    path while the range head, and so every range descriptor, stays as it was."""
+    config = load_train_config("tiny")
+    samples = synthetic_world(24, 4, seed=3)
+    plain = fit_model_config(config.model, len(samples.condition_names))
+    torch.manual_seed(7)
+    source = get_model(plain).eval()
+    ckpt = save_checkpoint(tmp_path / "src.pt", source, plain)
+    with_head = config.model_copy(
+        update={"model": config.model.model_copy(update={"image_head": True})}
+    )
+    stage = with_head.image_stage.model_copy(update={"samples_per_epoch": 48, "batch_size": 8})
+    trainer = Trainer(
+        with_head.model_copy(update={"image_stage": stage}),
+        samples,
+        torch.device("cpu"),
+        init_ckpt=ckpt,
+    )
+    model = trainer.model
+    x = torch.from_numpy(samples.image_batch(np.arange(4), np.zeros(4, np.int64)))
+    y = torch.from_numpy(samples.range_batch(np.arange(4), np.zeros(4, np.int64)))
+    model.eval()
+    with torch.no_grad():
+        assert torch.allclose(model.describe_images(x), source.describe_images(x), atol=1e-6)
+    model.train()
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    trainer.image_epoch(lambda n: None)
+    changed = {k for k, v in model.state_dict().items() if not torch.equal(before[k], v)}
+    assert any(k.startswith("image_head.") for k in changed)
+    assert not any(k.startswith("head.") for k in changed)
+    model.eval()
+    with torch.no_grad():
+        assert torch.allclose(model.describe_ranges(y), source.describe_ranges(y), atol=1e-6)
