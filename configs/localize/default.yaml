@@ -26,6 +26,8 @@ retrieval:
   # a prior whose points spread wider than max_spread_log (log ratio) is dropped: another place;
   # check_position_priors: on aligned segments priors without a yaw too, at the estimated yaw
   map_scale: {enabled: true, max_spread_log: 0.15, check_position_priors: true}
+  # the n-th prior in a row from one map keyframe: its yaw sigma x sqrt(n) (its errors repeat)
+  repeated_match: yaw
   max_descriptor_distance: 0.9  # best distance above this: no prior (2 keeps all)
   # retrieval confidence -> prior sigma, in metres: correct retrievals are a few metres off
   prior_sigma: {sigma_min_m: 3.0, sigma_max_m: 6.0, distance_ref: 1.0}

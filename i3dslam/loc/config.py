@@ -7,6 +7,8 @@ configs (``VOConfig``, ``BackendConfig``): omitted keys take their defaults.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from ..backend.config import BackendConfig
@@ -177,6 +179,11 @@ class RetrievalConfig(StrictModel):
     )
     bridge_speed_scale: bool = Field(
         True, description="... and take the new segment's scale from the speed before the loss"
+    )
+    repeated_match: Literal["independent", "yaw", "yaw_and_position"] = Field(
+        "yaw",
+        description="the n-th prior in a row from one map keyframe: its sigmas as they are, "
+        "or those named x sqrt(n) (one keyframe's errors repeat, they do not average out)",
     )
 
     @model_validator(mode="before")

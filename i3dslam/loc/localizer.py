@@ -47,6 +47,7 @@ from ..vo import FrameResult, Keyframe, TrackingStatus, VisualOdometry, get_visu
 from .config import LocalizeConfig
 from .database import MapDatabase
 from .map_scale import MapScale
+from .repeated_match import RepeatedMatches
 from .retriever import Prior, RetrievalInfo, Retriever
 from .yaw_confirm import YawConfirmer
 
@@ -141,6 +142,9 @@ class Localizer:
         self._segment_path: dict[int, list[tuple[float, np.ndarray]]] = {}  # (t, centre VO)
         self._segment_keyframes: dict[int, int] = {}  # VO segment -> its keyframes so far
         self.yaw_confirmer = yaw_confirmer  # vets the yaws of unaligned segments (None: off)
+        # the n-th prior in a row from one map keyframe: its sigmas x sqrt(n) (None: off)
+        repeated = retriever.config.repeated_match
+        self.repeats = None if repeated == "independent" else RepeatedMatches(repeated)
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""
@@ -247,6 +251,8 @@ class Localizer:
             prior = self.yaw_confirmer.check(kf.segment_id, kf.T_vo_cam[:3, :3], prior, aligned)
         if prior is not None:
             prior = self._check_map_fit(kf.kf_id, prior, aligned)
+        if prior is not None and self.repeats is not None:
+            prior = self.repeats.discount(kf.segment_id, prior)
         if result.retrieval is not None and prior is not result.retrieval.prior:
             result.retrieval = dataclasses.replace(result.retrieval, prior=prior)  # what is used
         if prior is not None:
