@@ -48,7 +48,6 @@ class DescriptorModel(nn.Module):
         self.height = height
         self.width = width
         self.descriptor_dim = descriptor_dim
-        self.image_head: nn.Module | None = None  # a transfer model's own head for images
 
     @property
     def device(self) -> torch.device:

@@ -82,12 +82,6 @@ class ModelConfig(StrictModel):
     cnn: CNNConfig = CNNConfig()
     netvlad: NetVLADConfig = NetVLADConfig()
     twobranch_dim: int = Field(256, ge=1, description="descriptor size of 'twobranch'")
-    image_head: bool = Field(
-        False,
-        description="i3dloc / i3dnet: images are described by their own copy of the range "
-        "head (stage 3 trains it from the range head's weights); ranges, and so map "
-        "databases, keep the range head",
-    )
     range_scale_m: float = Field(
         DEFAULT_RANGE_SCALE_M,
         gt=0,

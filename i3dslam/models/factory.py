@@ -45,21 +45,13 @@ def get_model(
         if config.name == "i3dloc":
             s = config.spherical
             layers = list(zip(s.channels, s.lmax, s.grids, strict=True))
-
-            def make_head():
-                return SphericalNetVLAD(1, (H, W), layers, vlad.clusters, vlad.out_dim)
-
-            model_class = I3dLoc
+            head = SphericalNetVLAD(1, (H, W), layers, vlad.clusters, vlad.out_dim)
+            model: DescriptorModel = I3dLoc(H, W, transfer, head)
         else:
-
-            def make_head():
-                return CNNNetVLAD(
-                    make_backbone(cnn.backbone, 1, cnn.channels), vlad.clusters, vlad.out_dim
-                )
-
-            model_class = I3dNet
-        image_head = make_head() if config.image_head else None
-        model: DescriptorModel = model_class(H, W, transfer, make_head(), image_head)
+            head = CNNNetVLAD(
+                make_backbone(cnn.backbone, 1, cnn.channels), vlad.clusters, vlad.out_dim
+            )
+            model = I3dNet(H, W, transfer, head)
     elif config.name == "netvlad":
         model = NetVLADBaseline(
             H,

@@ -16,33 +16,18 @@ from .transfer import CrossDomainTransfer
 
 
 class I3dLoc(DescriptorModel):
-    """Transfer + range-descriptor head; ``head`` maps ``[B x 1 x H x W] -> [B x D]``. With
-    an ``image_head`` (the same architecture, its own weights) the range predictions of
-    images are described by it instead, while real ranges keep ``head``."""
+    """Transfer + shared range-descriptor head; ``head`` maps ``[B x 1 x H x W] -> [B x D]``."""
 
     has_transfer = True
     trace_batch1 = True  # pure torch: batch 1 through a frozen trace (traced.py)
 
-    def __init__(
-        self,
-        height: int,
-        width: int,
-        transfer: CrossDomainTransfer,
-        head: nn.Module,
-        image_head: nn.Module | None = None,
-    ):
+    def __init__(self, height: int, width: int, transfer: CrossDomainTransfer, head: nn.Module):
         super().__init__(height, width, head.out_dim)
         self.transfer = transfer
         self.head = head
-        self.image_head = image_head
-
-    @property
-    def predicted_range_head(self) -> nn.Module:
-        """The head that describes range predictions ``y_hat`` of images."""
-        return self.head if self.image_head is None else self.image_head
 
     def _describe_images(self, x: torch.Tensor) -> torch.Tensor:
-        return self.predicted_range_head(self.transfer.image_to_range(x))
+        return self.head(self.transfer.image_to_range(x))
 
     def _describe_ranges(self, y: torch.Tensor) -> torch.Tensor:
         return self.head(y)
@@ -55,7 +40,7 @@ class I3dLoc(DescriptorModel):
 
     def _describe_images_and_ranges(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         range_pred = self.transfer.image_to_range(x)
-        return self.predicted_range_head(range_pred), range_pred
+        return self.head(range_pred), range_pred
 
     def transfer_forward(
         self, x: torch.Tensor, y: torch.Tensor | None = None

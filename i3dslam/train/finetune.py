@@ -44,8 +44,6 @@ def init_from_checkpoint(
     ours = config.model_dump(mode="json")
     theirs = source_config.model_dump(mode="json")
     ours["transfer"].pop("n_conditions"), theirs["transfer"].pop("n_conditions")
-    if ours.get("image_head") or not theirs.get("image_head"):  # an image head may be added
-        ours.pop("image_head", None), theirs.pop("image_head", None)
     if parts == "head":
         ours.pop("transfer"), theirs.pop("transfer")
     diff = _differences(ours, theirs)
@@ -56,17 +54,9 @@ def init_from_checkpoint(
         )
     if parts == "head":
         model.head.load_state_dict(source.head.state_dict())
-        if model.image_head is not None:
-            model.image_head.load_state_dict(source.predicted_range_head.state_dict())
         logger.info("range head initialized from %s (the transfer starts afresh)", ckpt)
         return
     state = source.state_dict()
-    if model.image_head is not None and source.image_head is None:
-        # a new image head starts as a copy of the range head it was distilled onto
-        state |= {
-            "image_head." + k[len("head.") :]: v for k, v in state.items() if k.startswith("head.")
-        }
-        logger.info("image head initialized from %s's range head", ckpt)
     fresh = model.state_dict()
     if any(k.startswith(_CLASSIFIER) and fresh[k].shape != v.shape for k, v in state.items()):
         state = {k: (fresh[k] if k.startswith(_CLASSIFIER) else v) for k, v in state.items()}

@@ -146,8 +146,7 @@ class JointStep(nn.Module):
 class DistillStep(nn.Module):
     """Stage 3: the image branch alone. The range head is frozen (``requires_grad`` off:
     the trainer's job); its descriptors of the paired projections are the targets that
-    ``predicted_range_head(y_hat)`` (the range head itself, or the model's own image head,
-    which trains with the branch) must pick out of the batch."""
+    ``head(y_hat)`` must pick out of the batch."""
 
     def __init__(self, model: DescriptorModel, temperature: float, weight_range_l1: float):
         super().__init__()
@@ -171,11 +170,7 @@ class DistillStep(nn.Module):
         range_pred = self.model.transfer.image_to_range(x)
         terms = {
             "distill": distill_loss(
-                self.model.predicted_range_head(range_pred),
-                bank,
-                excluded,
-                self.temperature,
-                target,
+                self.model.head(range_pred), bank, excluded, self.temperature, target
             ),
             "range_l1": (range_pred - y).abs().mean(),
         }

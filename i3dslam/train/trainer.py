@@ -114,8 +114,6 @@ class Trainer:
             )
             i = config.image_stage
             image_params = self.model.transfer.image_to_range_parameters()
-            if self.model.image_head is not None:
-                image_params += list(self.model.image_head.parameters())
             self.optimizers["image"] = torch.optim.Adam(
                 image_params, lr=i.lr, weight_decay=i.weight_decay
             )
