@@ -14,7 +14,7 @@ def _prior(key: int | None, yaw: bool = True) -> Prior:
 
 
 def test_the_nth_prior_in_a_row_of_one_keyframe_gets_sqrt_n_sigmas():
-    repeats = RepeatedMatches("yaw_and_position")
+    repeats = RepeatedMatches(discount_position=True)
     sigmas = [repeats.discount(0, _prior(7)).sigma_m for _ in range(4)]
     assert sigmas == pytest.approx(3.0 * np.sqrt([1, 2, 3, 4]))
     yaw = repeats.discount(0, _prior(7))  # the fifth
@@ -23,7 +23,7 @@ def test_the_nth_prior_in_a_row_of_one_keyframe_gets_sqrt_n_sigmas():
 
 
 def test_another_keyframe_or_segment_starts_a_new_run():
-    repeats = RepeatedMatches("yaw_and_position")
+    repeats = RepeatedMatches(discount_position=True)
     repeats.discount(0, _prior(7))
     assert repeats.discount(0, _prior(8)).sigma_m == 3.0  # another keyframe
     assert repeats.discount(1, _prior(8)).sigma_m == 3.0  # another segment

@@ -142,9 +142,12 @@ class Localizer:
         self._segment_path: dict[int, list[tuple[float, np.ndarray]]] = {}  # (t, centre VO)
         self._segment_keyframes: dict[int, int] = {}  # VO segment -> its keyframes so far
         self.yaw_confirmer = yaw_confirmer  # vets the yaws of unaligned segments (None: off)
-        # the n-th prior in a row from one map keyframe: its sigmas x sqrt(n) (None: off)
+        # the n-th prior in a row from one map keyframe: its yaw sigma (and position sigma)
+        # x sqrt(n) (None: "independent")
         repeated = retriever.config.repeated_match
-        self.repeats = None if repeated == "independent" else RepeatedMatches(repeated)
+        self.repeats = (
+            None if repeated == "independent" else RepeatedMatches(repeated == "yaw_and_position")
+        )
 
     def step(self, image_rgb: np.ndarray, t_sec: float) -> StepResult:
         """Localize one ``[H, W, 3]`` uint8 RGB frame taken at ``t_sec``."""

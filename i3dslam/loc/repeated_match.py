@@ -6,10 +6,10 @@ range image against it). Taken as independent, n of them pull the heading n time
 towards that one error: on the demo's winter traversal five priors in a row of one map
 keyframe, each 7-10 degrees off, turned the online heading 6 degrees for ten seconds.
 ``RepeatedMatches.discount`` gives the n-th prior in a row of a VO segment from the same map
-keyframe its yaw sigma x sqrt(n) (``"yaw"``), so that the run of them weighs about as much
-as one; ``"yaw_and_position"`` widens the position sigma too (the positions are the
-keyframe's, but the camera moves past it, so their errors change: it cost online APE,
-docs/experiments.md 2026-12-17).
+keyframe its yaw sigma x sqrt(n) (``retrieval.repeated_match: yaw``), so that the run of
+them weighs about as much as one; ``discount_position`` (``yaw_and_position``) widens the
+position sigma too (the positions are the keyframe's, but the camera moves past it, so their
+errors change: it cost online APE, docs/experiments.md 2026-12-17).
 """
 
 from __future__ import annotations
@@ -23,12 +23,10 @@ from .retriever import Prior
 
 class RepeatedMatches:
     """Counts each segment's run of priors from one map keyframe (``Prior.key_index``) and
-    widens the sigmas named by ``what``: ``"yaw"`` or ``"yaw_and_position"``."""
+    widens their yaw sigma, and their position sigma too with ``discount_position``."""
 
-    def __init__(self, what: str = "yaw") -> None:
-        if what not in ("yaw", "yaw_and_position"):
-            raise ValueError(f"unknown repeated-match discount {what!r}")
-        self.discount_position = what == "yaw_and_position"
+    def __init__(self, discount_position: bool = False) -> None:
+        self.discount_position = discount_position
         self._segment_id: int | None = None
         self._key_index: int | None = None
         self._count = 0
