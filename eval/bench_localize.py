@@ -22,6 +22,11 @@ and ``corrected_after_keyframes``).
 ``--oracle`` replaces the descriptor by a perfect place recognizer (codes of the true
 position against the map keyframes): a diagnostic of everything downstream of retrieval,
 not a result of the method (no ``--db`` / ``--ckpt`` needed).
+
+``--wrong-first-fix D`` makes every traversal start from a wrong first fix: its first three
+queries are answered with a consistent wrong place at least D m away (``wrong_fix.py``,
+drawn with ``--seed``), every later one by the real retrieval; the "wrong fixes" column then
+says how many keyframes the run took to get back within 10 m of the truth.
 """
 
 from __future__ import annotations
@@ -31,7 +36,9 @@ import hashlib
 import json
 import multiprocessing as mp
 import os
+import sys
 import time
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -41,6 +48,8 @@ from i3dslam.dataset import Dataset
 from i3dslam.errors import I3dslamError
 from i3dslam.evaluation.fix_metrics import WRONG_FIX_M
 from i3dslam.evaluation.formatting import fmt
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # wrong_fix.py, in spawned workers too
 
 TARGETS = {
     "ape_ratio_max": 0.1,
@@ -115,6 +124,16 @@ def run_one(args: dict) -> dict:
     else:
         db = MapDatabase.load(args["db"])
         model, _, _ = load_checkpoint(args["ckpt"], config.device)
+    retriever = None
+    if args["wrong_first_fix_m"] is not None:
+        from wrong_fix import WrongFirstFix, image_key
+
+        truth_of = {image_key(seq.load_image(i)): T for i, T in enumerate(seq.poses_gt.T_world_cam)}
+        rng = np.random.default_rng([args["seed"], zlib.crc32(seq.name.encode())])
+        model = model.eval()
+        retriever = WrongFirstFix(
+            db, model, config.retrieval, truth_of, args["wrong_first_fix_m"], rng
+        )
     start = time.perf_counter()
     run_dir = localize(
         seq,
@@ -124,6 +143,7 @@ def run_one(args: dict) -> dict:
         Path(args["out"]) / seq.name,
         gt=seq.poses_gt,
         max_frames=args["max_frames"],
+        retriever=retriever,
     )
     wall_sec = time.perf_counter() - start
     m = json.loads((run_dir / "metrics.json").read_text())
@@ -255,6 +275,10 @@ def main() -> None:
     parser.add_argument("--sequences", nargs="*", help="traversal names (default: eval split)")
     parser.add_argument("--max-frames", type=int, default=None)
     parser.add_argument("--oracle", action="store_true", help="perfect place recognition")
+    parser.add_argument(
+        "--wrong-first-fix", type=float, metavar="D", help="start each run from a wrong fix D m off"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="draws the wrong fix's place")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_localize"))
     args = parser.parse_args()
     if not args.oracle and args.db is None:
@@ -272,6 +296,8 @@ def main() -> None:
             "oracle": args.oracle,
             "max_frames": args.max_frames,
             "out": str(args.out),
+            "wrong_first_fix_m": args.wrong_first_fix,
+            "seed": args.seed,
         }
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
             rows.append(pool.submit(run_one, job).result())
@@ -282,6 +308,8 @@ def main() -> None:
         )
     summary = summarize(rows)
     title = "bench_localize" + (" (ORACLE retrieval: diagnostic)" if args.oracle else "")
+    if args.wrong_first_fix is not None:
+        title += f" (a wrong first fix {args.wrong_first_fix:g} m off injected)"
     text = markdown(rows, summary, f"{title}: {args.data}, load {os.getloadavg()[0]:.1f}")
     print(text)
     (args.out / "bench_localize.md").write_text(text)

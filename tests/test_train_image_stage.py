@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from i3dslam.models import get_model, save_checkpoint
+from i3dslam.models import get_model, load_checkpoint, save_checkpoint
 from i3dslam.models.losses import distill_loss
 from i3dslam.train import load_train_config
 from i3dslam.train.trainer import Trainer, fit_model_config
@@ -134,3 +134,22 @@ def test_deeper_image_encoder_keeps_yaw_equivariance():
         y = model.transfer.image_to_range(x)
         y_shift = model.transfer.image_to_range(torch.roll(x, 8, dims=3))
     assert torch.allclose(torch.roll(y, 8, dims=3), y_shift, atol=1e-5)
+
+
+def test_images_at_twice_the_range_size_train_on_pooled_samples(tmp_path):
+    """A 2x-image model trains from samples stored at its image size (ranges pooled to half)
+    and its checkpoint rebuilds it with the same inputs."""
+    config = _image_stage_config()
+    transfer = config.model.transfer.model_copy(update={"image_scale": 2})
+    config = config.model_copy(
+        update={"model": config.model.model_copy(update={"transfer": transfer})}
+    )
+    H = config.model.height
+    trainer = Trainer(config, synthetic_world(24, 4, size=2 * H, seed=3), torch.device("cpu"))
+    assert trainer.model.image_shape == (3, 2 * H, 2 * H)
+    assert trainer.model.range_shape == (1, H, H)
+    steps = trainer.image_epoch(lambda n: None)
+    assert steps and all(np.isfinite(s["total"]) for s in steps)
+    ckpt = save_checkpoint(tmp_path / "x2.pt", trainer.model, trainer.model_config)
+    model, _, _ = load_checkpoint(ckpt)
+    assert model.image_shape == trainer.model.image_shape

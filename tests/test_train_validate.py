@@ -88,3 +88,13 @@ def test_training_with_validation_keeps_the_best_epoch(tmp_path):
     best_model, _, _ = load_checkpoint(tmp_path / "m_best.pt")
     for a, b in zip(model.state_dict().values(), best_model.state_dict().values()):
         assert torch.equal(a, b)
+
+
+def test_images_pool_to_their_own_size():
+    samples = synthetic_world(4, 2, size=16, n_rotations=2, seed=5)
+    mixed = samples.at_input_size(4, image_size=8)  # a model with image_scale 2
+    idx, rot = np.array([0, 3]), np.array([1, 0])
+    x, y = mixed.image_batch(idx, rot), mixed.range_batch(idx, rot)
+    assert x.shape == (2, 3, 8, 8) and y.shape == (2, 1, 4, 4)
+    assert np.allclose(x, samples.at_input_size(8).image_batch(idx, rot))
+    assert np.allclose(y, samples.at_input_size(4).range_batch(idx, rot))

@@ -51,6 +51,7 @@ from ..vo.config import adapt_to_width
 from .config import LocalizeConfig
 from .database import MapDatabase
 from .localizer import STAGES, LocalizerTrajectories, StepResult, get_localizer
+from .retriever import Retriever
 
 logger = logging.getLogger(__name__)
 
@@ -67,9 +68,11 @@ def localize(
     gt: Trajectory | None = None,
     on_frame: FrameCallback | None = None,
     max_frames: int | None = None,
+    retriever: Retriever | None = None,
 ) -> Path:
     """Localize every frame of ``sequence`` (the first ``max_frames``) in the map ``db`` and
     write the run folder ``out_dir`` (layout in the module docstring); returns it.
+    ``retriever``: the localizer's (``get_localizer``), e.g. a benchmark's fault injector.
 
     ``gt`` (``T_world_cam`` per frame, e.g. ``sequence.poses_gt``) gives the running error
     passed to ``on_frame(step, position_error_m or None)``, called after every frame.
@@ -82,7 +85,7 @@ def localize(
     save_config(config, out_dir / "localize_config.yaml")
     torch.set_num_threads(config.threads)
     model = model.to(resolve_device(config.device)).eval()
-    localizer = get_localizer(config, model, db, cam.width, cam.height)
+    localizer = get_localizer(config, model, db, cam.width, cam.height, retriever)
     n = len(sequence) if max_frames is None else min(max_frames, len(sequence))
     advance = (progress or NoProgress()).task(f"localize {sequence.name}", n)
     gt_index = None if gt is None else nearest_in_time(gt.t_sec, sequence.t_sec[:n])

@@ -453,10 +453,16 @@ def _ms_since(t0: float) -> float:
 
 
 def get_localizer(
-    config: LocalizeConfig, model: DescriptorModel, db: MapDatabase, width: int, height: int
+    config: LocalizeConfig,
+    model: DescriptorModel,
+    db: MapDatabase,
+    width: int,
+    height: int,
+    retriever: Retriever | None = None,
 ) -> Localizer:
-    """A ``Localizer`` for ``width x height`` equirect frames built from ``config``."""
-    retriever = Retriever(db, model.eval(), config.retrieval)
+    """A ``Localizer`` for ``width x height`` equirect frames built from ``config``
+    (``retriever``: one of ``db`` and ``model`` to use instead of a plain ``Retriever``)."""
+    retriever = retriever or Retriever(db, model.eval(), config.retrieval)
     camera_height_m = config.camera_height_m
     if camera_height_m is None:
         camera_height_m = retriever.map_camera_height_m()

@@ -231,7 +231,7 @@ def describe_sequence_images_and_ranges(
         return np.zeros((0, model.descriptor_dim), dtype=np.float32), empty
 
     def make_input(i: int) -> np.ndarray:
-        return image_input(sequence.load_image(frames[i]), model.height)
+        return image_input(sequence.load_image(frames[i]), model.image_height)
 
     if model.height != model.width:  # image_input squeezes to a square
         raise ModelError(f"image inputs are square, model wants {model.height}x{model.width}")

@@ -89,7 +89,7 @@ class Retriever:
         """Descriptor ``[D]`` (float32, unit length) of one ``[H, W, 3]`` RGB frame and, if
         the model predicts one, its range image ``[h, w]``."""
         model = self.model
-        batch = to_batch([image_input(image_rgb, model.height)], model.device)
+        batch = to_batch([image_input(image_rgb, model.image_height)], model.device)
         with torch.inference_mode():
             desc, range_pred = model.describe_images_and_ranges(batch.to(model.dtype))
         desc = desc[0].float().cpu().numpy()

@@ -43,10 +43,12 @@ class DescriptorModel(nn.Module):
     trace_batch1: bool = False
     range_scale_m: float = 30.0  # set from ModelConfig.range_scale_m by get_model
 
-    def __init__(self, height: int, width: int, descriptor_dim: int):
+    def __init__(self, height: int, width: int, descriptor_dim: int, image_scale: int = 1):
         super().__init__()
-        self.height = height
+        self.height = height  # range projections: [B x 1 x height x width]
         self.width = width
+        self.image_height = image_scale * height  # images: [B x 3 x image_height x image_width]
+        self.image_width = image_scale * width
         self.descriptor_dim = descriptor_dim
 
     @property
@@ -61,11 +63,12 @@ class DescriptorModel(nn.Module):
         """Global descriptors of camera images.
 
         Args:
-            x: ``[B x 3 x H x W]`` equirect RGB in [0, 1], the model's dtype and device.
+            x: ``[B x 3 x H_img x W_img]`` equirect RGB in [0, 1] (``image_height`` x
+                ``image_width``), the model's dtype and device.
         Returns:
             ``[B x D]`` L2-normalized descriptors.
         """
-        self.check_input(x, 3, "images")
+        self.check_input(x, self.image_shape, "images")
         return self._batch1_call("images", self._describe_images, x)
 
     def describe_images_and_ranges(
@@ -89,7 +92,7 @@ class DescriptorModel(nn.Module):
         Returns:
             ``[B x D]`` L2-normalized descriptors.
         """
-        self.check_input(y, 1, "ranges")
+        self.check_input(y, self.range_shape, "ranges")
         return self._batch1_call("ranges", self._describe_ranges, y)
 
     def _batch1_call(self, name: str, fn, x: torch.Tensor):
@@ -100,27 +103,34 @@ class DescriptorModel(nn.Module):
                 return traced_call(self, name, fn, x)
             return fn(x)
 
-    def check_input(self, t: torch.Tensor, channels: int, what: str) -> None:
-        """Raise ``ModelError`` unless ``t`` is ``[B x channels x H x W]`` of our dtype/device."""
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        """``(3, H_img, W_img)`` of one camera image input."""
+        return 3, self.image_height, self.image_width
+
+    @property
+    def range_shape(self) -> tuple[int, int, int]:
+        """``(1, H, W)`` of one range projection (and of a range prediction)."""
+        return 1, self.height, self.width
+
+    def check_input(self, t: torch.Tensor, shape: tuple[int, int, int], what: str) -> None:
+        """Raise ``ModelError`` unless ``t`` is ``[B x *shape]`` of our dtype and device."""
         param = self._probe_parameter()
+        channels, *size = shape
         if (
             isinstance(t, torch.Tensor)
             and t.ndim == 4
             and t.shape[0] >= 1
-            and tuple(t.shape[1:]) == (channels, self.height, self.width)
+            and tuple(t.shape[1:]) == (channels, *size)
             and t.dtype == param.dtype
             and t.device == param.device
         ):
             return  # the common case, without building the messages (batch-1 latency)
-        want = f"[B x {channels} x {self.height} x {self.width}] {self.dtype} on {self.device}"
+        want = f"[B x {channels} x {size[0]} x {size[1]}] {self.dtype} on {self.device}"
         if not isinstance(t, torch.Tensor):
             raise ModelError(f"{what}: expected a tensor {want}, got {type(t).__name__}")
         got = f"{list(t.shape)} {t.dtype} on {t.device}"
-        if (
-            t.ndim != 4
-            or t.shape[0] < 1
-            or tuple(t.shape[1:]) != (channels, self.height, self.width)
-        ):
+        if t.ndim != 4 or t.shape[0] < 1 or tuple(t.shape[1:]) != (channels, *size):
             hint = (
                 " (channels last? use x.permute(0, 3, 1, 2))"
                 if t.ndim == 4 and t.shape[-1] == channels

@@ -36,10 +36,18 @@ class TransferConfig(StrictModel):
     recon_uses_condition: bool = Field(
         True, description="q_phi2 sees z_C besides the features of the range prediction"
     )
-    input_norm: Literal["none", "local_contrast"] = Field(
-        "none",
-        description="fixed normalization of p_theta1's input (local_contrast: "
-        "luminance over its local std, removing brightness, gain and colour casts)",
+    image_scale: Literal[1, 2] = Field(
+        1,
+        description="camera images enter p_theta1 at this multiple of the range size "
+        "(2: 128x128 images for 64x64 ranges, one more stride-2 block)",
+    )
+    input_norm: Literal["none", "local_contrast", "local_contrast_chroma", "two_scale_contrast"] = (
+        Field(
+            "none",
+            description="fixed normalization of p_theta1's input (local_contrast: "
+            "luminance over its local std, removing brightness, gain and colour casts; "
+            "_chroma: plus grey-world log chroma; two_scale: plus a 3x wider window)",
+        )
     )
 
 
@@ -89,11 +97,19 @@ class ModelConfig(StrictModel):
         "samples, map databases and re-ranking projections all use it",
     )
 
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(rows, columns) of the camera images the model takes."""
+        scale = self.transfer.image_scale if self.name in ("i3dloc", "i3dnet") else 1
+        return self.height * scale, self.width * scale
+
     @model_validator(mode="after")
     def _sizes(self) -> ModelConfig:
         stride = 16 if self.cnn.backbone == "vgg16" else 2 ** len(self.cnn.channels)
         if self.name != "i3dloc" and (self.height % stride or self.width % stride):
             raise ValueError(f"height and width must be multiples of {stride} for the 2D CNN")
+        if self.transfer.image_scale != 1 and self.name not in ("i3dloc", "i3dnet"):
+            raise ValueError(f"transfer.image_scale: model '{self.name}' has no transfer")
         if self.height % 4 or self.width % 4:
             raise ValueError("height and width must be multiples of 4 (transfer encoder)")
         grid_in = (self.height, self.width)

@@ -41,6 +41,7 @@ def get_model(
             t.recon_uses_condition,
             t.input_norm,
             t.image_encoder_blocks,
+            t.image_scale,
         )
         if config.name == "i3dloc":
             s = config.spherical

@@ -22,7 +22,7 @@ class I3dLoc(DescriptorModel):
     trace_batch1 = True  # pure torch: batch 1 through a frozen trace (traced.py)
 
     def __init__(self, height: int, width: int, transfer: CrossDomainTransfer, head: nn.Module):
-        super().__init__(height, width, head.out_dim)
+        super().__init__(height, width, head.out_dim, transfer.image_scale)
         self.transfer = transfer
         self.head = head
 
@@ -35,7 +35,7 @@ class I3dLoc(DescriptorModel):
     def describe_images_and_ranges(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Descriptors ``[B x D]`` and range predictions y_hat ``[B x 1 x H x W]`` (in the
         normalized units of the map's projections) of images ``[B x 3 x H x W]``."""
-        self.check_input(x, 3, "images")
+        self.check_input(x, self.image_shape, "images")
         return self._batch1_call("images_and_ranges", self._describe_images_and_ranges, x)
 
     def _describe_images_and_ranges(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -50,9 +50,9 @@ class I3dLoc(DescriptorModel):
         Args:
             x: ``[B x 3 x H x W]`` images; y: ``[B x 1 x H x W]`` paired projections or None.
         """
-        self.check_input(x, 3, "images")
+        self.check_input(x, self.image_shape, "images")
         if y is not None:
-            self.check_input(y, 1, "ranges")
+            self.check_input(y, self.range_shape, "ranges")
         return self.transfer(x, y)
 
     def discriminate(self, y: torch.Tensor) -> torch.Tensor:

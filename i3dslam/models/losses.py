@@ -116,8 +116,12 @@ def recon_loss(
     learns where the map has no returns. Pass ``y=None`` for unpaired images.
 
     Args:
-        x, image_recon: ``[B x 3 x H x W]``; range_pred, y: ``[B x 1 x H x W]``.
+        x: ``[B x 3 x sH x sW]`` images (``s``: the model's image scale, area-averaged to
+            the reconstruction's size); image_recon ``[B x 3 x H x W]``; range_pred, y:
+            ``[B x 1 x H x W]``.
     """
+    if x.shape[-1] != image_recon.shape[-1]:
+        x = F.avg_pool2d(x, x.shape[-1] // image_recon.shape[-1])
     loss = weight_image * F.l1_loss(image_recon, x)
     if y is not None:
         loss = loss + weight_range * F.l1_loss(range_pred, y)

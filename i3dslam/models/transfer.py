@@ -19,19 +19,29 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .layers import EquirectConv2d, LocalContrastNorm, conv_block, up_block
+from .layers import INPUT_NORM_CHANNELS, INPUT_NORMS, EquirectConv2d, conv_block, up_block
 
 
 class Encoder(nn.Module):
-    """Two stride-2 conv blocks, ``blocks`` conv blocks, a 1x1 head: ``[B x C_in x H x W]``
-    -> ``[B x C_out x H/4 x W/4]``."""
+    """``stem`` + two stride-2 conv blocks, ``blocks`` conv blocks, a 1x1 head:
+    ``[B x C_in x H x W]`` -> ``[B x C_out x H/4s x W/4s]``, ``s = 2 ** stem``."""
 
     def __init__(
-        self, in_channels: int, channels: tuple[int, int], out_channels: int, blocks: int = 1
+        self,
+        in_channels: int,
+        channels: tuple[int, int],
+        out_channels: int,
+        blocks: int = 1,
+        stem: int = 0,
     ):
         super().__init__()
+        stem_blocks = [
+            conv_block(in_channels if i == 0 else channels[0], channels[0], stride=2)
+            for i in range(stem)
+        ]
         self.body = nn.Sequential(
-            conv_block(in_channels, channels[0], stride=2),
+            *stem_blocks,
+            conv_block(channels[0] if stem else in_channels, channels[0], stride=2),
             conv_block(channels[0], channels[1], stride=2),
             *(conv_block(channels[1], channels[1]) for _ in range(blocks)),
         )
@@ -83,15 +93,21 @@ class CrossDomainTransfer(nn.Module):
         recon_uses_condition: bool = True,
         input_norm: str = "none",
         image_encoder_blocks: int = 1,
+        image_scale: int = 1,
     ):
         super().__init__()
         self.code_channels = code_channels
+        self.image_scale = image_scale
         self.recon_uses_condition = recon_uses_condition
-        # "local_contrast": p_theta1 sees normalized luminance only (LocalContrastNorm)
-        self.input_norm = LocalContrastNorm() if input_norm == "local_contrast" else None
-        in_channels = 3 if self.input_norm is None else 1
+        # a fixed input normalization of p_theta1 (layers.INPUT_NORMS); "none": raw RGB
+        # (its windows in pixels of the image: the same angles at any image_scale)
+        self.input_norm = (
+            INPUT_NORMS[input_norm](sigma_px=4.0 * image_scale) if input_norm != "none" else None
+        )
+        in_channels = INPUT_NORM_CHANNELS[input_norm]
+        stem = {1: 0, 2: 1}[image_scale]  # images at 2x the range size: one more stride 2
         self.image_encoder = Encoder(  # p_theta1
-            in_channels, channels, 2 * code_channels, image_encoder_blocks
+            in_channels, channels, 2 * code_channels, image_encoder_blocks, stem
         )
         self.range_decoder = Decoder(code_channels, decoder_channels, 1)  # q_phi1
         self.lidar_encoder = Encoder(1, channels, code_channels)  # p_theta2
@@ -101,7 +117,8 @@ class CrossDomainTransfer(nn.Module):
         self.discriminator = Discriminator(disc_channels)  # D_beta
 
     def encode_image(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``[B x 3 x H x W]`` -> ``(z_G, z_C)``, each ``[B x C_z x H/4 x W/4]``."""
+        """``[B x 3 x sH x sW]`` (``s = image_scale``) -> ``(z_G, z_C)``, each
+        ``[B x C_z x H/4 x W/4]``."""
         z = self.image_encoder(x if self.input_norm is None else self.input_norm(x))
         return z[:, : self.code_channels], z[:, self.code_channels :]
 
@@ -110,19 +127,19 @@ class CrossDomainTransfer(nn.Module):
         return nn.functional.softplus(self.range_decoder(z_geometry))
 
     def image_to_range(self, x: torch.Tensor) -> torch.Tensor:
-        """``[B x 3 x H x W]`` images -> ``[B x 1 x H x W]`` range predictions."""
+        """``[B x 3 x sH x sW]`` images -> ``[B x 1 x H x W]`` range predictions."""
         return self.predict_range(self.encode_image(x)[0])
 
     def forward(self, x: torch.Tensor, y: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Run the transfer for training.
 
         Args:
-            x: ``[B x 3 x H x W]`` images in [0, 1].
+            x: ``[B x 3 x sH x sW]`` images in [0, 1] (``s = image_scale``).
             y: ``[B x 1 x H x W]`` paired LiDAR range projections, or None.
         Returns:
             ``z_geometry``, ``z_condition`` and, when y is given, ``z_geometry_lidar``
             (= p_theta2(y)): ``[B x C_z x H/4 x W/4]``; ``range_pred`` ``[B x 1 x H x W]``;
-            ``image_recon`` ``[B x 3 x H x W]`` in (0, 1); ``condition_logits``
+            ``image_recon`` ``[B x 3 x H x W]`` in (0, 1) (at the range size); ``condition_logits``
             ``[B x n_conditions]``; ``disc_fake`` ``[B x 1 x H/4 x W/4]`` (D_beta(y_hat),
             gradients flow into the generator; the discriminator step detaches y_hat itself).
         """

@@ -92,7 +92,8 @@ class Trainer:
         init_ckpt: Path | None = None,
     ):
         self.config, self.device = config, device
-        self.samples = samples.at_input_size(config.model.height)  # smaller models: pooled
+        # smaller model inputs: pooled from the stored samples
+        self.samples = samples.at_input_size(config.model.height, config.model.image_size[0])
         self.ranks = ranks or Ranks()
         self.model_config = fit_model_config(config.model, len(samples.condition_names))
         torch.manual_seed(config.seed)
@@ -431,11 +432,10 @@ def train(
 
     def load_dataset(root: Path) -> tuple[TrainingSamples, str]:
         dataset = Dataset.open(root)
-        key = cache_key(dataset, config.data, config.model.height)
+        size = config.model.image_size[0]  # ranges are pooled from there (at_input_size)
+        key = cache_key(dataset, config.data, size)
         cache = samples_cache_path(out_ckpt, dataset)
-        return load_training_samples(
-            dataset, config.data, cache, config.model.height, progress
-        ), key
+        return load_training_samples(dataset, config.data, cache, size, progress), key
 
     if not ranks.is_main:
         ranks.barrier()  # rank 0 builds the sample caches first

@@ -63,9 +63,10 @@ class TrainingSamples:
     images ``[S, R, 3, H, W]`` uint8; ranges ``[S, R, 1, H, W]`` float16 in [0, 1];
     positions_xyz ``[S, 3]`` (each in its world's frame); sequence_index, frame_index,
     condition, world_index ``[S]`` int64; sequence_names, condition_names, world_names:
-    lists; rotations_deg ``[R]``. ``world_index`` None: all of world 0. ``input_size``:
-    the batches' size when a model's input is smaller than the stored ``H = W`` (a whole
-    fraction of it; see ``at_input_size``), None: as stored.
+    lists; rotations_deg ``[R]``. ``world_index`` None: all of world 0. ``input_size`` and
+    ``image_input_size``: the range and image batches' sizes when a model's inputs are
+    smaller than the stored ``H = W`` (whole fractions of it; see ``at_input_size``), None:
+    as stored.
     """
 
     images: np.ndarray
@@ -80,6 +81,7 @@ class TrainingSamples:
     world_index: np.ndarray | None = None
     world_names: list[str] | None = None
     input_size: int | None = None
+    image_input_size: int | None = None
 
     def __post_init__(self) -> None:
         if self.world_index is None:
@@ -97,26 +99,38 @@ class TrainingSamples:
 
     @property
     def pool_factor(self) -> int:
-        return 1 if self.input_size is None else self.images.shape[-1] // self.input_size
+        """Stored range pixels per batch pixel (per side)."""
+        return 1 if self.input_size is None else self.ranges.shape[-1] // self.input_size
 
-    def at_input_size(self, size: int) -> TrainingSamples:
-        """These samples (arrays shared) with batches of ``size x size``: images area-averaged
-        and ranges nearest-return pooled by ``H / size``, as ``image_input`` and a projection
-        at ``size`` would make them from the full-resolution frame and the map."""
+    @property
+    def image_pool_factor(self) -> int:
+        """Stored image pixels per batch pixel (per side)."""
+        size = self.image_input_size
+        return 1 if size is None else self.images.shape[-1] // size
+
+    def at_input_size(self, size: int, image_size: int | None = None) -> TrainingSamples:
+        """These samples (arrays shared) with range batches of ``size x size`` and image
+        batches of ``image_size x image_size`` (None: ``size``): images area-averaged and
+        ranges nearest-return pooled from the stored ``H``, as ``image_input`` and a
+        projection at that size would make them from the full-resolution frame and the map."""
         H = self.images.shape[-1]
-        if size == H:
+        image_size = size if image_size is None else image_size
+        for want in (size, image_size):
+            if want > H or H % want:
+                raise DataError(
+                    f"samples of {H}x{H} cannot feed a {want}x{want} model input "
+                    "(needs a whole fraction)"
+                )
+        sizes = (None if size == H else size, None if image_size == H else image_size)
+        if sizes == (self.input_size, self.image_input_size):
             return self
-        if size > H or H % size:
-            raise DataError(
-                f"samples of {H}x{H} cannot feed a {size}x{size} model (needs a whole fraction)"
-            )
-        return replace(self, input_size=size)
+        return replace(self, input_size=sizes[0], image_input_size=sizes[1])
 
     def image_batch(self, sample: np.ndarray, rotation: np.ndarray) -> np.ndarray:
         """Images ``[*shape, 3, h, h]`` float32 in [0, 1] of index arrays of one shape
-        (``h`` = ``input_size`` or the stored size)."""
+        (``h`` = ``image_input_size`` or the stored size)."""
         x = self.images[sample, rotation]
-        f = self.pool_factor
+        f = self.image_pool_factor
         if f == 1:
             return x.astype(np.float32) / 255.0
         h = x.shape[-1] // f

@@ -56,7 +56,7 @@ def sample_recall(
     (the first radius also as ``recall@1`` / ``recall@1%``)."""
     was_training = model.training
     model.eval()
-    samples = samples.at_input_size(model.height)
+    samples = samples.at_input_size(model.height, model.image_height)
     radii = (radius_m,) if isinstance(radius_m, (int, float)) else tuple(radius_m)
     rng = np.random.default_rng(seed)
     out: dict[str, dict[str, float]] = {}
