@@ -113,3 +113,27 @@ def test_consensus_does_not_join_two_stretches_a_rigid_fit_crosses():
     assert core[:60].any() and core[60:].any()
     member = grow_consensus(position, residual_m, limit_m, core, window=10)
     assert member[:60].all() and not member[60:].any()
+
+
+@pytest.mark.parametrize("min_priors, re_aligned", [(6, False), (4, True)])
+def test_a_wrong_first_fix_yields_to_as_many_right_priors_as_relocalize_min_priors(
+    min_priors, re_aligned
+):
+    """Aligned 40 m off by 3 priors; then 4 right ones (together 4 : 3 > 1.25 : 1) undo it
+    once ``relocalize_min_priors`` is 4, not while it is 6."""
+    aligner, gt, _ = aligner_on_route(40, relocalize_min_priors=min_priors)
+    segment = aligner.segments[0]
+    segment.aligned = True
+    for kf in aligner.keyframes.values():
+        kf.in_graph = True
+    wrong = [(k, gt.positions_xyz[k] + [40.0, 0.0, 0.0], 1.0) for k in (0, 4, 8)]
+    right = [(k, gt.positions_xyz[k].copy(), 1.0) for k in (12, 18, 24, 30)]
+    segment.history = wrong + right
+    segment.n_agreeing = 3
+    reloc = Relocalizer(aligner)
+    alignment = reloc.try_relocalize(0, lambda kf_ids: gt.positions_xyz[kf_ids] + [40.0, 0, 0])
+    assert (alignment is not None) == re_aligned
+    if re_aligned:
+        poses, priors = reloc.realignment(0, alignment)
+        assert {k for k, _, _ in priors} == {12, 18, 24, 30}
+        assert np.linalg.norm(poses[30][:3, 3] - gt.positions_xyz[30]) < 3.0

@@ -72,6 +72,22 @@ def test_local_search_stays_within_the_radius():
     assert np.allclose(info.prior.position_world_m, db.positions_xyz[5])
 
 
+def test_global_search_ignores_the_prediction():
+    """A confident local answer near a wrong estimate (keyframe 8, 30 m from the truth at
+    keyframe 5) is what a local search gives; the global search finds the truth."""
+    db, ranges = _range_db()
+    desc = db.desc_db[5] + 0.6 * db.desc_db[8]
+    desc /= np.linalg.norm(desc)
+    wrong = PositionPrediction(db.positions_xyz[8], np.eye(3))
+    plain = RetrievalConfig(rerank={"top_k": 0}, search_radius_min_m=5.0)
+    local = Retriever(db, RangeModel(4), plain).query(desc, ranges[5], wrong)
+    assert local.mode == "local" and np.allclose(local.prior.position_world_m, db.positions_xyz[8])
+    config = plain.model_copy(update={"search": "global"})
+    found = Retriever(db, RangeModel(4), config).query(desc, ranges[5], wrong)
+    assert found.mode == "global" and found.radius_m is None
+    assert np.allclose(found.prior.position_world_m, db.positions_xyz[5])
+
+
 def test_top_k_is_honoured_with_reranking():
     db, ranges = _range_db()
     config = RetrievalConfig(top_k=8, rerank={"top_k": 3, "weight": 2.0})

@@ -184,24 +184,23 @@ class SegmentAligner:
         priors, segment.buffered = segment.buffered, []
         return AlignmentDecision(alignment, start, priors)
 
-    def align(self, priors: list[Prior]) -> Sim3Alignment | None:
+    def align(self, priors: list[Prior], min_inliers: int | None = None) -> Sim3Alignment | None:
         """RANSAC alignment of the VO positions of the priors' keyframes to the priors; when
         that finds none and the segment's scale is known, the single-shot hypothesis that at
-        least ``min_inliers_for_alignment`` of them agree with (a relocalization's test)."""
-        alignment = self._ransac_align(priors)
+        least ``min_inliers`` (default ``min_inliers_for_alignment``) of them agree with (a
+        relocalization's test)."""
+        min_inliers = self.config.min_inliers_for_alignment if min_inliers is None else min_inliers
+        alignment = self._ransac_align(priors, min_inliers)
         segment = self.segment_of(priors[0][0]) if priors else None
         if alignment is not None and segment is not None:
             alignment = alignment if self._scale_agrees(segment, alignment.scale) else None
         if alignment is None and segment is not None and self._single_shot_ready(segment, priors):
             alignment = self.align_single_shot(priors, segment)
-            if (
-                alignment is not None
-                and alignment.n_inliers < self.config.min_inliers_for_alignment
-            ):
+            if alignment is not None and alignment.n_inliers < min_inliers:
                 return None
         return alignment
 
-    def _ransac_align(self, priors: list[Prior]) -> Sim3Alignment | None:
+    def _ransac_align(self, priors: list[Prior], min_inliers: int) -> Sim3Alignment | None:
         cfg = self.config
         kf_ids = [p[0] for p in priors]
         p_vo = np.stack([self.keyframes[k].T_vo_cam[:3, 3] for k in kf_ids])
@@ -216,7 +215,7 @@ class SegmentAligner:
             sigma_m,
             threshold_m=cfg.ransac_inlier_threshold_m,
             iterations=cfg.ransac_iterations,
-            min_inliers=cfg.min_inliers_for_alignment,
+            min_inliers=min_inliers,
             min_spread_ratio=cfg.min_spread_ratio,
             with_scale=not self.metric_scale,
             up_vo=up_vo,

@@ -110,6 +110,12 @@ class BackendConfig(StrictModel):
     relocalize_min_offset_m: float = Field(
         10.0, gt=0, description="... that moves their keyframes at least this far"
     )
+    relocalize_min_priors: int = Field(
+        6,
+        ge=3,
+        description="... once at least this many priors it rejects (and as many of them, "
+        "min_inliers_for_alignment at most, back the challenger)",
+    )
     relocalize_support_ratio: float = Field(
         1.25,
         gt=0,

@@ -5,9 +5,10 @@ its alignment to the map for another one, and how it is then re-placed.
   so the alignment belongs to the whole segment. Its ``history`` -- every prior since it was
   aligned, at most ``relocalize_max_priors`` of them evenly subsampled -- splits into priors
   that agree with the current estimate (within the RANSAC threshold) and those it rejects.
-  RANSAC over the rejected ones proposes a challenger; it wins only when it moves its
-  keyframes at least ``relocalize_min_offset_m`` and the priors of the history that back it
-  outnumber the agreeing ones ``relocalize_support_ratio`` : 1. A consistent burst of wrong
+  RANSAC over the rejected ones (once there are ``relocalize_min_priors``) proposes a
+  challenger; it wins only when it moves its keyframes at least ``relocalize_min_offset_m``
+  and the priors of the history that back it outnumber the agreeing ones
+  ``relocalize_support_ratio`` : 1. A consistent burst of wrong
   priors thus loses against the longer history that agrees with the odometry, wherever it
   sits, and a first alignment made from a burst is undone once the consistent majority
   outnumbers it.
@@ -102,9 +103,10 @@ class Relocalizer:
         limit_m = cfg.ransac_inlier_threshold_m + np.array([p[2] for p in history])
         agrees = np.linalg.norm(p_world - centers_now_m(kf_ids), axis=1) < limit_m
         rejected = [p for p, ok in zip(history, agrees) if not ok]
-        if len(rejected) < cfg.min_priors_for_alignment:
+        if len(rejected) < cfg.relocalize_min_priors:
             return None
-        alignment = self._aligner.align(rejected)
+        min_inliers = min(cfg.min_inliers_for_alignment, cfg.relocalize_min_priors)
+        alignment = self._aligner.align(rejected, min_inliers)
         if alignment is None:
             return None
         inliers = [k for (k, _, _), ok in zip(rejected, alignment.inlier_mask) if ok]

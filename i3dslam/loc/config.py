@@ -148,6 +148,12 @@ class RetrievalConfig(StrictModel):
     top_k: int = Field(10, ge=1, description="candidates retrieved per query")
     rerank: RerankConfig = RerankConfig()
     every_n_keyframes: int = Field(1, ge=1, description="query at every Nth keyframe")
+    search: Literal["local", "global"] = Field(
+        "local",
+        description="with a prediction: 'local' asks only the map near it (search_radius_*, "
+        "global_fallback); 'global' the whole map, so that answers are not drawn to a wrong "
+        "estimate and the relocalization vote hears the map's own view",
+    )
     search_radius_k_sigma: float = Field(
         3.0, gt=0, description="local search radius in predicted sigmas"
     )

@@ -5,8 +5,10 @@ by recall (``search_batch``):
 
 * **Search radius**: with a position prediction from the back end the query is *local* --
   only map keyframes within ``clip(search_radius_k_sigma * sqrt(largest eigenvalue of the
-  predicted covariance), search_radius_min_m, search_radius_max_m)``; without one it is
-  *global* (if ``global_when_unlocalized``).
+  predicted covariance), search_radius_min_m, search_radius_max_m)`` -- unless ``search`` is
+  "global"; without one it is *global* (if ``global_when_unlocalized``). A local answer is
+  drawn towards the estimate, right or wrong: after a wrong fix the local answers near it
+  keep agreeing with it, and outvote the right places the relocalization would move to.
 * **Re-ranking**: the first ``rerank.top_k`` of the ``top_k`` candidates are re-ordered by
   range-image NCC (``rerank.py``) when the model predicts range images of the database's size.
 * **Global fallback**: nothing confident within the radius -> the whole map is asked (the
@@ -139,7 +141,7 @@ class Retriever:
         """The map's answer for a keyframe described by ``desc`` ``[D]`` / ``range_pred``
         ``[h, w]`` at the back end's ``prediction`` (None: global), and the prior made of it."""
         cfg = self.config
-        if prediction is None:
+        if prediction is None or cfg.search == "global":
             mode, radius_m = "global", None
             found = self.search(desc, range_pred)
         else:
