@@ -1,11 +1,11 @@
-"""Equirect building blocks: the input normalizations of p_theta1, images at 2x the ranges."""
+"""Equirect building blocks: the local-contrast input normalization; images at 2x the ranges."""
 
 import pytest
 import torch
 
 from i3dslam.models import get_model, tiny_model_config
 from i3dslam.models.errors import ModelError
-from i3dslam.models.layers import LocalContrastChroma, LocalContrastNorm, TwoScaleContrast
+from i3dslam.models.layers import LocalContrastNorm
 
 
 def test_local_contrast_norm_removes_gain_offset_and_colour_cast():
@@ -41,29 +41,7 @@ def test_model_with_normalized_image_input():
     assert float((d - d_dark).norm(dim=1).max()) < 0.05
 
 
-def test_chroma_keeps_local_colour_and_drops_a_global_cast():
-    torch.manual_seed(1)
-    x = 0.3 + 0.6 * torch.rand(1, 3, 32, 64)  # bright enough for eps not to matter much
-    norm = LocalContrastChroma()
-    out = norm(x)
-    assert out.shape == (1, 3, 32, 64)
-    cast = norm(x * torch.tensor([1.3, 1.0, 0.7]).reshape(1, 3, 1, 1))
-    assert float((cast[:, 1:] - out[:, 1:]).abs().mean()) < 0.02
-    greener = x.clone()
-    greener[..., :16] *= torch.tensor([0.6, 1.0, 0.6]).reshape(1, 3, 1, 1)  # one patch only
-    changed = (norm(greener)[:, 1:] - out[:, 1:]).abs().mean(dim=(0, 1, 2))
-    assert float(changed[:16].min()) > 0.2  # the patch's chroma moved against the rest
-
-
-def test_two_scale_contrast_has_a_fine_and_a_coarse_channel():
-    x = torch.rand(2, 3, 32, 64)
-    out = TwoScaleContrast(sigma_px=2.0)(x)
-    assert out.shape == (2, 2, 32, 64)
-    assert torch.allclose(out[:, :1], LocalContrastNorm(2.0)(x))
-    assert torch.allclose(out[:, 1:], LocalContrastNorm(6.0)(x))
-
-
-@pytest.mark.parametrize("input_norm", ["local_contrast", "local_contrast_chroma"])
+@pytest.mark.parametrize("input_norm", ["none", "local_contrast"])
 def test_images_at_twice_the_range_size(input_norm):
     config = tiny_model_config("i3dloc")
     transfer = config.transfer.model_copy(update={"image_scale": 2, "input_norm": input_norm})

@@ -41,13 +41,10 @@ class TransferConfig(StrictModel):
         description="camera images enter p_theta1 at this multiple of the range size "
         "(2: 128x128 images for 64x64 ranges, one more stride-2 block)",
     )
-    input_norm: Literal["none", "local_contrast", "local_contrast_chroma", "two_scale_contrast"] = (
-        Field(
-            "none",
-            description="fixed normalization of p_theta1's input (local_contrast: "
-            "luminance over its local std, removing brightness, gain and colour casts; "
-            "_chroma: plus grey-world log chroma; two_scale: plus a 3x wider window)",
-        )
+    input_norm: Literal["none", "local_contrast"] = Field(
+        "none",
+        description="fixed normalization of p_theta1's input (local_contrast: "
+        "luminance over its local std, removing brightness, gain and colour casts)",
     )
 
 

@@ -82,56 +82,8 @@ class LocalContrastNorm(nn.Module):
         return d / (torch.sqrt(self.blur(d * d)) + self.eps)
 
 
-class LocalContrastChroma(nn.Module):
-    """``LocalContrastNorm``'s channel plus two chroma channels: ``[B x 3 x H x W]`` RGB in
-    [0, 1] -> ``[B x 3 x H x W]``.
-
-    Chroma is log(R / G) and log(B / G) minus its image mean (grey world: a global colour
-    cast such as white balance or dusk light cancels), so that local colour differences
-    (vegetation, facades, ground) reach p_theta1 while global ones do not. ``eps`` pulls dark
-    pixels, whose ratios are noise, towards zero chroma.
-    """
-
-    def __init__(self, sigma_px: float = 4.0, eps: float = 0.02):
-        super().__init__()
-        self.contrast = LocalContrastNorm(sigma_px)
-        self.eps = eps
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        log_rgb = torch.log(x + self.eps)
-        chroma = log_rgb[:, 0::2] - log_rgb[:, 1:2]  # [B x 2 x H x W]: log R/G, log B/G
-        chroma = chroma - chroma.mean(dim=(2, 3), keepdim=True)
-        return torch.cat([self.contrast(x), chroma], dim=1)
-
-
-class TwoScaleContrast(nn.Module):
-    """``LocalContrastNorm`` at two window sizes: ``[B x 3 x H x W]`` -> ``[B x 2 x H x W]``.
-
-    The fine window keeps edges and texture; the coarse one (``coarse_factor`` times wider)
-    keeps the larger brightness layout (sky over facades over ground) that the fine one
-    flattens.
-    """
-
-    def __init__(self, sigma_px: float = 4.0, coarse_factor: float = 3.0):
-        super().__init__()
-        self.fine = LocalContrastNorm(sigma_px)
-        self.coarse = LocalContrastNorm(coarse_factor * sigma_px)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.cat([self.fine(x), self.coarse(x)], dim=1)
-
-
-INPUT_NORMS = {
-    "local_contrast": LocalContrastNorm,
-    "local_contrast_chroma": LocalContrastChroma,
-    "two_scale_contrast": TwoScaleContrast,
-}
-INPUT_NORM_CHANNELS = {
-    "none": 3,
-    "local_contrast": 1,
-    "local_contrast_chroma": 3,
-    "two_scale_contrast": 2,
-}
+INPUT_NORMS = {"local_contrast": LocalContrastNorm}  # transfer.input_norm -> its module
+INPUT_NORM_CHANNELS = {"none": 3, "local_contrast": 1}  # ... and the channels it makes
 
 
 def conv_block(
