@@ -75,6 +75,17 @@ def test_augmentation_is_seeded_and_in_range():
     assert not np.array_equal(a, augment_images(x, ranges, cfg, np.random.default_rng(4)))
 
 
+def test_images_at_twice_the_range_size_are_augmented_as_their_upsampled_ranges_say():
+    x, ranges = _batch()
+    big = x.repeat(2, axis=2).repeat(2, axis=3)
+    cfg = AugmentConfig(enabled=True, sky_probability=1.0, fog_probability=1.0)
+    a = augment_images(big, ranges, cfg, np.random.default_rng(3))
+    b = augment_images(
+        big, ranges.repeat(2, axis=2).repeat(2, axis=3), cfg, np.random.default_rng(3)
+    )
+    assert a.shape == big.shape and np.array_equal(a, b)
+
+
 def test_relighting_is_a_smooth_field_that_only_darkens():
     x, _ = _batch(B=8, H=32, W=64)
     cfg = AugmentConfig(relight_probability=1.0, max_pools=1)

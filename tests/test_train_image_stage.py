@@ -141,8 +141,14 @@ def test_images_at_twice_the_range_size_train_on_pooled_samples(tmp_path):
     and its checkpoint rebuilds it with the same inputs."""
     config = _image_stage_config()
     transfer = config.model.transfer.model_copy(update={"image_scale": 2})
+    augment = config.augment.model_copy(
+        update={"enabled": True, "fog_probability": 1.0, "relight_probability": 1.0}
+    )
     config = config.model_copy(
-        update={"model": config.model.model_copy(update={"transfer": transfer})}
+        update={
+            "model": config.model.model_copy(update={"transfer": transfer}),
+            "augment": augment,  # its range-driven parts at the image's size
+        }
     )
     H = config.model.height
     trainer = Trainer(config, synthetic_world(24, 4, size=2 * H, seed=3), torch.device("cpu"))

@@ -175,8 +175,12 @@ def augment_images(
     rng: np.random.Generator,
     range_scale_m: float = 30.0,
 ) -> np.ndarray:
-    """Images ``[B, 3, H, W]`` and their paired ranges ``[B, 1, H, W]`` (normalized by
-    ``range_scale_m``) -> augmented images ``[B, 3, H, W]`` float32 in [0, 1]."""
+    """Images ``[B, 3, H, W]`` and their paired ranges ``[B, 1, H / s, W / s]`` (normalized
+    by ``range_scale_m``; ``s``: the model's image scale, each range pixel then covers s x s
+    image pixels) -> augmented images ``[B, 3, H, W]`` float32 in [0, 1]."""
+    scale = x.shape[-1] // ranges.shape[-1]
+    if scale > 1:
+        ranges = ranges.repeat(scale, axis=2).repeat(scale, axis=3)
     empty = empty_above_horizon(ranges)
     x = randomize_sky(x, empty, cfg, rng)
     x = invert_structure(x, empty, cfg, rng)
