@@ -47,7 +47,7 @@ def test_unconfident_local_query_falls_back_to_the_whole_map(campus, oracle_db, 
     """A wrong estimate 30 m off: nothing in its radius matches, the global answer is right."""
     db, keys = oracle_db
     seq = campus.sequences["train_00_sunny_noon"]
-    config = RetrievalConfig(global_fallback=fallback, max_descriptor_distance=0.5)
+    config = RetrievalConfig(search="local", global_fallback=fallback, max_descriptor_distance=0.5)
     retriever = Retriever(db, OracleModel(seq, keys), config)
     truth = seq.poses_gt.positions_xyz[5]
     wrong = PositionPrediction(truth + [30.0, 0.0, 0.0], np.eye(3))
@@ -63,7 +63,8 @@ def test_unconfident_local_query_falls_back_to_the_whole_map(campus, oracle_db, 
 
 def test_local_search_stays_within_the_radius():
     db, ranges = _range_db()
-    retriever = Retriever(db, RangeModel(4), RetrievalConfig(rerank={"top_k": 0}))
+    config = RetrievalConfig(search="local", rerank={"top_k": 0})
+    retriever = Retriever(db, RangeModel(4), config)
     prediction = PositionPrediction(np.array([50.0, 0.0, 0.0]), 100.0 * np.eye(3))
     info = retriever.query(db.desc_db[5], ranges[5], prediction)
     assert info.mode == "local" and info.radius_m == pytest.approx(30.0)  # 3 x 10 m
@@ -79,7 +80,7 @@ def test_global_search_ignores_the_prediction():
     desc = db.desc_db[5] + 0.6 * db.desc_db[8]
     desc /= np.linalg.norm(desc)
     wrong = PositionPrediction(db.positions_xyz[8], np.eye(3))
-    plain = RetrievalConfig(rerank={"top_k": 0}, search_radius_min_m=5.0)
+    plain = RetrievalConfig(search="local", rerank={"top_k": 0}, search_radius_min_m=5.0)
     local = Retriever(db, RangeModel(4), plain).query(desc, ranges[5], wrong)
     assert local.mode == "local" and np.allclose(local.prior.position_world_m, db.positions_xyz[8])
     config = plain.model_copy(update={"search": "global"})

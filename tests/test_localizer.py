@@ -18,7 +18,7 @@ from i3dslam.dataset import Dataset, Sequence
 from i3dslam.errors import DataError
 from i3dslam.evaluation.trajectory_metrics import ape
 from i3dslam.geometry import read_tum, wrap_angle_rad, yaw_of_R_world_cam
-from i3dslam.loc.config import LocalizeConfig, RetrievalConfig
+from i3dslam.loc.config import LocalizeConfig
 from i3dslam.loc.database import MapDatabase
 from i3dslam.loc.inputs import image_input, range_input
 from i3dslam.loc.localize_run import localize
@@ -88,12 +88,8 @@ def test_no_pose_before_the_segment_is_aligned(oracle_run):
     assert all(s.localized == (s.vo_status.value == "tracking") for s in steps[first:])
     assert len(read_tum(out / "fused_online.tum")) == sum(s.localized for s in steps)
     assert sum(s.localized for s in steps) <= len(read_tum(out / "fused.tum")) <= len(steps)
-    # Global queries until the segment is aligned, local ones after, radius within bounds.
-    assert retrievals[0].mode == "global" and retrievals[-1].mode == "local"
-    cfg = RetrievalConfig()
-    for r in retrievals:
-        if r.mode == "local":
-            assert cfg.search_radius_min_m <= r.radius_m <= cfg.search_radius_max_m
+    # search: global (the default): the whole map before the alignment and after it
+    assert all(r.mode == "global" and r.radius_m is None for r in retrievals)
 
 
 def test_run_folder_files_parse(oracle_run):

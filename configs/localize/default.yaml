@@ -10,11 +10,13 @@ backend:
 retrieval:
   top_k: 10                    # candidates per query (re-ranking takes the first rerank.top_k)
   every_n_keyframes: 1         # query the map at every Nth keyframe
-  search_radius_k_sigma: 3.0   # local query radius: k x sqrt(largest eigenvalue of the
+  search: global               # the whole map even with a prediction (local: only near it,
+                               #   whose answers then agree with a wrong estimate too)
+  search_radius_k_sigma: 3.0   # search local's radius: k x sqrt(largest eigenvalue of the
   search_radius_min_m: 25.0    #   predicted position covariance), clipped to [min, max]
   search_radius_max_m: 500.0
   global_when_unlocalized: true  # no prediction yet (segment not aligned): whole map
-  global_fallback: true        # nothing confident in the radius: ask the whole map (relocalization)
+  global_fallback: true        # search local: nothing confident in the radius -> the whole map
   distinct_place_m: 5.0        # margin is taken to the best candidate this far from the best
   # re-rank the top_k candidates by score = distance - weight * NCC of the predicted range
   # image with each candidate's map projection (best yaw); top_k 0: descriptor order

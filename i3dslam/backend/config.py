@@ -111,7 +111,7 @@ class BackendConfig(StrictModel):
         10.0, gt=0, description="... that moves their keyframes at least this far"
     )
     relocalize_min_priors: int = Field(
-        6,
+        4,
         ge=3,
         description="... once at least this many priors it rejects (and as many of them, "
         "min_inliers_for_alignment at most, back the challenger)",

@@ -149,7 +149,7 @@ class RetrievalConfig(StrictModel):
     rerank: RerankConfig = RerankConfig()
     every_n_keyframes: int = Field(1, ge=1, description="query at every Nth keyframe")
     search: Literal["local", "global"] = Field(
-        "local",
+        "global",
         description="with a prediction: 'local' asks only the map near it (search_radius_*, "
         "global_fallback); 'global' the whole map, so that answers are not drawn to a wrong "
         "estimate and the relocalization vote hears the map's own view",
