@@ -177,7 +177,10 @@ class RetrievalConfig(StrictModel):
     yaw: YawConfig = YawConfig()
     map_scale: MapScaleConfig = MapScaleConfig()
     bridge_max_sec: float = Field(
-        30.0, ge=0, description="after a loss, search near the last pose for this long (0: off)"
+        30.0,
+        ge=0,
+        description="after a loss the last poses guide the new segment for this long: "
+        "its speed scale, and with search local its search area (0: off)",
     )
     bridge_sigma_m: float = Field(5.0, gt=0, description="... with this sigma at the loss")
     bridge_sigma_growth_mps: float = Field(

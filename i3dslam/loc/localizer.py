@@ -6,11 +6,11 @@ One frame's path, short and forward::
 
 * **VO** tracks every frame (``VisualOdometry.track``); only keyframes reach the back end.
 * **Descriptor** (i3dLoc, batch 1) of every ``every_n_keyframes``-th keyframe image.
-* **Retrieval** (``Retriever``, ``retriever.py``) against the ``MapDatabase``: *local*
-  (within a search radius of the back end's predicted position) when the keyframe's segment
-  is aligned to the map, or of a constant-velocity guess from the last online poses when a
-  new segment starts shortly after a loss (``bridge_*``); *global* otherwise, and global
-  again when nothing near is confident;
+* **Retrieval** (``Retriever``, ``retriever.py``) against the ``MapDatabase``: *global* (the
+  default ``search``), or with ``search: local`` within a search radius of the back end's
+  predicted position when the keyframe's segment is aligned to the map, or of a
+  constant-velocity guess from the last online poses when a new segment starts shortly after
+  a loss (``bridge_*``), global otherwise and again when nothing near is confident;
   re-ranked by range NCC; the best candidate becomes a map-frame position prior with a sigma
   from its confidence.
 * **Back end** (``FusionBackend``): the VO's new keyframes (values, ``FrameResult.
