@@ -44,7 +44,7 @@ def test_oracle_database_scores_everything(tiny_campus, tmp_path):
     db = MapDatabase(desc_db / np.linalg.norm(desc_db, axis=1, keepdims=True), T_key)
 
     class Oracle(torch.nn.Module):  # answers with the query frame's true position
-        height = width = 64
+        height = width = image_height = image_width = 64
         descriptor_dim = 3
         has_transfer = False
         device, dtype = torch.device("cpu"), torch.float32
