@@ -96,9 +96,9 @@ class ModelConfig(StrictModel):
 
     @property
     def image_size(self) -> tuple[int, int]:
-        """(rows, columns) of the camera images the model takes."""
-        scale = self.transfer.image_scale if self.name in ("i3dloc", "i3dnet") else 1
-        return self.height * scale, self.width * scale
+        """(rows, columns) of the camera images the model takes (``_sizes`` allows an image
+        scale only for the models with a transfer)."""
+        return self.height * self.transfer.image_scale, self.width * self.transfer.image_scale
 
     @model_validator(mode="after")
     def _sizes(self) -> ModelConfig:

@@ -82,10 +82,6 @@ class LocalContrastNorm(nn.Module):
         return d / (torch.sqrt(self.blur(d * d)) + self.eps)
 
 
-INPUT_NORMS = {"local_contrast": LocalContrastNorm}  # transfer.input_norm -> its module
-INPUT_NORM_CHANNELS = {"none": 3, "local_contrast": 1}  # ... and the channels it makes
-
-
 def conv_block(
     in_channels: int, out_channels: int, stride: int = 1, norm: bool = True
 ) -> nn.Module:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .layers import INPUT_NORM_CHANNELS, INPUT_NORMS, EquirectConv2d, conv_block, up_block
+from .layers import EquirectConv2d, LocalContrastNorm, conv_block, up_block
 
 
 class Encoder(nn.Module):
@@ -99,12 +99,14 @@ class CrossDomainTransfer(nn.Module):
         self.code_channels = code_channels
         self.image_scale = image_scale
         self.recon_uses_condition = recon_uses_condition
-        # a fixed input normalization of p_theta1 (layers.INPUT_NORMS); "none": raw RGB
-        # (its windows in pixels of the image: the same angles at any image_scale)
+        # "local_contrast": p_theta1 sees normalized luminance only (LocalContrastNorm), its
+        # window in image pixels: the same angle at any image_scale
         self.input_norm = (
-            INPUT_NORMS[input_norm](sigma_px=4.0 * image_scale) if input_norm != "none" else None
+            LocalContrastNorm(sigma_px=4.0 * image_scale)
+            if input_norm == "local_contrast"
+            else None
         )
-        in_channels = INPUT_NORM_CHANNELS[input_norm]
+        in_channels = 3 if self.input_norm is None else 1
         stem = {1: 0, 2: 1}[image_scale]  # images at 2x the range size: one more stride 2
         self.image_encoder = Encoder(  # p_theta1
             in_channels, channels, 2 * code_channels, image_encoder_blocks, stem
